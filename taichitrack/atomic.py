@@ -1,0 +1,47 @@
+"""Atomic output files: write to a temporary sibling, then rename over the target."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import OutputError
+
+
+@contextlib.contextmanager
+def atomic_path(target, overwrite: bool = True):
+    """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
+
+    On any exception the temporary file is removed and ``target`` is left untouched.
+    With ``overwrite=False`` an existing ``target`` raises :class:`OutputError`.
+    """
+    target = Path(target)
+    if not overwrite and target.exists():
+        raise OutputError(target, "already exists; refusing to overwrite it")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(target, f"folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        if not overwrite and target.exists():
+            raise OutputError(target, "appeared while writing; refusing to overwrite it")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def atomic_text(target):
+    """Open ``target`` for text writing atomically; ``"-"`` writes to stdout."""
+    if str(target) == "-":
+        yield sys.stdout
+        sys.stdout.flush()
+        return
+    with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
+        yield fh

@@ -1,0 +1,206 @@
+"""The generic CPC body model adapted to a subject (paper section III-B).
+
+Frames: world W (z up); torso frame = body frame at the L5 pivot; each limb is a CPC chain
+V0 Q1 V1 Q2 V2 Q3 V3 Q4 V4 Q5 V5 from the torso to the wrist/ankle (docs/body-model.md).
+Anatomical segment frames (CONVENTIONS.md) are the CPC frames after Q3 (upper segments) and
+Q5 (lower segments) times a constant rotation that makes them parallel to the body frame in
+the reference pose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import cpc
+from .state import STATE_DIM, limb_angles, limb_params
+from .subject import Subject
+
+# CPC z-axis directions b_i (eq 8), identical for the four limbs: abduction axis (anterior),
+# flexion axis (lateral), long axis (distal), flexion axis, long axis.
+_B = ((1.0, 0, 0), (0, 1.0, 0), (1.0, 0, 0), (-1.0, 0, 0), (1.0, 0, 0))
+
+#: Sign parameters s_i (eq 6) per limb: left arm, right arm, left leg, right leg.
+SIGNS = np.array([[+1, -1, +1, -1, -1],
+                  [-1, -1, -1, -1, +1],
+                  [+1, -1, +1, +1, -1],
+                  [-1, -1, -1, +1, +1]], dtype=np.float64)
+
+_DEG = np.pi / 180
+#: Joint limits (radians) per limb joint, from human ranges of motion.
+ARM_LIMITS = np.array([[-30, 170], [-60, 180], [-90, 90], [0, 150], [-90, 90]]) * _DEG
+LEG_LIMITS = np.array([[-30, 45], [-30, 120], [-45, 45], [0, 140], [-30, 30]]) * _DEG
+#: Torso pitch and roll limits, radians.
+TORSO_LIMITS = np.array([[-30, 80], [-40, 40]]) * _DEG
+
+
+def _R(b) -> np.ndarray:
+    return cpc.r_of_b(b)[:3, :3]
+
+
+def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
+    """(3, 3) torso rotation body -> world, R = Rz(yaw) Ry(pitch) Rx(roll), radians."""
+    cy, sy, cp, sp, cr, sr = (np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch),
+                              np.cos(roll), np.sin(roll))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def rotz3(theta) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A posture in the world frame (all metres, world frame W).
+
+    Attributes:
+        seg_R: (9, 3, 3) anatomical segment frame -> world, PARTS order.
+        seg_o: (9, 3) segment origins (proximal joints).
+        seg_end: (9, 3) distal ends (torso: neck).
+        joints: (15, 3) named joints, JOINTS order.
+        sensor_p: (9, 3) accelerometer positions.
+        sensor_R: (9, 3, 3) sensor frame -> world (columns: sensor axes in W).
+    """
+
+    seg_R: np.ndarray
+    seg_o: np.ndarray
+    seg_end: np.ndarray
+    joints: np.ndarray
+    sensor_p: np.ndarray
+    sensor_R: np.ndarray
+
+
+class BodyModel:
+    """The CPC model of one subject: constants for the kernels and forward kinematics."""
+
+    def __init__(self, subject: Subject):
+        self.subject = subject
+        m = subject.measurements
+        self.m = m
+        R = [_R(b) for b in _B]
+        self.R_chain = R  # R0..R4 (3, 3)
+        #: constant factors of the closed-form chains (see _chain_rotations in the kernels)
+        self.upper_consts = np.stack([R[1], R[2], (R[0] @ R[1] @ R[2]).T])  # M1, M2, C3
+        self.lower_consts = np.stack([R[4], (R[0] @ R[1] @ R[2] @ R[3] @ R[4]).T])  # M1, C5
+        self.R0 = R[0]
+        self.R3 = R[3]
+        self.lower_length = np.array([m.forearm_length, m.forearm_length,
+                                      m.shank_length, m.shank_length])
+        s = subject.shape
+        self.radius = np.array([s.upper_arm_radius, s.upper_arm_radius, s.forearm_radius,
+                                s.forearm_radius, s.thigh_radius, s.thigh_radius,
+                                s.shank_radius, s.shank_radius])  # limb segments, PARTS[1:]
+        self.limits = np.stack([ARM_LIMITS, ARM_LIMITS, LEG_LIMITS, LEG_LIMITS])
+        self.mount_p = subject.mounting.position
+        self.mount_R = subject.mounting.rotation
+        self.torso_half = np.array([s.torso_depth / 2, s.torso_width_ratio * m.shoulder_width / 2,
+                                    m.torso_length])
+
+    # -- parameters ------------------------------------------------------------------------
+    def default_params(self) -> np.ndarray:
+        """(12,) subject parameters from the measurements (state indices 26-37)."""
+        m = self.m
+        sz = m.torso_length - m.shoulder_drop
+        arm = [m.shoulder_width / 2, sz, m.upper_arm_length]
+        leg = [m.hip_width / 2, -m.hip_drop, m.thigh_length]
+        return np.array(arm + arm + leg + leg, dtype=np.float64)
+
+    def param_bounds(self) -> np.ndarray:
+        """(12, 2) bounds of the subject parameters: +-25 % of lengths, +-6 cm of heights."""
+        p = self.default_params()
+        lo, hi = p * 0.75, p * 1.25
+        for i in (1, 4, 7, 10):
+            lo[i], hi[i] = p[i] - 0.06, p[i] + 0.06
+        return np.stack([lo, hi], axis=1)
+
+    def reference_state(self, x=0.0, y=0.0, yaw=0.0) -> np.ndarray:
+        """(38,) the reference pose standing at floor position (x, y) m facing ``yaw`` rad."""
+        st = np.zeros(STATE_DIM)
+        st[0:3] = (x, y, self.m.pelvis_height)
+        st[3] = yaw
+        st[26:38] = self.default_params()
+        return st
+
+    @staticmethod
+    def l0(limb: int, params3: np.ndarray) -> np.ndarray:
+        """CPC translation l_0 (3,) of a limb from its parameters (|y|, z, length)."""
+        side = 1.0 if limb in (0, 2) else -1.0
+        return np.array([-params3[1], side * params3[0], 0.0])
+
+    # -- forward kinematics (closed form, as in the kernels) ----------------------------
+    def upper_rotation(self, limb: int, R_torso: np.ndarray, q3: np.ndarray) -> np.ndarray:
+        """(3, 3) anatomical frame of a limb's upper segment, world; q3 (3,) radians."""
+        Rf = R_torso @ self.R0
+        for k in range(3):
+            Rf = Rf @ rotz3(SIGNS[limb, k] * q3[k]) @ self.upper_consts[k]
+        return Rf
+
+    def lower_rotation(self, limb: int, R_upper: np.ndarray, q2: np.ndarray) -> np.ndarray:
+        """(3, 3) anatomical frame of a limb's lower segment from the upper one's."""
+        Rf = R_upper @ (self.R0 @ self.R_chain[1] @ self.R_chain[2]) @ self.R3
+        for k in range(2):
+            Rf = Rf @ rotz3(SIGNS[limb, 3 + k] * q2[k]) @ self.lower_consts[k]
+        return Rf
+
+    def forward(self, state: np.ndarray) -> Pose:
+        """Forward kinematics of one (38,) state (metres, radians) to a :class:`Pose`."""
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (STATE_DIM,):
+            raise ValueError(f"Expected a state of shape ({STATE_DIM},), got {state.shape}")
+        m = self.m
+        seg_R = np.zeros((9, 3, 3))
+        seg_o = np.zeros((9, 3))
+        seg_end = np.zeros((9, 3))
+        Rt = rotation_zyx(*state[3:6])
+        seg_R[0], seg_o[0] = Rt, state[0:3]
+        seg_end[0] = state[0:3] + Rt @ [0, 0, m.torso_length]
+        for limb in range(4):
+            q = state[limb_angles(limb)]
+            par = state[limb_params(limb)]
+            iu, il = _UPPER_PART[limb], _LOWER_PART[limb]
+            Ru = self.upper_rotation(limb, Rt, q[:3])
+            ou = state[0:3] + Rt @ (self.R0 @ self.l0(limb, par))
+            eu = ou + Ru @ [0, 0, -par[2]]
+            Rl = self.lower_rotation(limb, Ru, q[3:])
+            el = eu + Rl @ [0, 0, -self.lower_length[limb]]
+            seg_R[iu], seg_o[iu], seg_end[iu] = Ru, ou, eu
+            seg_R[il], seg_o[il], seg_end[il] = Rl, eu, el
+        neck = seg_end[0]
+        head = state[0:3] + Rt @ [0, 0, m.torso_length + m.neck_length]
+        joints = np.stack([seg_o[0], neck, head,
+                           seg_o[1], seg_o[3], seg_end[3], seg_o[2], seg_o[4], seg_end[4],
+                           seg_o[5], seg_o[7], seg_end[7], seg_o[6], seg_o[8], seg_end[8]])
+        sensor_p = seg_o + np.einsum("sij,sj->si", seg_R, self.mount_p)
+        sensor_R = seg_R @ self.mount_R
+        return Pose(seg_R, seg_o, seg_end, joints, sensor_p, sensor_R)
+
+    def joints(self, states: np.ndarray) -> np.ndarray:
+        """(N, 38) states -> (N, 15, 3) named joint positions, metres, world."""
+        states = np.atleast_2d(states)
+        return np.stack([self.forward(s).joints for s in states])
+
+    # -- the paper's 4x4 CPC chain (reference implementation) -------------------------------
+    def limb_chain_cpc(self, limb: int, state: np.ndarray) -> list[np.ndarray]:
+        """The paper's eqs 1-8 for one limb: [W T_0 V0, ..., after V5], six (4, 4)."""
+        q = state[limb_angles(limb)]
+        par = state[limb_params(limb)]
+        T0 = np.eye(4)
+        T0[:3, :3] = rotation_zyx(*state[3:6])
+        T0[:3, 3] = state[0:3]
+        zero = (0.0, 0.0, 0.0)
+        ls = [self.l0(limb, par), zero, zero, (par[2], 0.0, 0.0), zero,
+              (0.0, 0.0, self.lower_length[limb])]
+        bs = list(_B) + [(0.0, 0.0, 1.0)]
+        V = [cpc.v_matrix(0.0, b, l) for b, l in zip(bs, ls)]
+        return cpc.chain(T0, V, SIGNS[limb], q)
+
+
+#: PARTS index of each limb's upper and lower segment.
+_UPPER_PART = (1, 2, 5, 6)
+_LOWER_PART = (3, 4, 7, 8)
+UPPER_PART = _UPPER_PART
+LOWER_PART = _LOWER_PART

@@ -1,0 +1,1 @@
+"""Sensor capture: the body-sensor box's wire protocol and serial logs."""

@@ -1,0 +1,1 @@
+"""Exporters of tracked postures to files other tools read."""

@@ -1,0 +1,1 @@
+"""Particle filters, one per body part, run top-down from the torso to the ends of the limbs."""

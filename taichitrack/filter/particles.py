@@ -1,0 +1,89 @@
+"""Particle-filter building blocks: transition (random walk inside the joint limits),
+weights in log space, systematic resampling, estimates (eq 18 MAP or weighted mean)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..jit import JIT
+
+
+@njit(**JIT)
+def _reflect_into(x, lo, hi):
+    """Fold values back into [lo, hi] by reflection at the bounds, in place.
+
+    Args:
+        x: (N, d) float64 particles. lo, hi: (d,) bounds (lo < hi; +-inf = unbounded).
+    """
+    n, d = x.shape
+    for j in range(d):
+        if not (np.isfinite(lo[j]) and np.isfinite(hi[j])):
+            continue
+        span = hi[j] - lo[j]
+        for i in range(n):
+            v = x[i, j]
+            if v < lo[j] or v > hi[j]:
+                r = (v - lo[j]) % (2.0 * span)
+                x[i, j] = lo[j] + (r if r <= span else 2.0 * span - r)
+
+
+@njit(**JIT)
+def _systematic_resample(logw, u0):
+    """Systematic resampling.
+
+    Args:
+        logw: (N,) float64 log-weights (unnormalised).
+        u0: one uniform number in [0, 1), drawn by the caller.
+    Returns:
+        (N,) int64 indices of the particles kept.
+    """
+    n = logw.shape[0]
+    m = logw.max()
+    w = np.exp(logw - m)
+    c = np.cumsum(w)
+    total = c[-1]
+    idx = np.empty(n, np.int64)
+    j = 0
+    for i in range(n):
+        u = (u0 + i) / n * total
+        while j < n - 1 and c[j] < u:
+            j += 1
+        idx[i] = j
+    return idx
+
+
+def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+              rng: np.random.Generator) -> np.ndarray:
+    """Step 1: sample the transition p(x_t | x_t-1): Gaussian random walk kept in limits.
+
+    Args:
+        particles: (N, d) float64, the part's state (radians / metres).
+        sigma: (d,) step standard deviations, same units.
+        lo, hi: (d,) limits.
+    Returns:
+        (N, d) new particles.
+    """
+    x = particles + rng.standard_normal(particles.shape) * sigma
+    _reflect_into(x, lo, hi)
+    return x
+
+
+def estimate(particles: np.ndarray, logw: np.ndarray, how: str) -> tuple[np.ndarray, int]:
+    """Step 3: the estimate (eq 18: the particle of largest weight) or the weighted mean.
+
+    Returns the (d,) estimate and the index of the best particle.
+    """
+    best = int(np.argmax(logw))
+    if how == "map":
+        return particles[best].copy(), best
+    w = np.exp(logw - logw.max())
+    w /= w.sum()
+    return w @ particles, best
+
+
+def effective_sample_size(logw: np.ndarray) -> float:
+    """ESS = 1 / sum(w^2) of the normalised weights."""
+    w = np.exp(logw - logw.max())
+    w /= w.sum()
+    return float(1.0 / np.sum(w * w))

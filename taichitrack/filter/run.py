@@ -1,0 +1,109 @@
+"""Track a whole session: observations frame by frame, filters, session-wide subject
+parameters, named joints. Nothing is written here (see session.results)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from ..body.model import BodyModel
+from ..errors import InputError
+from ..likelihoods.background import BackgroundModel
+from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
+from .geometry import PartGeometry
+from .init import initial_state
+from .settings import TrackSettings
+from .tracker import FrameInput, Tracker
+
+
+@dataclass
+class TrackResult:
+    """states (N, 38), joints (N, 15, 3) m world, confidence (N, 9) in [0, 1]."""
+
+    states: np.ndarray
+    joints: np.ndarray
+    confidence: np.ndarray
+    settings: TrackSettings
+    elapsed_s: float
+    timings: dict = field(default_factory=dict)
+
+
+def track_session(session, settings: TrackSettings, progress: bool = True,
+                  max_frames: int | None = None) -> TrackResult:
+    """Run the tracker over an open :class:`~taichitrack.session.reader.Session`."""
+    t_start = time.perf_counter()
+    timings = {"decode": 0.0, "silhouette": 0.0, "filter": 0.0, "init": 0.0}
+    model = BodyModel(session.subject)
+    geom = PartGeometry(model, session.camera)
+    vt = session.video_times
+    n = vt.size if max_frames is None else min(vt.size, max_frames)
+    if n < 3:
+        raise InputError(session.path, f"only {n} video frames; tracking needs at least 3")
+    dt = float(np.median(np.diff(vt[:n])))
+    observer = None
+    if settings.use_video:
+        if session.n_background_frames < 2:
+            raise InputError(session.path, "fewer than 2 background frames; the silhouette "
+                                           "model cannot be trained (use --no-video)")
+        observer = SilhouetteObserver(session.camera, BackgroundModel.fit(
+            session.background_frames()))
+    offset, cpg = session.accel_calibration
+    acc = accel_at_video_times(vt[:n], session.accel_t_s, session.accel_counts, offset, cpg)
+    if settings.use_accel and not acc.valid.any():
+        raise InputError(session.path, "no accelerometer frames overlap the video "
+                                       "(use --no-accel)")
+    tracker = Tracker(model, geom, settings, dt)
+    states = np.zeros((n, 38))
+    conf = np.zeros((n, 9))
+    bar = tqdm(total=n, desc="track", unit="frame", disable=not progress, leave=False)
+    t0 = time.perf_counter()
+    for i, _t, frame in session.iter_video_frames(0, n):
+        t1 = time.perf_counter()
+        timings["decode"] += t1 - t0
+        mask = pts = None
+        if observer is not None:
+            mask = observer.mask(frame)
+            pts = observer.points(mask)
+        t2 = time.perf_counter()
+        timings["silhouette"] += t2 - t1
+        fi = FrameInput(mask, pts, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i])
+        if i == 0:
+            state0 = _start_state(model, geom, mask, pts)
+            tracker.start(state0, spread=1.5)
+            for _ in range(settings.init_iterations):
+                tracker.step(fi, dynamics=False)
+            tracker.hist[:] = model.forward(tracker.state).sensor_p
+            t2b = time.perf_counter()
+            timings["init"] += t2b - t2
+            t2 = t2b
+        states[i], conf[i] = tracker.step(fi)
+        t0 = time.perf_counter()
+        timings["filter"] += t0 - t2
+        bar.update(1)
+    bar.close()
+    states = session_wide_params(states)
+    joints = model.joints(states)
+    return TrackResult(states, joints, conf, settings, time.perf_counter() - t_start, timings)
+
+
+def _start_state(model, geom, mask, pts):
+    if mask is not None:
+        return initial_state(model, geom, mask, pts)
+    cam = geom.cam
+    c = cam.center_world
+    axis = cam.R[2]
+    s = (model.m.pelvis_height - c[2]) / axis[2] if abs(axis[2]) > 1e-3 else 3.0
+    p = c + max(s, 1.0) * axis if s > 0 else c + 3.0 * axis
+    face = np.arctan2(c[1] - p[1], c[0] - p[0])
+    return model.reference_state(p[0], p[1], face)
+
+
+def session_wide_params(states: np.ndarray) -> np.ndarray:
+    """The subject does not change shape: replace the per-frame subject parameters
+    (indices 26-37) by their median over the session. Returns a copy."""
+    out = states.copy()
+    out[:, 26:38] = np.median(states[:, 26:38], axis=0)
+    return out

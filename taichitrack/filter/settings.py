@@ -1,0 +1,85 @@
+"""Tracker settings: one frozen dataclass, the paper's method and ours as presets."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+METHODS = ("default", "paper")
+
+
+@dataclass(frozen=True)
+class TrackSettings:
+    """How ``track`` runs. Noise levels are per-frame standard deviations at 10 fps and are
+    scaled with sqrt(frame period / 0.1 s) for other frame rates.
+
+    method: "paper" = the published method (eq 16 silhouette term, eq 13-15 accelerometer
+    term with the second difference of the sensor position, eq 18 MAP estimate);
+    "default" = taichitrack's method (adds the coverage term that penalises observed
+    silhouette pixels no body part explains; see docs/method.md).
+    """
+
+    particles: int = 500
+    seed: int = 0
+    method: str = "default"
+    use_accel: bool = True
+    use_video: bool = True
+    estimate: str = ""              # "map" | "mean"; "" = the method's own
+    sigma_accel: float = 0.8        # m/s^2
+    sigma_silhouette: float = 0.15  # fraction of predicted pixels outside the silhouette
+    sigma_coverage: float = 0.15    # fraction of claimable pixels left unexplained
+    coverage: bool | None = None    # None = the method's own
+    lookahead: bool | None = None   # None = the method's own (default: on)
+    floor: bool = False             # ground-contact prior (measured: not yet a gain)
+    sigma_floor_m: float = 0.02     # lowest ankle vs ankle height
+    accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
+    sample_step_px: float = 2.0
+    init_iterations: int = 8
+    noise_torso_pos_m: float = 0.012
+    noise_torso_rot_deg: float = 2.5
+    noise_upper_deg: float = 5.0
+    noise_lower_deg: float = 7.0
+    noise_param_m: float = 0.0015
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+        if self.particles < 2:
+            raise ValueError(f"particles must be at least 2, got {self.particles}")
+        if not (self.use_accel or self.use_video):
+            raise ValueError("--no-accel and --no-video together leave nothing to track with")
+        if self.estimate not in ("", "map", "mean"):
+            raise ValueError(f"estimate must be 'map' or 'mean', got {self.estimate!r}")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{f.name} must be a non-negative number, got {v!r}")
+
+    @property
+    def estimator(self) -> str:
+        return self.estimate or "map"
+
+    @property
+    def use_coverage(self) -> bool:
+        if self.coverage is not None:
+            return bool(self.coverage)
+        return self.method == "default"
+
+    @property
+    def use_lookahead(self) -> bool:
+        return self.method == "default" if self.lookahead is None else bool(self.lookahead)
+
+    @property
+    def use_floor(self) -> bool:
+        return bool(self.floor)
+
+    @property
+    def use_dynamics(self) -> bool:
+        if self.accel_dynamics is not None:
+            return bool(self.accel_dynamics)
+        return self.method == "paper"
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)

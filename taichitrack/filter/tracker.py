@@ -1,0 +1,272 @@
+"""The top-down tracker (paper section III-C): one particle filter per body part.
+
+Order per video frame: torso; upper arms and thighs; forearms and shanks. Each filter
+samples its part's transition (random walk inside the joint limits), weights by eq 12 (its
+silhouette and its accelerometer), picks its estimate (eq 18 or the weighted mean) and
+resamples; children are then tracked in the frame of their parent's estimate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
+from ..body.state import STATE_DIM
+from ..likelihoods.accel import _accel_loglik
+from ..likelihoods.silhouette import _capsule_cover, _capsule_outside
+from .geometry import PartGeometry, Primitives, shape_index
+from .particles import _systematic_resample, estimate, propagate
+from .settings import TrackSettings
+
+_DEG = np.pi / 180
+
+
+class FrameInput:
+    """One frame's observations (see likelihoods.observation).
+
+    mask: (H, W) uint8 silhouette, ideal image, or None without video.
+    points: (P, 2) float64 foreground lattice points, pixels (coverage term).
+    f, sat, sat_value: (9, 3) accelerometer readings (m/s^2), saturation flags and values.
+    valid: (9,) bool accelerometer available.
+    """
+
+    __slots__ = ("mask", "points", "f", "sat", "sat_value", "valid")
+
+    def __init__(self, mask, points, f, sat, sat_value, valid):
+        self.mask, self.points = mask, points
+        self.f, self.sat, self.sat_value, self.valid = f, sat, sat_value, valid
+
+
+class Tracker:
+    """Per-part particle filters over one session.
+
+    Args:
+        model: the subject's body model. geometry: its camera projection.
+        settings: TrackSettings. dt: video frame period, s.
+    """
+
+    def __init__(self, model: BodyModel, geometry: PartGeometry, settings: TrackSettings,
+                 dt: float):
+        self.model = model
+        self.geom = geometry
+        self.s = settings
+        self.dt = dt
+        self.rng = np.random.default_rng(settings.seed)
+        n = settings.particles
+        self.n = n
+        k = np.sqrt(dt / 0.1)
+        s = settings
+        self.sig_torso = np.array([s.noise_torso_pos_m] * 3
+                                  + [s.noise_torso_rot_deg * _DEG] * 3) * k
+        self.sig_upper = np.array([s.noise_upper_deg * _DEG] * 3 + [s.noise_param_m] * 3) * k
+        self.sig_lower = np.array([s.noise_lower_deg * _DEG] * 2) * k
+        inf = np.inf
+        tl = TORSO_LIMITS
+        self.lim_torso = (np.array([-inf, -inf, -inf, -inf, tl[0, 0], tl[1, 0]]),
+                          np.array([inf, inf, inf, inf, tl[0, 1], tl[1, 1]]))
+        pb = model.param_bounds()
+        self.lim_upper = [(np.r_[model.limits[li, :3, 0], pb[3 * li:3 * li + 3, 0]],
+                           np.r_[model.limits[li, :3, 1], pb[3 * li:3 * li + 3, 1]])
+                          for li in range(4)]
+        self.lim_lower = [(model.limits[li, 3:, 0].copy(), model.limits[li, 3:, 1].copy())
+                          for li in range(4)]
+        self.inv_2var_a = 1.0 / (2 * s.sigma_accel**2)
+        self.inv_2var_s = 1.0 / (2 * s.sigma_silhouette**2)
+        self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
+        self.inv_dt2 = 1.0 / dt**2
+        self.inv_2var_f = 1.0 / (2 * s.sigma_floor_m**2)
+        self.state = None
+        self.hist = None  # (2, 9, 3) sensor positions at t-1, t-2
+
+    # -- setup ----------------------------------------------------------------------------
+    def start(self, state0: np.ndarray, spread: float = 1.0):
+        """Initialise every part's particles around the (38,) state ``state0``."""
+        x = np.asarray(state0, float)
+        self.state = x.copy()
+        n, rng = self.n, self.rng
+        self.p_torso = x[0:6] + rng.standard_normal((n, 6)) * self.sig_torso * spread
+        self.p_upper, self.p_lower = [], []
+        for li in range(4):
+            a0, p0 = 6 + 5 * li, 26 + 3 * li
+            xu = np.r_[x[a0:a0 + 3], x[p0:p0 + 3]]
+            pu = xu + rng.standard_normal((n, 6)) * self.sig_upper * spread
+            pl = x[a0 + 3:a0 + 5] + rng.standard_normal((n, 2)) * self.sig_lower * spread
+            pu[:, 3:] = xu[3:]  # subject parameters start from the subject file
+            for arr, (lo, hi) in ((pu, self.lim_upper[li]), (pl, self.lim_lower[li])):
+                np.clip(arr, lo, hi, out=arr)
+            self.p_upper.append(pu)
+            self.p_lower.append(pl)
+        p = self.model.forward(self.state).sensor_p
+        self.hist = np.stack([p, p])
+
+    # -- likelihood pieces ----------------------------------------------------------------
+    def _sil(self, prims: list[Primitives], obs: FrameInput) -> np.ndarray:
+        out = None
+        for pr in prims:
+            c = _capsule_outside(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, obs.mask,
+                                 self.s.sample_step_px)
+            out = c if out is None else out + c
+        frac = out[:, 0] / out[:, 1]
+        return -(frac * frac) * self.inv_2var_s
+
+    def _cover(self, prims: list[Primitives], pts: np.ndarray) -> np.ndarray:
+        if pts.shape[0] < 8:
+            return 0.0
+        cov = np.zeros((prims[0].a.shape[0], pts.shape[0]), np.uint8)
+        for pr in prims:
+            _capsule_cover(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, pts, cov)
+        miss = 1.0 - cov.mean(axis=1)
+        return -(miss * miss) * self.inv_2var_c
+
+    def _acc(self, part: int, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
+        m = self.model
+        return _accel_loglik(R, o, m.mount_p[part], m.mount_R[part], self.hist[0, part],
+                             self.hist[1, part], self.inv_dt2, obs.f[part], obs.sat[part],
+                             obs.sat_value[part], self.inv_2var_a, dynamics)
+
+    def _claimable(self, obs: FrameInput, context: list[Primitives], skip: tuple,
+                   center=None, radius=None) -> np.ndarray:
+        """Observed points not explained by the other parts' current/previous estimates,
+        optionally within ``radius`` px of ``center``."""
+        pts = obs.points
+        if pts.shape[0] == 0:
+            return pts
+        if center is not None:
+            d2 = ((pts - center) ** 2).sum(axis=1)
+            pts = pts[d2 <= radius * radius]
+            if pts.shape[0] == 0:
+                return pts
+        cov = np.zeros((1, pts.shape[0]), np.uint8)
+        for i, pr in enumerate(context):
+            if i not in skip:
+                _capsule_cover(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, pts, cov)
+        return np.ascontiguousarray(pts[cov[0] == 0])
+
+    # -- one frame --------------------------------------------------------------------------
+    def step(self, obs: FrameInput, dynamics: bool | None = None, propagate_: bool = True):
+        """Track one frame; returns the (38,) estimate and (9,) per-part confidence."""
+        s, g, n, rng = self.s, self.geom, self.n, self.rng
+        dyn = s.use_dynamics if dynamics is None else dynamics
+        video = s.use_video and obs.mask is not None
+        cover = video and s.use_coverage
+        look = s.use_lookahead
+        conf = np.zeros(9)
+        prev = self.state
+        est = prev.copy()
+        context = g.body_primitives(prev[None]) if cover else None
+        prev_pose = self.model.forward(prev) if look else None
+        # -- torso --------------------------------------------------------------------
+        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng) if propagate_ \
+            else self.p_torso
+        R, o, neck = g.torso_frames(X)
+        ll = np.zeros(n)
+        if s.use_accel and obs.valid[0]:
+            ll += self._acc(0, R, o, obs, dyn)
+        if video:
+            prims = g.torso_shapes(R, o, neck)
+            if look:  # the limbs ride along at their previous joint angles
+                ankles = []
+                for li in range(4):
+                    up, lo = g.carried_limb(li, R, o, prev)
+                    prims += g.limb_shapes(li, up, lo)
+                    if li >= 2:
+                        ankles.append(lo[2][:, 2])
+                if s.use_floor:  # someone doing Tai-Chi stands on the floor
+                    low = np.minimum(*ankles) - self.model.m.ankle_height
+                    ll += -(low * low) * self.inv_2var_f
+            ll += self._sil(prims, obs)
+            if cover:
+                skip = tuple(range(len(context))) if look else (0, 1, 2)
+                ll += self._cover(prims, self._claimable(obs, context, skip))
+        xt, b = estimate(X, ll, s.estimator)
+        est[0:6] = xt
+        conf[0] = np.exp(ll[b])
+        self.p_torso = X[_systematic_resample(ll, rng.random())]
+        Rt, ot, nt = g.torso_frames(xt[None])
+        if cover:
+            context[0:3] = [_take(p, 0) for p in g.torso_shapes(Rt, ot, nt)]
+        # -- upper segments ------------------------------------------------------------
+        upper_est = []
+        for li in range(4):
+            part = UPPER_PART[li]
+            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng) \
+                if propagate_ else self.p_upper[li]
+            R, o, end = g.upper_frames(li, Rt[0], ot[0], X)
+            ll = np.zeros(n)
+            if s.use_accel and obs.valid[part]:
+                ll += self._acc(part, R, o, obs, dyn)
+            lower = None
+            if look:  # the lower segment rides along at its previous elbow/knee angles
+                lp = LOWER_PART[li]
+                lower = g.carried_lower(li, R, end, prev_pose.seg_R[part], prev_pose.seg_R[lp])
+                if s.use_accel and obs.valid[lp]:
+                    ll += self._acc(lp, lower[0], lower[1], obs, False)
+            if video:
+                if look:
+                    prims = g.limb_shapes(li, (R, o, end), lower)
+                    skip = tuple(shape_index(li, w) for w in ("upper", "lower", "extra"))
+                    reach = X[0, 5] + self.model.lower_length[li] + 0.15
+                else:
+                    prims = [g.capsule(o, end, self.model.radius[part - 1])]
+                    skip = (shape_index(li, "upper"),)
+                    reach = X[0, 5]
+                ll += self._sil(prims, obs)
+                if cover:
+                    c, rad = self._region(o[0], reach, self.model.radius[part - 1])
+                    ll += self._cover(prims, self._claimable(obs, context, skip, c, rad))
+            xu, b = estimate(X, ll, s.estimator)
+            a0, p0 = 6 + 5 * li, 26 + 3 * li
+            est[a0:a0 + 3], est[p0:p0 + 3] = xu[:3], xu[3:]
+            conf[part] = np.exp(ll[b])
+            self.p_upper[li] = X[_systematic_resample(ll, rng.random())]
+            Ru, ou, eu = g.upper_frames(li, Rt[0], ot[0], xu[None])
+            upper_est.append((Ru[0], eu[0]))
+            if cover:
+                context[shape_index(li, "upper")] = _take(
+                    g.capsule(ou, eu, self.model.radius[part - 1]), 0)
+        # -- lower segments ------------------------------------------------------------
+        for li in range(4):
+            part = LOWER_PART[li]
+            Ru, eu = upper_est[li]
+            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng) \
+                if propagate_ else self.p_lower[li]
+            R, o, end = g.lower_frames(li, Ru, eu, X)
+            ll = np.zeros(n)
+            if s.use_accel and obs.valid[part]:
+                ll += self._acc(part, R, o, obs, dyn)
+            if video:
+                prims = [g.capsule(o, end, self.model.radius[part - 1]),
+                         g.appendage(li, R, end)]
+                ll += self._sil(prims, obs)
+                if cover:
+                    c, rad = self._region(eu, self.model.lower_length[li] + 0.15,
+                                          self.model.radius[part - 1])
+                    skip = (shape_index(li, "lower"), shape_index(li, "extra"))
+                    ll += self._cover(prims, self._claimable(obs, context, skip, c, rad))
+            if li >= 2 and s.use_floor:  # an ankle cannot go through the floor
+                below = np.minimum(end[:, 2] - self.model.m.ankle_height, 0.0)
+                ll += -(below * below) * self.inv_2var_f
+            xl, b = estimate(X, ll, s.estimator)
+            a0 = 6 + 5 * li
+            est[a0 + 3:a0 + 5] = xl
+            conf[part] = np.exp(ll[b])
+            self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
+        self.state = est
+        p = self.model.forward(est).sensor_p
+        self.hist = np.stack([p, self.hist[0]])
+        return est, conf
+
+    def _region(self, origin_w: np.ndarray, length: float, radius: float):
+        """Pixel disc around a proximal joint that its segment can reach."""
+        uv, z = self.geom.project(origin_w[None])
+        px = self.geom.fx * (length + 2 * radius) / max(float(z[0]), 0.1)
+        return uv[0], 1.1 * px + 4.0
+
+
+def _take(p: Primitives, i: int) -> Primitives:
+    return Primitives(p.a[i:i + 1].copy(), p.b[i:i + 1].copy(), p.ra[i:i + 1].copy(),
+                      p.rb[i:i + 1].copy(), p.round_ends)
+
+
+def empty_state() -> np.ndarray:
+    return np.zeros(STATE_DIM)

@@ -1,0 +1,1 @@
+"""Measurement models: how well a hypothesised posture explains the sensors and the camera."""

@@ -1,0 +1,14 @@
+"""The session file: one HDF5 file per session (docs/session-format.md).
+
+- :class:`SessionWriter` creates a file (simulator, importer), atomically.
+- :class:`Session` opens one read-only, validated, frames read lazily.
+- :func:`write_tracking` adds or replaces the tracker's results.
+"""
+
+from .format import FORMAT, FORMAT_VERSION, decode_frame, encode_frame
+from .reader import Session
+from .results import read_tracking, write_tracking
+from .writer import SessionWriter
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "Session", "SessionWriter", "decode_frame",
+           "encode_frame", "read_tracking", "write_tracking"]

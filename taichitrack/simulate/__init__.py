@@ -1,0 +1,1 @@
+"""The simulator: motions, rendered video, synthetic accelerometer frames, whole sessions."""

@@ -1,0 +1,131 @@
+"""Every Numba kernel against its plain NumPy twin (tests/naive.py)."""
+
+import naive
+import numpy as np
+import pytest
+
+from taichitrack.body.kernels import (
+    _chain_rotations,
+    _limb_origins,
+    _segment_ends,
+    _torso_rotations,
+)
+from taichitrack.body.model import SIGNS, BodyModel
+from taichitrack.body.subject import Subject
+from taichitrack.filter.particles import _reflect_into, _systematic_resample
+from taichitrack.likelihoods.accel import _accel_loglik
+from taichitrack.likelihoods.silhouette import _capsule_cover, _capsule_outside, _project
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
+
+
+def _rot(rng, n):
+    return naive.torso_rotations(rng.uniform(-1, 1, (n, 3)))
+
+
+def test_torso_rotations(rng):
+    e = rng.uniform(-3, 3, (50, 3))
+    np.testing.assert_allclose(_torso_rotations(e), naive.torso_rotations(e), atol=1e-12)
+
+
+def test_chain_rotations(rng):
+    m = BodyModel(Subject())
+    q = rng.uniform(-2, 2, (40, 3))
+    Rb = _rot(rng, 1)[0]
+    np.testing.assert_allclose(_chain_rotations(Rb, m.upper_consts, SIGNS[1, :3], q),
+                               naive.chain_rotations(Rb, m.upper_consts, SIGNS[1, :3], q),
+                               atol=1e-12)
+
+
+def test_origins_and_ends(rng):
+    params = rng.uniform(0, 0.5, (30, 3))
+    Rb = _rot(rng, 1)[0]
+    o = rng.normal(size=3)
+    np.testing.assert_allclose(_limb_origins(o, Rb, -1.0, params),
+                               naive.limb_origins(o, Rb, -1.0, params), atol=1e-12)
+    R = _rot(rng, 30)
+    oo = rng.normal(size=(30, 3))
+    L = rng.uniform(0.1, 0.5, 30)
+    np.testing.assert_allclose(_segment_ends(oo, R, L), naive.segment_ends(oo, R, L),
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("dynamics", [True, False])
+def test_accel_loglik(rng, dynamics):
+    n = 64
+    R = _rot(rng, n)
+    o = rng.normal(size=(n, 3))
+    mp = rng.normal(size=3) * 0.1
+    mR = _rot(rng, 1)[0]
+    p1, p2 = rng.normal(size=3), rng.normal(size=3)
+    f = rng.normal(size=3) * 9
+    sat = np.array([1, 0, -1], np.int8)
+    sv = np.array([29.4, 0.0, -29.4])
+    args = (R, o, mp, mR, p1, p2, 100.0, f, sat, sv, 0.7, dynamics)
+    np.testing.assert_allclose(_accel_loglik(*args), naive.accel_loglik(*args), rtol=1e-10)
+
+
+def test_project(rng):
+    pts = rng.normal(size=(100, 3)) + [0, 0, 4]
+    R = _rot(rng, 1)[0] * 0 + np.eye(3)
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    t = np.array([0.1, -0.2, 0.3])
+    uv, z = _project(pts, R, t, K)
+    uv2, z2 = naive.project(pts, R, t, K)
+    np.testing.assert_allclose(uv, uv2, atol=1e-9)
+    np.testing.assert_allclose(z, z2)
+
+
+@pytest.mark.parametrize("round_ends", [True, False])
+def test_capsule_outside_and_cover(rng, round_ends):
+    mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
+    n = 25
+    a = rng.uniform(-10, 90, (n, 2))
+    b = a + rng.normal(size=(n, 2)) * 15
+    b[0] = a[0]  # degenerate: a disc
+    ra = rng.uniform(0.2, 8, n)
+    rb = rng.uniform(0.2, 8, n)
+    ra[3] = -1.0  # behind the camera
+    got = _capsule_outside(a, b, ra, rb, round_ends, mask, 1.5)
+    want = naive.capsule_outside(a, b, ra, rb, round_ends, mask, 1.5)
+    np.testing.assert_allclose(got, want)
+    pts = rng.uniform(0, 80, (200, 2))
+    cov = np.zeros((n, 200), np.uint8)
+    _capsule_cover(a, b, ra, rb, round_ends, pts, cov)
+    np.testing.assert_array_equal(cov, naive.capsule_cover(a, b, ra, rb, round_ends, pts))
+
+
+def test_capsule_outside_counts_pixels():
+    """A 20 x 10 px quad fully inside the mask: about 200 samples at 1 px, none outside."""
+    mask = np.ones((50, 50), np.uint8)
+    out = _capsule_outside(np.array([[10.0, 20.0]]), np.array([[30.0, 20.0]]),
+                           np.array([5.0]), np.array([5.0]), False, mask, 1.0)
+    assert out[0, 0] == 0 and 190 <= out[0, 1] <= 210
+    mask[:, 20:] = 0  # half of it now outside
+    out = _capsule_outside(np.array([[10.0, 20.0]]), np.array([[30.0, 20.0]]),
+                           np.array([5.0]), np.array([5.0]), False, mask, 1.0)
+    assert abs(out[0, 0] / out[0, 1] - 0.5) < 0.06
+
+
+def test_systematic_resample(rng):
+    for _ in range(5):
+        lw = rng.normal(size=100) * 3
+        u0 = rng.random()
+        np.testing.assert_array_equal(_systematic_resample(lw, u0),
+                                      naive.systematic_resample(lw, u0))
+    lw = np.full(10, -np.inf)
+    lw[7] = 0.0
+    assert set(_systematic_resample(lw, 0.3)) == {7}
+
+
+def test_reflect_into(rng):
+    x = rng.normal(size=(100, 3)) * 5
+    lo = np.array([-1.0, -np.inf, 0.0])
+    hi = np.array([1.0, np.inf, 2.0])
+    want = naive.reflect_into(x, lo, hi)
+    _reflect_into(x, lo, hi)
+    np.testing.assert_allclose(x, want)
+    assert np.all((x[:, 0] >= -1) & (x[:, 0] <= 1) & (x[:, 2] >= 0) & (x[:, 2] <= 2))
