@@ -7,8 +7,11 @@ line on stderr and a non-zero exit code. Results go to stdout only where asked (
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import json
+import os
 import sys
 
 import click
@@ -17,24 +20,40 @@ from . import __version__
 from .errors import TaichitrackError
 
 
+def _fail(message: str, code: int):
+    """One line on stderr, then exit with ``code``."""
+    click.echo(f"taichitrack: error: {' '.join(str(message).split())}", err=True)
+    sys.exit(code)
+
+
 def _friendly(fn):
-    """Turn library errors into ``taichitrack: error: <file>: <problem>`` and an exit code."""
+    """Turn library errors into ``taichitrack: error: <file>: <problem>`` and an exit code.
+
+    Exit codes: 1 other errors, 2 bad input (InputError, bad values), 3 outputs that cannot
+    be written (OutputError, OSError), 130 interrupted. Click's own usage errors (exit 2)
+    pass through unchanged.
+    """
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
         except TaichitrackError as exc:
-            click.echo(f"taichitrack: error: {exc}", err=True)
-            sys.exit(exc.exit_code)
+            _fail(str(exc), exc.exit_code)
         except ValueError as exc:
-            click.echo(f"taichitrack: error: {exc}", err=True)
-            sys.exit(2)
+            _fail(str(exc), 2)
+        except BrokenPipeError:
+            # the reader went away (``| head``): stop quietly, and keep Python's final flush
+            # of stdout from printing a second BrokenPipeError
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            sys.exit(0)
+        except OSError as exc:
+            where = exc.filename2 or exc.filename
+            _fail(f"{where}: {exc.strerror or exc}" if where else str(exc), 3)
         except KeyboardInterrupt:
             click.echo("taichitrack: interrupted; nothing was written", err=True)
             sys.exit(130)
-        except BrokenPipeError:
-            sys.exit(0)
 
     return wrapper
 
@@ -52,8 +71,9 @@ def main():
 @click.option("--bvh", "bvh_path", type=click.Path(dir_okay=False), help="drive it by a BVH clip")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="session file to create (never overwritten)")
-@click.option("--seed", default=0, show_default=True, help="random seed")
-@click.option("--seconds", type=float, help="length of the motion, s")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+              help="random seed")
+@click.option("--seconds", type=float, help="length of the motion, s (default: the motion's)")
 @click.option("--fps", default=10.0, show_default=True, help="video frame rate")
 @click.option("--size", default="320x240", show_default=True, help="video size WxH")
 @click.option("--measurement-error", default=0.05, show_default=True,
@@ -72,10 +92,17 @@ def simulate(motion_name, bvh_path, output, seed, seconds, fps, size, measuremen
              accel_noise, mounting_error_deg, shadow, flicker, yaw_deg, quiet):
     """Write a complete simulated session (video, background, accelerometer frames, camera,
     subject, ground truth)."""
+    from .errors import OutputError
     from .simulate.session import SimOptions, simulate_session
 
     if (motion_name is None) == (bvh_path is None):
         raise click.UsageError("give exactly one of --motion NAME or --bvh FILE")
+    # say so before the work (the writer checks again when it creates the file)
+    if os.path.lexists(output):
+        raise OutputError(output, "already exists; refusing to overwrite it")
+    folder = os.path.dirname(output) or "."
+    if not os.path.isdir(folder):
+        raise OutputError(output, f"folder {folder} does not exist")
     try:
         w, h = (int(v) for v in size.lower().split("x"))
     except ValueError:
@@ -92,16 +119,20 @@ def simulate(motion_name, bvh_path, output, seed, seconds, fps, size, measuremen
 
 
 @main.command()
-@click.argument("session", type=click.Path(dir_okay=False))
-@click.option("--particles", default=500, show_default=True, help="particles per body part")
-@click.option("--seed", default=0, show_default=True, help="random seed (deterministic)")
+@click.argument("session", type=click.Path())
+@click.option("--particles", default=500, show_default=True, type=click.IntRange(min=2),
+              help="particles per body part")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+              help="random seed (the same seed gives the same result)")
 @click.option("--method", type=click.Choice(["default", "paper"]), default="default",
               show_default=True, help="taichitrack's method or the paper's as published")
 @click.option("--estimate", type=click.Choice(["map", "mean"]), default=None,
               help="estimate per part: eq 18 MAP particle or the weighted mean")
 @click.option("--no-accel", is_flag=True, help="ablation: ignore the accelerometers")
 @click.option("--no-video", is_flag=True, help="ablation: ignore the camera")
-@click.option("--max-frames", type=int, help="track only the first N frames")
+@click.option("--max-frames", type=click.IntRange(min=3),
+              help="track only the first N frames (N must reach the session's last frame: "
+                   "the session file stores one result per video frame)")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, max_frames, quiet):
@@ -110,10 +141,20 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, max_fr
     from .filter.settings import TrackSettings
     from .session import Session, write_tracking
 
+    if no_accel and no_video:
+        raise click.UsageError("--no-accel and --no-video together leave nothing to track "
+                               "with; give at most one of them")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video)
     with Session.open(session) as s:
+        n_video = s.n_video_frames
+        if max_frames is not None and max_frames < n_video:
+            # write_tracking stores exactly one row per video frame; fail now, not after
+            # the whole run
+            raise click.BadParameter(
+                f"{max_frames} is fewer than the {n_video} video frames of {session}; "
+                "partial results cannot be stored in the session file", param_hint="--max-frames")
         res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
     write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),
                    res.elapsed_s)
@@ -124,15 +165,23 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, max_fr
 
 
 @main.command()
-@click.argument("session", type=click.Path(dir_okay=False))
-@click.option("--csv", "csv_out", metavar="FILE|-", help="joint angles and positions as CSV")
-@click.option("--bvh", "bvh_out", metavar="FILE|-", help="motion as BVH (Y up, centimetres)")
+@click.argument("session", type=click.Path())
+@click.option("--csv", "csv_out", metavar="FILE|-",
+              type=click.Path(dir_okay=False, allow_dash=True),
+              help="joint angles and positions as CSV, one row per video frame")
+@click.option("--bvh", "bvh_out", metavar="FILE|-",
+              type=click.Path(dir_okay=False, allow_dash=True),
+              help="motion as BVH (Y up, centimetres)")
 @_friendly
 def export(session, csv_out, bvh_out):
-    """Export the tracking result as CSV and/or BVH."""
+    """Export the tracking result as CSV and/or BVH ('-': standard output).
+
+    An existing output file is replaced atomically, and only once every requested output
+    has been produced: a failed export leaves existing files as they were.
+    """
     from .atomic import atomic_text
     from .body.model import BodyModel
-    from .errors import InputError
+    from .errors import InputError, OutputError
     from .export.bvh import write_bvh
     from .export.csv import write_csv
     from .session import Session
@@ -141,6 +190,12 @@ def export(session, csv_out, bvh_out):
         raise click.UsageError("give --csv FILE and/or --bvh FILE ('-' for stdout)")
     if csv_out == "-" and bvh_out == "-":
         raise click.UsageError("only one of --csv and --bvh can go to stdout")
+    outputs = [p for p in (csv_out, bvh_out) if p and p != "-"]
+    if len(outputs) == 2 and os.path.abspath(outputs[0]) == os.path.abspath(outputs[1]):
+        raise click.UsageError("--csv and --bvh must be different files")
+    for out in outputs:
+        if os.path.exists(out) and os.path.exists(session) and os.path.samefile(out, session):
+            raise OutputError(out, "is the session file itself; refusing to overwrite it")
     with Session.open(session) as s:
         tr = s.tracking
         if tr is None:
@@ -148,17 +203,29 @@ def export(session, csv_out, bvh_out):
                                       f"{session})")
         times = s.video_times[: tr["state"].shape[0]]
         model = BodyModel(s.subject)
+    # produce everything in memory first, so that a failure writes nothing anywhere
+    texts = []
     if csv_out:
-        with atomic_text(csv_out) as fh:
-            write_csv(fh, times, tr["state"], tr["joints"], tr["confidence"])
+        buf = io.StringIO()
+        write_csv(buf, times, tr["state"], tr["joints"], tr["confidence"])
+        texts.append((csv_out, buf.getvalue()))
     if bvh_out:
         dt = float(times[1] - times[0]) if times.size > 1 else 0.1
-        with atomic_text(bvh_out) as fh:
-            write_bvh(fh, model, tr["state"], dt)
+        buf = io.StringIO()
+        try:
+            write_bvh(buf, model, tr["state"], dt)
+        except ValueError as exc:
+            raise InputError(session, f"/tracking cannot be exported as BVH ({exc})") from None
+        texts.append((bvh_out, buf.getvalue()))
+    # then replace the files together: all temporaries are written before any rename
+    with contextlib.ExitStack() as stack:
+        handles = [(stack.enter_context(atomic_text(path)), text) for path, text in texts]
+        for fh, text in handles:
+            fh.write(text)
 
 
 @main.command()
-@click.argument("session", type=click.Path(dir_okay=False))
+@click.argument("session", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
 @_friendly
 def evaluate(session, as_json):
@@ -185,7 +252,7 @@ def evaluate(session, as_json):
 
 
 @main.command()
-@click.argument("session", type=click.Path(dir_okay=False))
+@click.argument("session", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
 @_friendly
 def info(session, as_json):

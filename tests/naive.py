@@ -81,30 +81,41 @@ def _samples(a, b, ra, rb, round_ends, step):
     return np.array(pts).reshape(-1, 2)
 
 
-def capsule_outside(a, b, ra, rb, round_ends, mask, step):
+def capsule_sample(a, b, ra, rb, round_ends, mask, step, claim, cell_shift, stamp, base, out):
+    """(P, N) primitives: per particle, outside/total samples and distinct claimable cells
+    reached by any of its primitives."""
     H, W = mask.shape
-    out = np.zeros((len(a), 2))
-    for i in range(len(a)):
-        if ra[i] < 0:
-            out[i] = 1, 1
-            continue
-        pts = _samples(a[i], b[i], ra[i], rb[i], round_ends, step)
-        if len(pts) == 0:
-            pts = (0.5 * (a[i] + b[i]))[None]
-        ix = np.floor(pts[:, 0] + 0.5).astype(int)
-        iy = np.floor(pts[:, 1] + 0.5).astype(int)
-        inside = (ix >= 0) & (iy >= 0) & (ix < W) & (iy < H)
-        fg = np.zeros(len(pts), bool)
-        fg[inside] = mask[iy[inside], ix[inside]] > 0
-        out[i] = (~fg).sum(), len(pts)
-    return out
+    P, n = ra.shape
+    for i in range(n):
+        cells = set()
+        for p in range(P):
+            if ra[p, i] < 0:
+                out[i, :2] += 1
+                continue
+            pts = _samples(a[p, i], b[p, i], ra[p, i], rb[p, i], round_ends[p], step)
+            if len(pts) == 0:
+                pts = (0.5 * (a[p, i] + b[p, i]))[None]
+            ix = np.floor(pts[:, 0] + 0.5).astype(int)
+            iy = np.floor(pts[:, 1] + 0.5).astype(int)
+            inside = (ix >= 0) & (iy >= 0) & (ix < W) & (iy < H)
+            fg = np.zeros(len(pts), bool)
+            fg[inside] = mask[iy[inside], ix[inside]] > 0
+            c = 1 << cell_shift
+            ys, xs = np.nonzero(claim)
+            centres = np.stack([xs * c + c // 2, ys * c + c // 2], 1).astype(float)
+            inside_c = capsule_cover(a[p, i][None], b[p, i][None], ra[p, i][None],
+                                     rb[p, i][None], round_ends[p], centres)[0]
+            new = {(y, x) for y, x, k in zip(ys, xs, inside_c) if k and (y, x) not in cells}
+            cells |= new
+            out[i] += ((~fg).sum(), len(pts), len(new))
+        for y, x in cells:
+            stamp[y, x] = base + i
 
 
 def capsule_cover(a, b, ra, rb, round_ends, pts):
+    """(N, P) uint8: which points lie inside each primitive."""
     cov = np.zeros((len(a), len(pts)), np.uint8)
     for i in range(len(a)):
-        if ra[i] < 0:
-            continue
         d = b[i] - a[i]
         L2 = d @ d
         q = pts - a[i]

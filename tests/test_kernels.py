@@ -14,7 +14,7 @@ from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
-from taichitrack.likelihoods.silhouette import _capsule_cover, _capsule_outside, _project
+from taichitrack.likelihoods.silhouette import _capsule_sample, _project
 
 
 @pytest.fixture
@@ -79,34 +79,47 @@ def test_project(rng):
     np.testing.assert_allclose(z, z2)
 
 
-@pytest.mark.parametrize("round_ends", [True, False])
-def test_capsule_outside_and_cover(rng, round_ends):
+def test_capsule_sample(rng):
     mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
-    n = 25
-    a = rng.uniform(-10, 90, (n, 2))
-    b = a + rng.normal(size=(n, 2)) * 15
-    b[0] = a[0]  # degenerate: a disc
-    ra = rng.uniform(0.2, 8, n)
-    rb = rng.uniform(0.2, 8, n)
-    ra[3] = -1.0  # behind the camera
-    got = _capsule_outside(a, b, ra, rb, round_ends, mask, 1.5)
-    want = naive.capsule_outside(a, b, ra, rb, round_ends, mask, 1.5)
+    claim = (rng.random((15, 20)) > 0.3).astype(np.uint8)
+    P, n = 3, 25
+    a = rng.uniform(-10, 90, (P, n, 2))
+    b = a + rng.normal(size=(P, n, 2)) * 15
+    b[0, 0] = a[0, 0]  # degenerate: a disc
+    b[1, 2] = a[1, 2] + 0.1  # smaller than one sample
+    ra = rng.uniform(0.2, 8, (P, n))
+    rb = rng.uniform(0.2, 8, (P, n))
+    ra[1, 3] = -1.0  # behind the camera
+    rnd = np.array([True, False, True])
+    got, want = np.zeros((n, 3)), np.zeros((n, 3))
+    st1 = np.zeros((15, 20), np.int64)
+    st2 = st1.copy()
+    _capsule_sample(a, b, ra, rb, rnd, mask, 1.5, claim, 2, st1, 1, got)
+    naive.capsule_sample(a, b, ra, rb, rnd, mask, 1.5, claim, 2, st2, 1, want)
     np.testing.assert_allclose(got, want)
-    pts = rng.uniform(0, 80, (200, 2))
-    cov = np.zeros((n, 200), np.uint8)
-    _capsule_cover(a, b, ra, rb, round_ends, pts, cov)
-    np.testing.assert_array_equal(cov, naive.capsule_cover(a, b, ra, rb, round_ends, pts))
 
 
-def test_capsule_outside_counts_pixels():
-    """A 20 x 10 px quad fully inside the mask: about 200 samples at 1 px, none outside."""
-    mask = np.ones((50, 50), np.uint8)
-    out = _capsule_outside(np.array([[10.0, 20.0]]), np.array([[30.0, 20.0]]),
-                           np.array([5.0]), np.array([5.0]), False, mask, 1.0)
+def test_capsule_sample_counts_pixels_and_cells():
+    """A 20 x 10 px quad fully inside the mask: about 200 samples at 1 px, none outside,
+    and the 4 x 4 px cells it spans counted once each, however many samples or primitives
+    of the same hypothesis reach them."""
+    mask = np.ones((48, 48), np.uint8)
+    claim = np.ones((12, 12), np.uint8)
+    stamp = np.zeros((12, 12), np.int64)
+    quad = (np.array([[[8.0, 20.0]]]), np.array([[[28.0, 20.0]]]), np.array([[5.0]]),
+            np.array([[5.0]]), np.array([False]))
+    out = np.zeros((1, 3))
+    _capsule_sample(*quad, mask, 1.0, claim, 2, stamp, 1, out)
     assert out[0, 0] == 0 and 190 <= out[0, 1] <= 210
-    mask[:, 20:] = 0  # half of it now outside
-    out = _capsule_outside(np.array([[10.0, 20.0]]), np.array([[30.0, 20.0]]),
-                           np.array([5.0]), np.array([5.0]), False, mask, 1.0)
+    # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
+    assert out[0, 2] == (stamp == 1).sum() == 10
+    twice = tuple(np.concatenate([q, q]) for q in quad)
+    out2 = np.zeros((1, 3))
+    _capsule_sample(*twice, mask, 1.0, claim, 2, stamp, 2, out2)
+    assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
+    mask[:, 18:] = 0  # half of it now outside
+    out = np.zeros((1, 3))
+    _capsule_sample(*quad, mask, 1.0, claim, 2, stamp, 3, out)
     assert abs(out[0, 0] / out[0, 1] - 0.5) < 0.06
 
 

@@ -188,8 +188,8 @@ class Subject:
             raise InputError(path, f"not a valid TOML file ({exc})") from None
         try:
             return cls.from_dict(doc)
-        except (ValueError, TypeError, KeyError) as exc:
-            raise InputError(path, str(exc).strip("'\"")) from None
+        except (ValueError, TypeError) as exc:
+            raise InputError(path, str(exc)) from None
 
     @classmethod
     def from_dict(cls, doc: dict) -> Subject:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..body.model import BodyModel
-from ..likelihoods.silhouette import _capsule_cover, _capsule_outside
+from ..likelihoods.silhouette import SilhouetteScorer
 from .geometry import PartGeometry
 
 
@@ -34,13 +34,13 @@ def floor_point_below(geom: PartGeometry, mask: np.ndarray) -> np.ndarray | None
     return (c + s * ray_w)[:2]
 
 
-def initial_state(model: BodyModel, geom: PartGeometry, mask: np.ndarray, points: np.ndarray,
+def initial_state(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer,
+                  sigma_sil: float = 0.15, sigma_cov: float = 0.15,
                   yaw_range_deg: float = 35.0) -> np.ndarray:
-    """(38,) reference-pose state that best explains the first silhouette.
-
-    Args:
-        mask: (H, W) uint8 first silhouette, ideal image. points: (P, 2) its lattice points.
-    """
+    """(38,) reference-pose state that best explains the first silhouette (the scorer's),
+    weighing the two silhouette terms as the tracker does (sigma_sil, sigma_cov)."""
+    w = (1.0 / sigma_sil**2, 1.0 / sigma_cov**2)
+    mask = scorer.mask
     fp = floor_point_below(geom, mask)
     cam_c = geom.cam.center_world
     if fp is None:
@@ -49,18 +49,20 @@ def initial_state(model: BodyModel, geom: PartGeometry, mask: np.ndarray, points
     toward /= max(np.linalg.norm(toward), 1e-9)
     side = np.array([-toward[1], toward[0]])
     face = np.arctan2(toward[1], toward[0])  # heading that faces the camera
+    # The silhouette's lowest point is the front of the feet on the floor, which fixes the
+    # depth far better than the body's apparent size does (one pixel row ~ 3 cm there).
+    toe = model.subject.shape.foot_length - 0.06
+    fp = fp - toward * toe
     cands = []
-    for d in np.arange(-0.6, 0.61, 0.05):
-        for lat in np.arange(-0.15, 0.151, 0.05):
-            for yaw in np.deg2rad(np.arange(-yaw_range_deg, yaw_range_deg + 0.1, 7.0)):
-                xy = fp - toward * (d + 0.05) + side * lat
+    for d in np.arange(-0.12, 0.121, 0.03):
+        for lat in np.arange(-0.1, 0.101, 0.025):
+            for yaw in np.deg2rad(np.arange(-yaw_range_deg, yaw_range_deg + 0.1, 5.0)):
+                xy = fp - toward * d + side * lat
                 cands.append(model.reference_state(xy[0], xy[1], face + yaw))
     cands = np.array(cands)
-    scores = _body_score(geom, cands, mask, points)
-    best = cands[int(np.argmax(scores))]
-    # finer pass around the best candidate
-    fine = []
-    for d in np.arange(-0.05, 0.051, 0.0125):
+    best = cands[int(np.argmax(_body_score(geom, cands, scorer, w)))]
+    fine = []  # finer pass around the best candidate
+    for d in np.arange(-0.03, 0.031, 0.01):
         for lat in np.arange(-0.03, 0.031, 0.015):
             for yaw in np.deg2rad(np.arange(-6.0, 6.1, 2.0)):
                 st = best.copy()
@@ -68,17 +70,13 @@ def initial_state(model: BodyModel, geom: PartGeometry, mask: np.ndarray, points
                 st[3] += yaw
                 fine.append(st)
     fine = np.array(fine)
-    return fine[int(np.argmax(_body_score(geom, fine, mask, points)))]
+    return fine[int(np.argmax(_body_score(geom, fine, scorer, w)))]
 
 
-def _body_score(geom: PartGeometry, states: np.ndarray, mask: np.ndarray,
-                points: np.ndarray) -> np.ndarray:
-    prims = geom.body_primitives(states)
-    out = np.zeros((len(states), 2))
-    cov = np.zeros((len(states), points.shape[0]), np.uint8)
-    for pr in prims:
-        out += _capsule_outside(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, mask, 2.0)
-        _capsule_cover(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, points, cov)
+def _body_score(geom: PartGeometry, states: np.ndarray, scorer: SilhouetteScorer,
+                w=(1.0, 1.0)):
+    """Both-ways silhouette agreement of whole-body hypotheses (higher is better)."""
+    out = scorer.score(geom.body_primitives(states), scorer.fg)
     precision = 1.0 - out[:, 0] / out[:, 1]
-    recall = cov.mean(axis=1) if points.shape[0] else np.ones(len(states))
-    return -((1 - precision) ** 2 + (1 - recall) ** 2)
+    recall = out[:, 2] / max(int(scorer.fg.sum()), 1)
+    return -(w[0] * (1 - precision) ** 2 + w[1] * (1 - recall) ** 2)

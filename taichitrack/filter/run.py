@@ -13,6 +13,7 @@ from ..body.model import BodyModel
 from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
+from ..likelihoods.silhouette import SilhouetteScorer
 from .geometry import PartGeometry
 from .init import initial_state
 from .settings import TrackSettings
@@ -63,15 +64,16 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     for i, _t, frame in session.iter_video_frames(0, n):
         t1 = time.perf_counter()
         timings["decode"] += t1 - t0
-        mask = pts = None
+        sil = centres = None
         if observer is not None:
-            mask = observer.mask(frame)
-            pts = observer.points(mask)
+            sil = SilhouetteScorer(*observer.scorer_inputs(observer.mask(frame)),
+                                   observer.cell, settings.sample_step_px)
+            centres = observer.cell_centres
         t2 = time.perf_counter()
         timings["silhouette"] += t2 - t1
-        fi = FrameInput(mask, pts, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i])
+        fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i])
         if i == 0:
-            state0 = _start_state(model, geom, mask, pts)
+            state0 = _start_state(model, geom, sil, settings)
             tracker.start(state0, spread=1.5)
             for _ in range(settings.init_iterations):
                 tracker.step(fi, dynamics=False)
@@ -84,14 +86,15 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         timings["filter"] += t0 - t2
         bar.update(1)
     bar.close()
-    states = session_wide_params(states)
+    states = smooth_states(session_wide_params(states), settings.smoothing)
     joints = model.joints(states)
     return TrackResult(states, joints, conf, settings, time.perf_counter() - t_start, timings)
 
 
-def _start_state(model, geom, mask, pts):
-    if mask is not None:
-        return initial_state(model, geom, mask, pts)
+def _start_state(model, geom, sil, settings):
+    if sil is not None:
+        cov = settings.sigma_coverage if settings.use_coverage else 1e3
+        return initial_state(model, geom, sil, settings.sigma_silhouette, cov)
     cam = geom.cam
     c = cam.center_world
     axis = cam.R[2]
@@ -106,4 +109,19 @@ def session_wide_params(states: np.ndarray) -> np.ndarray:
     (indices 26-37) by their median over the session. Returns a copy."""
     out = states.copy()
     out[:, 26:38] = np.median(states[:, 26:38], axis=0)
+    return out
+
+
+def smooth_states(states: np.ndarray, sigma_frames: float) -> np.ndarray:
+    """Zero-phase Gaussian smoothing of the posture over time (a batch tracker sees the
+    whole recording). states: (N, 38); the subject parameters are left alone."""
+    if sigma_frames <= 0 or states.shape[0] < 3:
+        return states
+    r = int(np.ceil(3 * sigma_frames))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_frames) ** 2)
+    k /= k.sum()
+    x = states[:, :26]
+    pad = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)])
+    out = states.copy()
+    out[:, :26] = np.stack([np.convolve(pad[:, j], k, mode="valid") for j in range(26)], 1)
     return out

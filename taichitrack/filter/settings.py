@@ -29,13 +29,14 @@ class TrackSettings:
     estimate: str = ""              # "map" | "mean"; "" = the method's own
     sigma_accel: float = 0.8        # m/s^2
     sigma_silhouette: float = 0.15  # fraction of predicted pixels outside the silhouette
-    sigma_coverage: float = 0.15    # fraction of claimable pixels left unexplained
+    sigma_coverage: float = 0.4     # fraction of claimable pixels left unexplained
     coverage: bool | None = None    # None = the method's own
     lookahead: bool | None = None   # None = the method's own (default: on)
+    smooth_frames: float | None = None  # batch smoothing sigma in frames; None = method's
     floor: bool = False             # ground-contact prior (measured: not yet a gain)
     sigma_floor_m: float = 0.02     # lowest ankle vs ankle height
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
-    sample_step_px: float = 2.0
+    sample_step_px: float = 1.5
     init_iterations: int = 8
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
@@ -59,7 +60,13 @@ class TrackSettings:
 
     @property
     def estimator(self) -> str:
-        return self.estimate or "map"
+        return self.estimate or ("map" if self.method == "paper" else "mean")
+
+    @property
+    def smoothing(self) -> float:
+        if self.smooth_frames is not None:
+            return float(self.smooth_frames)
+        return 0.0 if self.method == "paper" else 1.0
 
     @property
     def use_coverage(self) -> bool:

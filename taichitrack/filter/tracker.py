@@ -13,7 +13,6 @@ import numpy as np
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
 from ..body.state import STATE_DIM
 from ..likelihoods.accel import _accel_loglik
-from ..likelihoods.silhouette import _capsule_cover, _capsule_outside
 from .geometry import PartGeometry, Primitives, shape_index
 from .particles import _systematic_resample, estimate, propagate
 from .settings import TrackSettings
@@ -24,16 +23,16 @@ _DEG = np.pi / 180
 class FrameInput:
     """One frame's observations (see likelihoods.observation).
 
-    mask: (H, W) uint8 silhouette, ideal image, or None without video.
-    points: (P, 2) float64 foreground lattice points, pixels (coverage term).
+    sil: a SilhouetteScorer over the frame's silhouette (ideal image), or None without video.
+    cell_centres: (Hc, Wc, 2) pixel coordinates of its coverage cells.
     f, sat, sat_value: (9, 3) accelerometer readings (m/s^2), saturation flags and values.
     valid: (9,) bool accelerometer available.
     """
 
-    __slots__ = ("mask", "points", "f", "sat", "sat_value", "valid")
+    __slots__ = ("sil", "cell_centres", "f", "sat", "sat_value", "valid")
 
-    def __init__(self, mask, points, f, sat, sat_value, valid):
-        self.mask, self.points = mask, points
+    def __init__(self, sil, cell_centres, f, sat, sat_value, valid):
+        self.sil, self.cell_centres = sil, cell_centres
         self.f, self.sat, self.sat_value, self.valid = f, sat, sat_value, valid
 
 
@@ -100,23 +99,18 @@ class Tracker:
         self.hist = np.stack([p, p])
 
     # -- likelihood pieces ----------------------------------------------------------------
-    def _sil(self, prims: list[Primitives], obs: FrameInput) -> np.ndarray:
-        out = None
-        for pr in prims:
-            c = _capsule_outside(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, obs.mask,
-                                 self.s.sample_step_px)
-            out = c if out is None else out + c
+    def _silhouette(self, prims: list[Primitives], obs: FrameInput, claim) -> np.ndarray:
+        """Eq 16 (predicted pixels outside the silhouette) and, given the claimable cells,
+        the coverage term (claimable silhouette cells the hypothesis leaves unexplained)."""
+        out = obs.sil.score(prims, claim)
         frac = out[:, 0] / out[:, 1]
-        return -(frac * frac) * self.inv_2var_s
-
-    def _cover(self, prims: list[Primitives], pts: np.ndarray) -> np.ndarray:
-        if pts.shape[0] < 8:
-            return 0.0
-        cov = np.zeros((prims[0].a.shape[0], pts.shape[0]), np.uint8)
-        for pr in prims:
-            _capsule_cover(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, pts, cov)
-        miss = 1.0 - cov.mean(axis=1)
-        return -(miss * miss) * self.inv_2var_c
+        ll = -(frac * frac) * self.inv_2var_s
+        if claim is not None:
+            n_claim = int(claim.sum())
+            if n_claim >= 4:
+                miss = 1.0 - out[:, 2] / n_claim
+                ll -= (miss * miss) * self.inv_2var_c
+        return ll
 
     def _acc(self, part: int, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
         m = self.model
@@ -126,28 +120,23 @@ class Tracker:
 
     def _claimable(self, obs: FrameInput, context: list[Primitives], skip: tuple,
                    center=None, radius=None) -> np.ndarray:
-        """Observed points not explained by the other parts' current/previous estimates,
-        optionally within ``radius`` px of ``center``."""
-        pts = obs.points
-        if pts.shape[0] == 0:
-            return pts
+        """(Hc, Wc) uint8 silhouette cells not explained by the other parts' current or
+        previous estimates, optionally within ``radius`` px of ``center``."""
+        claim = obs.sil.fg.copy()
+        others = [p for i, p in enumerate(context) if i not in skip]
+        if others:
+            claim[obs.sil.covered(others)] = 0
         if center is not None:
-            d2 = ((pts - center) ** 2).sum(axis=1)
-            pts = pts[d2 <= radius * radius]
-            if pts.shape[0] == 0:
-                return pts
-        cov = np.zeros((1, pts.shape[0]), np.uint8)
-        for i, pr in enumerate(context):
-            if i not in skip:
-                _capsule_cover(pr.a, pr.b, pr.ra, pr.rb, pr.round_ends, pts, cov)
-        return np.ascontiguousarray(pts[cov[0] == 0])
+            d2 = ((obs.cell_centres - center) ** 2).sum(axis=2)
+            claim[d2 > radius * radius] = 0
+        return claim
 
     # -- one frame --------------------------------------------------------------------------
     def step(self, obs: FrameInput, dynamics: bool | None = None, propagate_: bool = True):
         """Track one frame; returns the (38,) estimate and (9,) per-part confidence."""
         s, g, n, rng = self.s, self.geom, self.n, self.rng
         dyn = s.use_dynamics if dynamics is None else dynamics
-        video = s.use_video and obs.mask is not None
+        video = s.use_video and obs.sil is not None
         cover = video and s.use_coverage
         look = s.use_lookahead
         conf = np.zeros(9)
@@ -174,10 +163,11 @@ class Tracker:
                 if s.use_floor:  # someone doing Tai-Chi stands on the floor
                     low = np.minimum(*ankles) - self.model.m.ankle_height
                     ll += -(low * low) * self.inv_2var_f
-            ll += self._sil(prims, obs)
+            claim = None
             if cover:
                 skip = tuple(range(len(context))) if look else (0, 1, 2)
-                ll += self._cover(prims, self._claimable(obs, context, skip))
+                claim = self._claimable(obs, context, skip)
+            ll += self._silhouette(prims, obs, claim)
         xt, b = estimate(X, ll, s.estimator)
         est[0:6] = xt
         conf[0] = np.exp(ll[b])
@@ -210,10 +200,11 @@ class Tracker:
                     prims = [g.capsule(o, end, self.model.radius[part - 1])]
                     skip = (shape_index(li, "upper"),)
                     reach = X[0, 5]
-                ll += self._sil(prims, obs)
+                claim = None
                 if cover:
                     c, rad = self._region(o[0], reach, self.model.radius[part - 1])
-                    ll += self._cover(prims, self._claimable(obs, context, skip, c, rad))
+                    claim = self._claimable(obs, context, skip, c, rad)
+                ll += self._silhouette(prims, obs, claim)
             xu, b = estimate(X, ll, s.estimator)
             a0, p0 = 6 + 5 * li, 26 + 3 * li
             est[a0:a0 + 3], est[p0:p0 + 3] = xu[:3], xu[3:]
@@ -237,12 +228,13 @@ class Tracker:
             if video:
                 prims = [g.capsule(o, end, self.model.radius[part - 1]),
                          g.appendage(li, R, end)]
-                ll += self._sil(prims, obs)
+                claim = None
                 if cover:
                     c, rad = self._region(eu, self.model.lower_length[li] + 0.15,
                                           self.model.radius[part - 1])
                     skip = (shape_index(li, "lower"), shape_index(li, "extra"))
-                    ll += self._cover(prims, self._claimable(obs, context, skip, c, rad))
+                    claim = self._claimable(obs, context, skip, c, rad)
+                ll += self._silhouette(prims, obs, claim)
             if li >= 2 and s.use_floor:  # an ankle cannot go through the floor
                 below = np.minimum(end[:, 2] - self.model.m.ankle_height, 0.0)
                 ll += -(below * below) * self.inv_2var_f

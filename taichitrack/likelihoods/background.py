@@ -5,6 +5,22 @@ after a global gain correction (flicker), and each pixel is split into a brightn
 distortion alpha and a chromaticity distortion CD (Horprasert, Harwood & Davis 1999): soft
 shadows darken a pixel (alpha < 1) without changing its colour (small CD), so they stay
 background; sensor noise is absorbed by the per-pixel spread.
+
+Per frame (``BackgroundModel.segment``), with mu, sigma the per-pixel mean and spread, I the
+frame and g the global gain:
+
+    g      = median over pixels of (mean_c I + 1) / (mean_c mu + 1), clamped to [0.5, 2]
+    alpha  = sum_c(I mu / sigma^2) / sum_c(mu^2 / sigma^2) / g
+    CD     = sqrt(sum_c ((I - alpha g mu) / (g sigma))^2)
+    near   = max_c |I - g mu| / (g sigma) < diff_threshold
+    fg     = (CD > chroma_threshold or alpha < dark_threshold or alpha > bright_threshold)
+             and not near
+
+then a 3x3 opening and closing, and connected components under ``min_blob_px`` dropped.
+The per-pixel part runs in one Numba kernel (``_segment_pixels``) on constants precomputed
+in ``__init__``; the gain's median is taken over a fixed subsample (every 7th pixel) from a
+histogram (``_gain``, within 0.05 % of the exact median); the morphology and the blob filter
+are OpenCV's. About 0.6 ms per 320x240 frame on one core (the NumPy version took ~13 ms).
 """
 
 from __future__ import annotations
@@ -14,18 +30,141 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numba import njit
 
 from ..errors import TaichitrackError
+from ..jit import JIT
+
+#: The gain is the median over every GAIN_STRIDE-th pixel (row-major order). 7 is coprime
+#: with usual image widths, so the samples fall on all columns, in a diagonal pattern.
+GAIN_STRIDE = 7
+#: Images smaller than this many pixels use every pixel for the gain.
+_GAIN_MIN_PIXELS = GAIN_STRIDE * 1024
+_GAIN_RANGE = (0.5, 2.0)
+
+#: Gain histogram bins over _GAIN_RANGE: resolution 1.5 / 3072 ~ 0.05 %.
+_GAIN_BINS = 3072
+
+_K3 = np.ones((3, 3), np.uint8)
 
 
 @dataclass(frozen=True)
 class BackgroundSettings:
-    min_sigma: float = 2.0         # grey levels: floor of the per-pixel spread
+    min_sigma: float = 2.0         # grey levels: floor of the per-pixel spread (> 0)
     chroma_threshold: float = 6.0  # CD above this (in spreads) is foreground
     dark_threshold: float = 0.55   # alpha below this is foreground (too dark to be a shadow)
     bright_threshold: float = 1.35  # alpha above this is foreground
     diff_threshold: float = 5.0    # |I - mu| below this many spreads is always background
     min_blob_px: int = 40          # connected components smaller than this are dropped
+
+
+@njit(**JIT)
+def _gain(frame, inv_gray_mean, stride, lo, hi, nbins):
+    """Global gain (flicker): median of r = (mean_c I + 1) / (mean_c mu + 1) over every
+    ``stride``-th pixel, from a histogram.
+
+    Args:
+        frame: (H, W, 3) uint8 BGR image, C-contiguous.
+        inv_gray_mean: (ceil(H W / stride),) float64, 1 / (mean_c mu + 1) at the sampled
+            pixels (row-major index 0, stride, 2 stride...), 1 / grey level.
+        stride: sampling step over the row-major pixel index.
+        lo, hi: histogram range of r, dimensionless; the result is clamped to it.
+        nbins: histogram bins over [lo, hi).
+    Returns:
+        float64 gain in [lo, hi], dimensionless: the sample median, linearly interpolated
+        inside its bin, so within (hi - lo) / nbins of the exact one (np.median).
+    """
+    fr = frame.reshape(frame.size)
+    n = inv_gray_mean.shape[0]
+    hist = np.zeros(nbins, np.int64)
+    below = 0
+    above = 0
+    scale = nbins / (hi - lo)
+    for k in range(n):
+        p = 3 * k * stride
+        s = np.int64(fr[p]) + np.int64(fr[p + 1]) + np.int64(fr[p + 2])
+        r = (s / 3.0 + 1.0) * inv_gray_mean[k]
+        if r < lo:
+            below += 1
+        elif r >= hi:
+            above += 1
+        else:
+            b = int((r - lo) * scale)
+            if b >= nbins:  # rounding just below hi
+                b = nbins - 1
+            hist[b] += 1
+    half = 0.5 * n
+    if below >= half:
+        return lo
+    if n - above <= half:
+        return hi
+    cum = below
+    for b in range(nbins):
+        c = hist[b]
+        if cum + c >= half:
+            return lo + (b + (half - cum) / c) / scale
+        cum += c
+    return hi
+
+
+@njit(**JIT)
+def _segment_pixels(frame, planes, gain, chroma_threshold, dark_threshold,
+                    bright_threshold, diff_threshold):
+    """Per-pixel foreground decision (before morphology), see the module docstring.
+
+    Args:
+        frame: (H, W, 3) uint8 BGR image, C-contiguous.
+        planes: (7, H W) float32 per-pixel constants, row-major pixel order: mean mu of
+            B, G, R (grey levels, rows 0..2), 1 / sigma of B, G, R (1 / grey level, rows
+            3..5), 1 / max(sum_c mu^2 / sigma^2, 1e-6) (dimensionless, row 6).
+        gain: global gain g > 0, dimensionless.
+        chroma_threshold: CD threshold, spreads. dark_threshold, bright_threshold: alpha
+            bounds, dimensionless. diff_threshold: |I - g mu| / (g sigma) bound, spreads.
+    Returns:
+        (H, W) uint8, 1 = foreground, 0 = background.
+
+    The gain is folded into the thresholds: with a0 = sum_c(I mu / sigma^2) / den
+    (= alpha g), foreground is
+    (sum_c((I - a0 mu) / sigma)^2 > (chroma g)^2 or a0 < dark g or a0 > bright g)
+    and max_c |I - g mu| / sigma >= diff g.
+    Branch-free float32 (a data-dependent branch costs up to 10x on noisy frames);
+    it differs from the float64 formula only for values within ~1e-6 (relative) of a
+    threshold.
+    """
+    H, W, _ = frame.shape
+    n = H * W
+    fr = frame.reshape(n * 3)
+    mu0 = planes[0]
+    mu1 = planes[1]
+    mu2 = planes[2]
+    is0 = planes[3]
+    is1 = planes[4]
+    is2 = planes[5]
+    iden = planes[6]
+    out = np.empty(n, np.uint8)
+    g = np.float32(gain)
+    near_t = np.float32(diff_threshold * gain)
+    dark_t = np.float32(dark_threshold * gain)
+    bright_t = np.float32(bright_threshold * gain)
+    chroma_t2 = np.float32((chroma_threshold * gain) ** 2)
+    for p in range(n):
+        b0 = np.float32(fr[3 * p])
+        b1 = np.float32(fr[3 * p + 1])
+        b2 = np.float32(fr[3 * p + 2])
+        m0 = mu0[p]
+        m1 = mu1[p]
+        m2 = mu2[p]
+        s0 = is0[p]
+        s1 = is1[p]
+        s2 = is2[p]
+        d = max(abs(b0 - g * m0) * s0, abs(b1 - g * m1) * s1, abs(b2 - g * m2) * s2)
+        a0 = (b0 * m0 * s0 * s0 + b1 * m1 * s1 * s1 + b2 * m2 * s2 * s2) * iden[p]
+        r0 = (b0 - a0 * m0) * s0
+        r1 = (b1 - a0 * m1) * s1
+        r2 = (b2 - a0 * m2) * s2
+        fg = (r0 * r0 + r1 * r1 + r2 * r2 > chroma_t2) | (a0 < dark_t) | (a0 > bright_t)
+        out[p] = fg & (d >= near_t)
+    return out.reshape(H, W)
 
 
 class BackgroundModel:
@@ -34,17 +173,41 @@ class BackgroundModel:
     Attributes:
         mean: (H, W, 3) float32 BGR mean of the background frames, grey levels.
         sigma: (H, W, 3) float32 spread, grey levels (>= settings.min_sigma).
+        settings: the BackgroundSettings in use.
     """
 
     def __init__(self, mean: np.ndarray, sigma: np.ndarray,
                  settings: BackgroundSettings | None = None):
-        self.mean = mean.astype(np.float32)
+        """mean, sigma: (H, W, 3) BGR, grey levels, any float dtype (stored as float32)."""
         self.settings = settings or BackgroundSettings()
-        self.sigma = np.maximum(sigma.astype(np.float32), self.settings.min_sigma)
-        self._gray_mean = self.mean.mean(axis=2) + 1.0
-        w = self.mean / self.sigma**2
-        self._w = w  # mu / sigma^2
-        self._den = np.maximum((self.mean**2 / self.sigma**2).sum(axis=2), 1e-6)
+        if not self.settings.min_sigma > 0:
+            raise TaichitrackError(
+                f"BackgroundSettings.min_sigma must be > 0, got {self.settings.min_sigma}")
+        mean = np.asarray(mean)
+        sigma = np.asarray(sigma)
+        if mean.ndim != 3 or mean.shape[2] != 3 or sigma.shape != mean.shape:
+            raise TaichitrackError(
+                f"background mean and sigma must both be (H, W, 3), got {mean.shape} and "
+                f"{sigma.shape}")
+        self.mean = mean.astype(np.float32)
+        self.sigma = np.maximum(sigma.astype(np.float32), np.float32(self.settings.min_sigma))
+        H, W, _ = self.mean.shape
+        mu = self.mean.astype(np.float64)
+        inv_sig = 1.0 / self.sigma.astype(np.float64)
+        den = np.maximum(((mu * inv_sig) ** 2).sum(axis=2), 1e-6)
+        planes = np.empty((7, H * W), np.float32)  # layout: see _segment_pixels
+        planes[0:3] = mu.reshape(H * W, 3).T
+        planes[3:6] = inv_sig.reshape(H * W, 3).T
+        planes[6] = (1.0 / den).ravel()
+        self._planes = planes
+        self._stride = GAIN_STRIDE if H * W >= _GAIN_MIN_PIXELS else 1
+        gray = (mu.mean(axis=2) + 1.0).ravel()[::self._stride]
+        self._inv_gray_mean = np.ascontiguousarray(1.0 / gray)
+        # After the 3x3 opening (outside the image counts as set when eroding) each component
+        # holds a 3x3 square centred in the image, and squares of two components are not
+        # 8-adjacent: at most (H + 3)(W + 3) / 16 components; the closing only merges. So
+        # 16-bit labels (about twice as fast) suffice up to about 1280x720.
+        self._ltype = cv2.CV_16U if (H + 3) * (W + 3) // 16 < 65535 else cv2.CV_32S
 
     @classmethod
     def fit(cls, frames: Iterable[np.ndarray], settings: BackgroundSettings | None = None):
@@ -53,6 +216,9 @@ class BackgroundModel:
         n = 0
         for f in frames:
             f = f.astype(np.float64)
+            if s1 is not None and f.shape != s1.shape:
+                raise TaichitrackError(f"background frames differ in shape: {f.shape} after "
+                                       f"{s1.shape}")
             s1 = f if s1 is None else s1 + f
             s2 = f * f if s2 is None else s2 + f * f
             n += 1
@@ -62,6 +228,32 @@ class BackgroundModel:
         var = np.maximum(s2 / n - mean * mean, 0.0) * n / (n - 1)
         return cls(mean, np.sqrt(var), settings)
 
+    def gain(self, frame: np.ndarray) -> float:
+        """Global gain of a frame against the background, dimensionless, in [0.5, 2].
+
+        Args:
+            frame: (H, W, 3) uint8 BGR, the model's image size.
+        """
+        return self._gain(self._check(frame))
+
+    def _gain(self, frame: np.ndarray) -> float:
+        return float(_gain(frame, self._inv_gray_mean, self._stride, _GAIN_RANGE[0],
+                           _GAIN_RANGE[1], _GAIN_BINS))
+
+    def raw_mask(self, frame: np.ndarray, gain: float | None = None) -> np.ndarray:
+        """Per-pixel decision before morphology: (H, W) uint8 0/1.
+
+        Args:
+            frame: (H, W, 3) uint8 BGR, the model's image size.
+            gain: global gain, dimensionless; None: estimated (``gain``).
+        """
+        frame = self._check(frame)
+        g = self._gain(frame) if gain is None else float(gain)
+        st = self.settings
+        return _segment_pixels(frame, self._planes, g, float(st.chroma_threshold),
+                               float(st.dark_threshold), float(st.bright_threshold),
+                               float(st.diff_threshold))
+
     def segment(self, frame: np.ndarray) -> np.ndarray:
         """Foreground mask of one frame.
 
@@ -70,25 +262,26 @@ class BackgroundModel:
         Returns:
             (H, W) uint8, 1 = subject, 0 = background.
         """
-        st = self.settings
-        img = frame.astype(np.float32)
-        gray = img.mean(axis=2) + 1.0
-        gain = float(np.median(gray / self._gray_mean))
-        gain = min(max(gain, 0.5), 2.0)
-        mu = self.mean * gain
-        sig = self.sigma * gain
-        alpha = (img * self._w).sum(axis=2) / self._den / gain
-        resid = (img - alpha[..., None] * mu) / sig
-        cd = np.sqrt((resid**2).sum(axis=2))
-        diff = np.abs(img - mu) / sig
-        near = diff.max(axis=2) < st.diff_threshold
-        fg = (cd > st.chroma_threshold) | (alpha < st.dark_threshold) | (
-            alpha > st.bright_threshold)
-        fg &= ~near
-        mask = fg.astype(np.uint8)
-        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        mask = self.raw_mask(frame)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, _K3)
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, _K3)
+        return self._drop_small_blobs(mask)
+
+    def _drop_small_blobs(self, mask: np.ndarray) -> np.ndarray:
+        """(H, W) uint8 0/1 -> the same without 8-connected components < min_blob_px."""
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8,
+                                                               ltype=self._ltype)
+        area = stats[1:, cv2.CC_STAT_AREA]
+        small = area < self.settings.min_blob_px
+        if not small.any():
+            return mask
         keep = np.zeros(n, np.uint8)
-        keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= st.min_blob_px
-        return keep[labels]
+        keep[1:] = ~small
+        return np.take(keep, labels)
+
+    def _check(self, frame: np.ndarray) -> np.ndarray:
+        if frame.shape != self.mean.shape or frame.dtype != np.uint8:
+            raise TaichitrackError(
+                f"frame must be {self.mean.shape} uint8 BGR like the background, got "
+                f"{frame.shape} {frame.dtype}")
+        return np.ascontiguousarray(frame)

@@ -73,25 +73,36 @@ def accel_at_video_times(video_t: np.ndarray, accel_t: np.ndarray, counts: np.nd
 class SilhouetteObserver:
     """Turns real camera frames into silhouettes in the ideal (undistorted) image."""
 
-    def __init__(self, camera: Camera, background: BackgroundModel, point_step: int = 3):
+    def __init__(self, camera: Camera, background: BackgroundModel, cell: int = 2):
         self.maps = camera.undistort_maps()
         self.bg = background
-        self.point_step = point_step
+        self.cell = cell
         h, w = camera.height, camera.width
-        ys, xs = np.mgrid[point_step // 2:h:point_step, point_step // 2:w:point_step]
-        self._grid = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(np.float64)
-        self._grid_idx = (ys.ravel(), xs.ravel())
+        hc, wc = -(-h // cell), -(-w // cell)
+        ys = np.minimum(np.arange(hc) * cell + cell // 2, h - 1)
+        xs = np.minimum(np.arange(wc) * cell + cell // 2, w - 1)
+        self._cy, self._cx = np.meshgrid(ys, xs, indexing="ij")
+        #: (Hc, Wc, 2) pixel coordinates (u, v) of the cell centres
+        self.cell_centres = np.stack([self._cx, self._cy], axis=-1).astype(np.float64)
 
     def mask(self, frame: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 BGR real image -> (H, W) uint8 silhouette, ideal image."""
         m = self.bg.segment(frame)
         return cv2.remap(m, self.maps[0], self.maps[1], cv2.INTER_NEAREST)
 
-    def points(self, mask_ideal: np.ndarray) -> np.ndarray:
-        """Interior foreground pixels on a lattice of ``point_step``: (P, 2) float64 pixels.
+    def scorer_inputs(self, mask_ideal: np.ndarray):
+        """What the silhouette terms compare with: the mask dilated by one pixel (for eq
+        16) and the cells of the mask eroded by one pixel (for the coverage term).
 
-        The mask is eroded by one pixel first: a segmented boundary is uncertain by about a
-        pixel, and the coverage term should not reward a model for growing onto it."""
+        A segmented boundary is uncertain by about a pixel (blur, compression): that band
+        is neither penalised when the model covers it nor required to be covered, so
+        neither term is biased towards a smaller or a larger (nearer) body."""
+        return cv2.dilate(mask_ideal, _CROSS), self.cells(mask_ideal)
+
+    def cells(self, mask_ideal: np.ndarray) -> np.ndarray:
+        """(Hc, Wc) uint8: cells whose centre lies inside the silhouette eroded by a pixel.
+
+        A segmented boundary is uncertain by about a pixel; the coverage term should not
+        reward a model for growing onto it."""
         inner = cv2.erode(mask_ideal, _CROSS)
-        sel = inner[self._grid_idx] > 0
-        return np.ascontiguousarray(self._grid[sel])
+        return np.ascontiguousarray(inner[self._cy, self._cx])

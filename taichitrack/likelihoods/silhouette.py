@@ -38,102 +38,153 @@ def _project(points, R_cw, t_cw, K):
 
 
 @njit(**JIT)
-def _capsule_outside(a, b, ra, rb, round_ends, mask, step):
-    """Sample 2-D primitives on a pixel grid and count samples outside the mask.
+def _capsule_sample(a, b, ra, rb, round_ends, mask, step, claim, cell_shift, stamp, base, out):
+    """Sample every particle's 2-D primitives once for both silhouette terms.
+
+    Counts, per particle, the samples outside the observed mask and all samples (eq 16:
+    |(s XOR s_M) AND s_M| and |s_M| in units of step^2 pixels), and the coverage of the
+    observed silhouette: the claimable cells of a coarse grid whose centre lies inside any
+    of the particle's primitives (each cell counted once per particle: the union).
 
     Args:
-        a, b: (N, 2) projected ends, pixels. ra, rb: (N,) half-widths at a and b, pixels;
-            a negative ra marks a primitive behind the camera (all samples outside).
-        round_ends: capsule with round caps (limbs, head disc) or flat-ended quad (torso).
+        a, b: (P, N, 2) projected ends of P primitives of N particles, pixels.
+        ra, rb: (P, N) half-widths at a and b, pixels; a negative ra marks a primitive
+            behind the camera (all its samples outside).
+        round_ends: (P,) bool, capsule with round caps (limbs, head disc) or flat-ended
+            quad (torso).
         mask: (H, W) uint8, 1 = observed foreground (ideal pinhole image).
         step: sample spacing, pixels.
-    Returns:
-        (N, 2) float64: samples outside the mask (or the image), samples in all.
+        claim: (Hc, Wc) uint8, 1 = an observed foreground cell this part may explain.
+        cell_shift: log2 of the cell size in pixels (cells of 2**cell_shift px).
+        stamp: (Hc, Wc) int64 scratch, updated in place; callers pass a ``base`` larger
+            than any stamp used before (particle i stamps base + i). Cell (cy, cx) has
+            its centre at pixel (cx * c + c // 2, cy * c + c // 2), c = 2**cell_shift.
+        out: (N, 3) float64, in place += (outside, samples, claimable cells covered).
     """
-    n = a.shape[0]
+    P, n = ra.shape
     H, W = mask.shape
-    out = np.zeros((n, 2))
+    Hc, Wc = claim.shape
     for i in range(n):
-        if ra[i] < 0.0:
-            out[i, 0] = 1.0
-            out[i, 1] = 1.0
-            continue
-        dx = b[i, 0] - a[i, 0]
-        dy = b[i, 1] - a[i, 1]
-        L = np.sqrt(dx * dx + dy * dy)
-        if L > 1e-9:
-            ux, uy = dx / L, dy / L
-        else:
-            ux, uy = 1.0, 0.0
-        nx, ny = -uy, ux
-        s0 = -ra[i] if round_ends else 0.0
-        s1 = L + rb[i] if round_ends else L
-        cnt = 0.0
-        bad = 0.0
-        s = s0 + 0.5 * step
-        while s < s1:
-            if s < 0.0:
-                w = np.sqrt(max(ra[i] * ra[i] - s * s, 0.0))
-            elif s > L:
-                e = s - L
-                w = np.sqrt(max(rb[i] * rb[i] - e * e, 0.0))
+        tag = base + i
+        for p in range(P):
+            if ra[p, i] < 0.0:
+                out[i, 0] += 1.0
+                out[i, 1] += 1.0
+                continue
+            r0 = ra[p, i]
+            r1 = rb[p, i]
+            ax, ay = a[p, i, 0], a[p, i, 1]
+            dx = b[p, i, 0] - ax
+            dy = b[p, i, 1] - ay
+            L = np.sqrt(dx * dx + dy * dy)
+            if L > 1e-9:
+                ux, uy = dx / L, dy / L
             else:
-                f = s / L if L > 1e-9 else 0.0
-                w = ra[i] + (rb[i] - ra[i]) * f
-            v = -w + 0.5 * step
-            while v < w:
-                px = a[i, 0] + s * ux + v * nx
-                py = a[i, 1] + s * uy + v * ny
-                ix = int(np.floor(px + 0.5))
-                iy = int(np.floor(py + 0.5))
-                cnt += 1.0
+                ux, uy = 1.0, 0.0
+            nx, ny = -uy, ux
+            s0 = -r0 if round_ends[p] else 0.0
+            s1 = L + r1 if round_ends[p] else L
+            cnt = 0.0
+            bad = 0.0
+            hit = 0.0
+            s = s0 + 0.5 * step
+            while s < s1:
+                if s < 0.0:
+                    w = np.sqrt(max(r0 * r0 - s * s, 0.0))
+                elif s > L:
+                    e = s - L
+                    w = np.sqrt(max(r1 * r1 - e * e, 0.0))
+                else:
+                    f = s / L if L > 1e-9 else 0.0
+                    w = r0 + (r1 - r0) * f
+                v = -w + 0.5 * step
+                bx = ax + s * ux + 0.5
+                by = ay + s * uy + 0.5
+                while v < w:  # the hot loop: kept free of calls
+                    ix = int(np.floor(bx + v * nx))
+                    iy = int(np.floor(by + v * ny))
+                    cnt += 1.0
+                    if ix < 0 or iy < 0 or ix >= W or iy >= H or mask[iy, ix] == 0:
+                        bad += 1.0
+                    v += step
+                s += step
+            if cnt == 0.0:  # smaller than one sample: test the centre
+                ix = int(np.floor(ax + 0.5 * dx + 0.5))
+                iy = int(np.floor(ay + 0.5 * dy + 0.5))
+                cnt = 1.0
                 if ix < 0 or iy < 0 or ix >= W or iy >= H or mask[iy, ix] == 0:
-                    bad += 1.0
-                v += step
-            s += step
-        if cnt == 0.0:  # smaller than one sample: test the centre
-            ix = int(np.floor(0.5 * (a[i, 0] + b[i, 0]) + 0.5))
-            iy = int(np.floor(0.5 * (a[i, 1] + b[i, 1]) + 0.5))
-            cnt = 1.0
-            if ix < 0 or iy < 0 or ix >= W or iy >= H or mask[iy, ix] == 0:
-                bad = 1.0
-        out[i, 0] = bad
-        out[i, 1] = cnt
-    return out
+                    bad = 1.0
+            # coverage: claimable cells whose centre lies inside the primitive
+            cs = 1 << cell_shift
+            half = cs // 2
+            rmax = max(r0, r1)
+            x0 = max(int(np.floor((min(ax, ax + dx) - rmax) / cs)), 0)
+            x1 = min(int(np.floor((max(ax, ax + dx) + rmax) / cs)), Wc - 1)
+            y0 = max(int(np.floor((min(ay, ay + dy) - rmax) / cs)), 0)
+            y1 = min(int(np.floor((max(ay, ay + dy) + rmax) / cs)), Hc - 1)
+            L2 = dx * dx + dy * dy
+            for cy in range(y0, y1 + 1):
+                qy = cy * cs + half - ay
+                for cx in range(x0, x1 + 1):
+                    if claim[cy, cx] == 0 or stamp[cy, cx] == tag:
+                        continue
+                    qx = cx * cs + half - ax
+                    t = (qx * dx + qy * dy) / L2 if L2 > 1e-12 else 0.0
+                    if not round_ends[p] and (t < 0.0 or t > 1.0):
+                        continue
+                    tc = min(max(t, 0.0), 1.0)
+                    ex = qx - tc * dx
+                    ey = qy - tc * dy
+                    wr = r0 + (r1 - r0) * tc
+                    if ex * ex + ey * ey <= wr * wr:
+                        stamp[cy, cx] = tag
+                        hit += 1.0
+            out[i, 0] += bad
+            out[i, 1] += cnt
+            out[i, 2] += hit
 
 
-@njit(**JIT)
-def _capsule_cover(a, b, ra, rb, round_ends, pts, covered):
-    """Mark which observed points fall inside each particle's primitive (OR into covered).
+class SilhouetteScorer:
+    """One frame's silhouette terms for many hypotheses.
 
     Args:
-        a, b, ra, rb, round_ends: as in ``_capsule_outside``.
-        pts: (P, 2) observed foreground sample points, pixels.
-        covered: (N, P) uint8, updated in place.
+        mask: (H, W) uint8 observed silhouette, ideal image.
+        fg_cells: (Hc, Wc) uint8, 1 = cell whose centre is inside the (eroded) silhouette.
+        cell: cell size, pixels, a power of 2. step: sample spacing, pixels.
     """
-    n = a.shape[0]
-    p = pts.shape[0]
-    for i in range(n):
-        if ra[i] < 0.0:
-            continue
-        dx = b[i, 0] - a[i, 0]
-        dy = b[i, 1] - a[i, 1]
-        L2 = dx * dx + dy * dy
-        rmax = max(ra[i], rb[i])
-        for j in range(p):
-            if covered[i, j]:
-                continue
-            qx = pts[j, 0] - a[i, 0]
-            qy = pts[j, 1] - a[i, 1]
-            t = (qx * dx + qy * dy) / L2 if L2 > 1e-12 else 0.0
-            if not round_ends and (t < 0.0 or t > 1.0):
-                continue
-            tc = min(max(t, 0.0), 1.0)
-            ex = qx - tc * dx
-            ey = qy - tc * dy
-            d2 = ex * ex + ey * ey
-            if d2 > rmax * rmax:
-                continue
-            w = ra[i] + (rb[i] - ra[i]) * tc
-            if d2 <= w * w:
-                covered[i, j] = 1
+
+    def __init__(self, mask: np.ndarray, fg_cells: np.ndarray, cell: int, step: float):
+        self.mask = mask
+        self.fg = fg_cells
+        self.cell = cell
+        self.shift = int(np.log2(cell))
+        if 1 << self.shift != cell:
+            raise ValueError(f"Expected a power-of-2 cell size, got {cell}")
+        self.step = step
+        self.stamp = np.zeros(fg_cells.shape, np.int64)
+        self.base = 1
+        self._ones = np.ones(fg_cells.shape, np.uint8)
+
+    def covered(self, prims) -> np.ndarray:
+        """(Hc, Wc) bool cells reached by one hypothesis' primitives (each N = 1)."""
+        tag = self.base
+        self._run(prims, self._ones, tag, np.zeros((1, 3)))
+        self.base += 1
+        return self.stamp == tag
+
+    def score(self, prims, claim: np.ndarray | None) -> np.ndarray:
+        """(N, 3): samples outside, samples, claimable cells covered, over ``prims``."""
+        n = prims[0].a.shape[0]
+        out = np.zeros((n, 3))
+        self._run(prims, np.zeros_like(self.fg) if claim is None else claim, self.base, out)
+        self.base += n
+        return out
+
+    def _run(self, prims, claim, base, out):
+        a = np.stack([p.a for p in prims])
+        b = np.stack([p.b for p in prims])
+        ra = np.stack([p.ra for p in prims])
+        rb = np.stack([p.rb for p in prims])
+        rnd = np.array([p.round_ends for p in prims])
+        _capsule_sample(a, b, ra, rb, rnd, self.mask, self.step, claim, self.shift,
+                        self.stamp, base, out)

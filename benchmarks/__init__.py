@@ -1,0 +1,1 @@
+"""taichitrack's benchmarks (accuracy, speed, peak memory): run ``benchmarks/run.py``."""

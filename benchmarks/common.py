@@ -1,0 +1,279 @@
+"""Shared pieces of the benchmarks: paths, the cache of simulated sessions, child processes
+(wall time and peak memory), facts about the machine and the code, markdown tables."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import functools
+import hashlib
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Real motion-capture clips beside the project (absent on a fresh clone).
+MOCAP = Path(__file__).resolve().parents[2] / "shared" / "mocap"
+BENCH_DIR = ROOT / "out" / "bench"  # git-ignored
+SESSIONS_DIR = BENCH_DIR / "sessions"
+TMP_DIR = BENCH_DIR / "tmp"
+#: What the simulated sessions depend on: a change here re-simulates the cached sessions.
+SIM_SOURCES = ("simulate", "body", "session", "capture", "errors.py", "atomic.py", "jit.py")
+
+
+def _tree_hash(paths) -> str:
+    h = hashlib.sha1()
+    for p in paths:
+        files = sorted(p.rglob("*.py")) if p.is_dir() else [p]
+        for f in files:
+            h.update(str(f.relative_to(ROOT)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def simulator_hash() -> str:
+    return _tree_hash(ROOT / "taichitrack" / s for s in SIM_SOURCES)
+
+
+def current_source_hash() -> str:
+    """Of every module of the package: identifies the code measured when it is not committed."""
+    return _tree_hash([ROOT / "taichitrack"])[:12]
+
+
+@functools.lru_cache(maxsize=1)
+def source_hash() -> str:
+    """:func:`current_source_hash` when first asked (the start of the run)."""
+    return current_source_hash()
+
+
+# -- simulated sessions -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SimSpec:
+    """One simulated session: a built-in motion or a BVH clip, default simulator options
+    (10 fps, 320x240) except the length."""
+
+    label: str
+    motion: str | None = None
+    bvh: str | None = None
+    seconds: float | None = None  # None: the motion's own length (a BVH clip: the whole clip)
+    seed: int = 0
+
+    @property
+    def source(self) -> str:
+        return "built-in" if self.bvh is None else "BVH"
+
+    def key(self) -> str:
+        from taichitrack.simulate.session import SimOptions
+
+        d = {"motion": self.motion, "seed": self.seed, "simulator": simulator_hash(),
+             "options": dataclasses.asdict(SimOptions(seconds=self.seconds))}
+        if self.bvh is not None:
+            d["bvh"] = hashlib.sha1(Path(self.bvh).read_bytes()).hexdigest()
+        return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+    @property
+    def path(self) -> Path:
+        return SESSIONS_DIR / f"{self.label}-{self.key()}.h5"
+
+
+def simulate_spec(spec: SimSpec, path) -> dict:
+    """Simulate ``spec`` to ``path``, its place in the cache (given by the caller: a worker
+    could see another simulator source), atomically; nothing to do when it is there."""
+    from taichitrack.simulate.session import SimOptions, simulate_session
+
+    path = Path(path)
+    if path.is_file():
+        return {"path": str(path), "cached": True, "wall_s": 0.0}
+    SESSIONS_DIR.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh, seed=spec.seed,
+                            options=SimOptions(seconds=spec.seconds), progress=False)
+    return {"path": str(path), "cached": False, "wall_s": time.perf_counter() - t0, **info}
+
+
+def session_facts(path) -> dict:
+    from taichitrack.session import Session
+
+    with Session.open(path) as s:
+        return {"frames": int(s.n_video_frames), "duration_s": float(s.duration_s),
+                "size": list(s.image_size), "mb": Path(path).stat().st_size / 1e6}
+
+
+@contextlib.contextmanager
+def scratch_copy(path):
+    """A throw-away copy of a cached session (``track`` writes its result into the file)."""
+    TMP_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=TMP_DIR) as d:
+        dst = Path(d) / Path(path).name
+        shutil.copyfile(path, dst)
+        yield dst
+
+
+# -- child processes ----------------------------------------------------------------------------
+@dataclass
+class ChildRun:
+    returncode: int
+    wall_s: float
+    max_rss_mib: float  # ru_maxrss of this one child (os.wait4), MiB
+    cpu_s: float
+    stderr: str
+
+    def check(self, what: str) -> ChildRun:
+        if self.returncode != 0:
+            raise RuntimeError(f"{what} failed (exit {self.returncode}): {self.stderr[-2000:]}")
+        return self
+
+
+def cli_env(numba_cache_dir=None) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    if numba_cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(numba_cache_dir)
+    return env
+
+
+def track_cmd(session, particles: int, seed: int, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "taichitrack.cli", "track", str(session), "--quiet",
+            "--particles", str(particles), "--seed", str(seed), *extra]
+
+
+def run_child(cmd, env=None) -> ChildRun:
+    """Run ``cmd`` (cwd: the repository) and return its wall time and its own peak RSS."""
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            _, status, usage = os.wait4(p.pid, 0)
+        except BaseException:
+            p.kill()
+            p.wait()
+            raise
+        wall = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        text = err.read().decode(errors="replace")
+    return ChildRun(p.returncode, wall, usage.ru_maxrss / 1024.0,  # Linux: KiB
+                    usage.ru_utime + usage.ru_stime, text)
+
+
+# -- other users of the CPUs ---------------------------------------------------------------------
+def _busy_s() -> float:
+    """CPU seconds the whole machine has been busy (all CPUs, /proc/stat)."""
+    with open("/proc/stat") as fh:
+        v = [int(x) for x in fh.readline().split()[1:]]
+    return (sum(v[:3]) + sum(v[5:8])) / os.sysconf("SC_CLK_TCK")  # all but idle, iowait
+
+
+def _own_s() -> float:
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+class CpuWatch:
+    """How many CPUs other processes kept busy, on average, while the block ran (this process
+    and the children it waited for excluded)."""
+
+    other_cores: float = 0.0
+
+    def __enter__(self) -> CpuWatch:
+        self._t, self._busy, self._own = time.perf_counter(), _busy_s(), _own_s()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        wall = max(time.perf_counter() - self._t, 1e-9)
+        other = (_busy_s() - self._busy) - (_own_s() - self._own)
+        self.other_cores = max(0.0, other / wall)
+
+
+def wait_for_idle(limit_s: float, threshold: float = 0.25, window_s: float = 3.0,
+                  log=print) -> float:
+    """Wait (at most ``limit_s``) until other processes use under ``threshold`` CPUs over a
+    ``window_s`` window. Returns the last window's load."""
+    t0 = time.perf_counter()
+    while True:
+        with CpuWatch() as w:
+            time.sleep(window_s)
+        if w.other_cores < threshold or time.perf_counter() - t0 >= limit_s:
+            break
+        log(f"[speed] waiting for the machine to go idle (other processes: "
+            f"{w.other_cores:.2f} CPUs)")
+    return w.other_cores
+
+
+# -- the machine and the code -------------------------------------------------------------------
+def machine() -> dict:
+    model, logical = "unknown", 0
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                logical += 1
+                model = line.split(":", 1)[1].strip()
+    mem = 0.0
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                mem = int(line.split()[1]) / 1024**2
+    import cv2
+    import numba
+    import numpy
+
+    return {"nproc": len(os.sched_getaffinity(0)), "cpu_model": model, "logical_cpus": logical,
+            "mem_gib": round(mem, 1), "platform": platform.platform(),
+            "python": platform.python_version(), "numpy": numpy.__version__,
+            "numba": numba.__version__, "opencv": cv2.__version__}
+
+
+def _git(*args) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def code_version() -> dict:
+    dirty = [ln[3:] for ln in _git("status", "--porcelain", "--", "taichitrack").splitlines()]
+    return {"commit": _git("rev-parse", "--short", "HEAD") or "unknown",
+            "dirty_files": dirty, "source_hash": source_hash()}
+
+
+def describe_code(v: dict) -> str:
+    s = f"`{v['commit']}`"
+    if v["dirty_files"]:
+        s += (f" plus uncommitted changes to {len(v['dirty_files'])} file(s) under "
+              f"taichitrack/ (package source hash `{v['source_hash']}`)")
+    return s
+
+
+def load_average() -> str:
+    try:
+        return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "unknown"
+
+
+# -- markdown -----------------------------------------------------------------------------------
+def md_table(headers, rows, right=None) -> str:
+    """A markdown table; columns in ``right`` (default: all but the first) right-aligned."""
+    right = set(range(1, len(headers)) if right is None else right)
+    out = ["| " + " | ".join(headers) + " |",
+           "|" + "|".join("---:" if i in right else "---" for i in range(len(headers))) + "|"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def num(x, digits: int = 1) -> str:
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"

@@ -1,0 +1,102 @@
+"""Peak memory: ru_maxrss of a child process tracking a short and a long simulated Tai-Chi
+session (warm Numba cache), one child at a time.
+
+Two kinds of child: the ``taichitrack track`` command (whole sessions; it stores the result
+in a throw-away copy of the session) and ``benchmarks.track_child`` (``track_session`` on the
+first N frames, nothing stored: the command refuses ``--max-frames`` below the length)."""
+
+from __future__ import annotations
+
+import sys
+
+from .common import cli_env, md_table, num, run_child, scratch_copy, track_cmd
+
+CLI = "`taichitrack track`"
+CHILD = "`track_session`"
+
+
+def _child_cmd(session, particles: int, seed: int, max_frames: int) -> list[str]:
+    return [sys.executable, "-m", "benchmarks.track_child", str(session), "--particles",
+            str(particles), "--seed", str(seed), "--max-frames", str(max_frames)]
+
+
+def _run(kind: str, sess: dict, max_frames, particles, seed, env):
+    if kind == CLI:
+        with scratch_copy(sess["path"]) as copy:
+            return run_child(track_cmd(copy, particles, seed), env).check("taichitrack track")
+    return run_child(_child_cmd(sess["path"], particles, seed, max_frames), env) \
+        .check("benchmarks.track_child")
+
+
+def measure(short: dict, long: dict, max_frames: int, full: bool, particles: int, seed: int,
+            log=print) -> dict:
+    """``short``/``long``: {"path", "facts", "seconds"}."""
+    env = cli_env()
+    plan = [(None, CHILD, short, 3),  # warm-up: fills the Numba cache if it is cold
+            ("baseline", CHILD, short, 3),
+            ("whole session", CLI, short, None),
+            (f"first {max_frames} frames", CHILD, short, max_frames),
+            (f"first {max_frames} frames", CHILD, long, max_frames)]
+    if full:
+        plan.append(("whole session", CLI, long, None))
+    rows = []
+    for what, kind, sess, limit in plan:
+        r = _run(kind, sess, limit, particles, seed, env)
+        if what is None:
+            continue
+        n = sess["facts"]["frames"]
+        tracked = n if limit is None else min(n, limit)
+        rows.append({"run": what, "kind": kind, "seconds": sess["seconds"],
+                     "session_frames": n, "tracked": tracked, "file_mb": sess["facts"]["mb"],
+                     "max_rss_mib": r.max_rss_mib, "wall_s": r.wall_s})
+        log(f"[memory] {sess['seconds']:g} s session, {what} ({kind.strip('`')}): peak RSS "
+            f"{r.max_rss_mib:.0f} MiB, {tracked} frames in {r.wall_s:.1f} s")
+    return {"rows": rows, "full": full, "max_frames": max_frames, "particles": particles,
+            "sim_s": {short["seconds"]: short.get("sim_s"), long["seconds"]: long.get("sim_s")}}
+
+
+def _length(seconds: float) -> str:
+    return f"{seconds / 60:g} min" if seconds >= 60 else f"{seconds:g} s"
+
+
+def render(res: dict) -> str:
+    rows = res["rows"]
+    table = [[_length(r["seconds"]), r["run"], r["kind"], r["session_frames"], r["tracked"],
+              num(r["file_mb"]), f"**{r['max_rss_mib']:.0f}**", num(r["wall_s"])]
+             for r in rows]
+    long = max(r["seconds"] for r in rows)
+    short = min(r["seconds"] for r in rows)
+    p = res["particles"]
+    lines = [
+        "Peak resident memory (`ru_maxrss` of the child process, read with `os.wait4`) of "
+        f"one child at a time, {p} particles, warm Numba cache, on a simulated `tai-chi` "
+        "session (the motion time-stretched to the session's length; 10 fps, 320×240 JPEG). "
+        f"{CLI} = `python -m taichitrack.cli track SESSION --quiet --particles {p}` on a "
+        "fresh copy of the session (it stores its result there); "
+        f"{CHILD} = `python -m benchmarks.track_child SESSION --max-frames N`, the library "
+        "call on the first N frames, nothing stored (the command refuses `--max-frames` below "
+        "a session's length). The baseline tracks 3 frames: interpreter, imports, compiled "
+        "kernels, the open session and the background model.", "",
+        md_table(["session", "run", "by", "frames in session", "frames tracked", "file (MB)",
+                  "peak RSS (MiB)", "wall (s)"], table, {3, 4, 5, 6, 7}), ""]
+    same = [r for r in rows if r["kind"] == CHILD and r["tracked"] == res["max_frames"]]
+    if len(same) == 2 and same[0]["seconds"] != same[1]["seconds"]:
+        d = same[1]["max_rss_mib"] - same[0]["max_rss_mib"]
+        lines.append(f"Same {res['max_frames']} frames tracked, {_length(long)} instead of "
+                     f"{_length(short)} session: {d:+.0f} MiB peak.")
+    if res["full"]:
+        a = next(r for r in rows if r["kind"] == CLI and r["seconds"] == short)
+        b = next(r for r in rows if r["kind"] == CLI and r["seconds"] == long)
+        per = (b["max_rss_mib"] - a["max_rss_mib"]) / max(1, b["tracked"] - a["tracked"])
+        lines.append(f"The {_length(long)} session was also tracked whole (`--full`): "
+                     f"{b['max_rss_mib'] - a['max_rss_mib']:+.0f} MiB peak against the "
+                     f"{_length(short)} one, {1024 * per:.1f} KiB per extra frame.")
+    else:
+        lines.append(f"The {_length(long)} session was tracked for its first "
+                     f"{res['max_frames']} frames only; the whole-session run was **not** "
+                     "measured (run the benchmark with `--full`).")
+    sims = ", ".join(f"{_length(s)} {'cached' if not t else f'{t:.0f} s'}"
+                     for s, t in res["sim_s"].items())
+    lines += ["", f"Section time {res['wall_s']:.0f} s (simulating the sessions, done "
+              f"beforehand and cached in `out/bench/sessions/`: {sims})."]
+    return "\n".join(lines)

@@ -1,0 +1,395 @@
+"""taichitrack benchmarks: accuracy, speed and peak memory; prints the numbers and writes
+docs/benchmarks.md (``make bench``).
+
+    .venv/bin/python benchmarks/run.py                  # everything (about 10 min on 2 cores)
+    .venv/bin/python benchmarks/run.py --full           # + the full 10-minute memory run
+    .venv/bin/python benchmarks/run.py --quick          # smoke test (a few minutes)
+    .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
+
+Simulated sessions are cached in out/bench/sessions/ (git-ignored), keyed by their
+parameters and the simulator's source; ``--fresh`` simulates them again. Accuracy runs in
+``--jobs`` worker processes; speed and memory always run alone, one measurement at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import os
+import re
+import shlex
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `python benchmarks/run.py` puts only benchmarks/ there
+    sys.path.insert(0, str(ROOT))
+
+SECTIONS = ("accuracy", "speed", "memory")
+TITLES = {"accuracy": "Accuracy", "speed": "Speed", "memory": "Memory"}
+QUICK_MOTIONS = ("hands-on-hips", "tai-chi")
+
+
+@dataclass
+class Plan:
+    sections: tuple[str, ...]
+    particles: int
+    seed: int
+    jobs: int
+    full: bool
+    quick: bool
+    repeats: int
+    motions: tuple[str, ...] = ()
+    clips: list = field(default_factory=list)
+    seconds: float | None = None       # accuracy and speed sessions; None = own length
+    sweep: tuple[int, ...] = (100, 300, 1000)
+    mem_seconds: tuple[float, float] = (60.0, 600.0)
+    mem_max_frames: int = 600
+    idle_wait_s: float = 60.0
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true",
+                    help="a subset: 2 built-in motions and 1 BVH clip, 8 s sessions, one "
+                         "particle count in the sweep, 20 s / 60 s memory sessions")
+    ap.add_argument("--only", metavar="SECTION[,SECTION]",
+                    help=f"run only these sections ({', '.join(SECTIONS)}); the report keeps "
+                         "the other sections from the existing file")
+    ap.add_argument("--particles", type=int, default=500,
+                    help="particles per part for accuracy, memory and the headline speed "
+                         "(default 500)")
+    ap.add_argument("--sweep", default=None,
+                    help="particle counts for the speed sweep (default 100,300,1000)")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="speed runs per particle count, best kept (default 2; --quick 1)")
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                    help="worker processes for the accuracy section (default: up to 2)")
+    ap.add_argument("--full", action="store_true",
+                    help="memory: also track the whole 10-minute session (about 7 min more)")
+    ap.add_argument("--idle-wait", type=float, default=60.0, metavar="SECONDS",
+                    help="before the speed section, wait up to this long for other processes "
+                         "to leave the CPUs idle (default 60; 0: do not wait)")
+    ap.add_argument("--seed", type=int, default=0, help="simulator and tracker seed (default 0)")
+    ap.add_argument("--fresh", action="store_true", help="simulate the cached sessions again")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="report to write (default docs/benchmarks.md; --quick: "
+                         "out/bench/benchmarks-quick.md)")
+    args = ap.parse_args(argv)
+    if args.only:
+        args.only = tuple(s.strip() for s in args.only.split(",") if s.strip())
+        bad = [s for s in args.only if s not in SECTIONS]
+        if bad or not args.only:
+            ap.error(f"--only takes {', '.join(SECTIONS)}; got {', '.join(bad) or 'nothing'}")
+    if args.particles < 2 or args.jobs < 1 or (args.repeats is not None and args.repeats < 1):
+        ap.error("--particles must be at least 2, --jobs and --repeats at least 1")
+    if args.sweep is not None:
+        try:
+            args.sweep = tuple(int(v) for v in args.sweep.split(",") if v.strip())
+        except ValueError:
+            ap.error(f"--sweep takes comma-separated integers, got {args.sweep!r}")
+    return args
+
+
+def make_plan(args) -> Plan:
+    from benchmarks.accuracy import bvh_clips
+    from taichitrack.simulate.motions import BUILTIN
+
+    p = Plan(sections=args.only or SECTIONS, particles=args.particles, seed=args.seed,
+             jobs=args.jobs, full=args.full, quick=args.quick, repeats=args.repeats or 2,
+             motions=tuple(BUILTIN), clips=bvh_clips(), idle_wait_s=args.idle_wait)
+    if args.quick:
+        p.motions, p.clips, p.seconds = QUICK_MOTIONS, p.clips[:1], 8.0
+        p.sweep, p.repeats = (100,), args.repeats or 1
+        p.mem_seconds, p.mem_max_frames = (20.0, 60.0), 200
+    if args.sweep is not None:
+        p.sweep = args.sweep
+    return p
+
+
+# -- the worker pool ----------------------------------------------------------------------------
+def run_tasks(jobs: int, first: list, on_done) -> None:
+    """Run tasks (tag, fn, args) in this process (jobs 1) or in ``jobs`` spawned workers,
+    in order. ``on_done(tag, result_or_exception)`` returns follow-up tasks."""
+    if jobs == 1:
+        queue = list(first)
+        while queue:
+            tag, fn, fargs = queue.pop(0)
+            try:
+                out = fn(*fargs)
+            except Exception as exc:  # reported in its row; the other runs go on
+                out = exc
+            queue.extend(on_done(tag, out))
+        return
+    with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as ex:
+        pending = {ex.submit(fn, *fargs): tag for tag, fn, fargs in first}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                tag = pending.pop(fut)
+                exc = fut.exception()
+                for t, fn, fargs in on_done(tag, exc if exc is not None else fut.result()):
+                    pending[ex.submit(fn, *fargs)] = t
+
+
+def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> dict:
+    """Simulate every session needed (cached ones are skipped) and track the accuracy
+    sessions in all configurations, in the pool. Returns per-spec outcomes."""
+    from benchmarks.accuracy import CONFIGS, track_task
+    from benchmarks.common import simulate_spec
+
+    specs = list(dict.fromkeys(acc_specs + other_specs))  # unique, in order
+    acc = set(acc_specs)
+    sims, tracks = {}, {s: {} for s in acc_specs}
+
+    def track_jobs(spec):
+        return [(("track", spec, c), track_task, (str(spec.path), c, plan.particles, plan.seed))
+                for c in CONFIGS] if spec in acc else []
+
+    def on_done(tag, out):
+        kind, spec = tag[0], tag[1]
+        if kind == "sim":
+            if isinstance(out, Exception):
+                sims[spec] = {"error": f"{type(out).__name__}: {out}"}
+                log(f"[simulate] {spec.label}: FAILED {sims[spec]['error']}")
+                return []
+            sims[spec] = out
+            log(f"[simulate] {spec.label}: {out.get('video_frames', '?')} frames in "
+                f"{out['wall_s']:.1f} s")
+            return track_jobs(spec)
+        config = tag[2]
+        if isinstance(out, Exception):
+            tracks[spec][config] = {"error": f"{type(out).__name__}: {out}"}
+            log(f"[accuracy] {spec.label} {config}: FAILED {tracks[spec][config]['error']}")
+        else:
+            tracks[spec][config] = out
+            log(f"[accuracy] {spec.label:<28s} {config:<8s} MPJPE {out['mpjpe_mm']:6.1f} mm, "
+                f"root-rel {out['root_relative_mpjpe_mm']:5.1f} mm, angle "
+                f"{out['angle_error_deg']:5.1f} deg ({out['frames']} frames, "
+                f"{out['wall_s']:.1f} s)")
+        return []
+
+    first = []
+    todo = []
+    for s in specs:
+        if s.path.is_file():
+            sims[s] = {"path": str(s.path), "cached": True, "wall_s": 0.0}
+            first += track_jobs(s)
+        else:
+            todo.append(s)
+    # longest simulations first: they overlap with the rest
+    todo.sort(key=lambda s: -(s.seconds or 25.0))
+    first = [(("sim", s), simulate_spec, (s, s.path)) for s in todo] + first
+    if todo:
+        log(f"[simulate] {len(todo)} session(s) to simulate into {todo[0].path.parent}")
+    run_tasks(plan.jobs, first, on_done)
+    return {"sims": sims, "tracks": tracks}
+
+
+# -- sections ------------------------------------------------------------------------------------
+def accuracy_result(plan, acc_specs, outcome, wall_s) -> dict:
+    from benchmarks.accuracy import summarize
+    from benchmarks.common import MOCAP
+
+    rows = []
+    for s in acc_specs:
+        sim = outcome["sims"].get(s, {})
+        rows.append({"label": s.label, "source": s.source, "runs": outcome["tracks"][s],
+                     "sim_error": sim.get("error")})
+    runs = [r for row in rows for r in row["runs"].values() if "error" not in r]
+    return {"rows": rows, "summary": summarize(rows), "seed": plan.seed,
+            "particles": plan.particles, "seconds": plan.seconds, "jobs": plan.jobs,
+            "mocap_found": bool(plan.clips), "mocap_dir": str(MOCAP), "wall_s": wall_s,
+            "sim_s": sum(outcome["sims"].get(s, {}).get("wall_s", 0.0) for s in acc_specs),
+            "track_s": sum(r["wall_s"] for r in runs), "frames": sum(r["frames"] for r in runs)}
+
+
+def speed_result(plan, spec, log) -> dict:
+    from benchmarks import speed
+    from benchmarks.common import session_facts
+
+    t0 = time.perf_counter()
+    res = speed.measure(spec.path, plan.particles, plan.sweep, plan.repeats, plan.seed,
+                        idle_wait_s=plan.idle_wait_s, log=log)
+    res["first_run"] = speed.first_run(spec.path, plan.particles, plan.seed, log)
+    res.update(session=session_facts(spec.path), seed=plan.seed,
+               wall_s=time.perf_counter() - t0)
+    return res
+
+
+def memory_result(plan, specs, outcome, log) -> dict:
+    from benchmarks import memory
+    from benchmarks.common import session_facts
+
+    t0 = time.perf_counter()
+    short, long = ({"path": s.path, "facts": session_facts(s.path), "seconds": s.seconds,
+                    "sim_s": outcome["sims"][s]["wall_s"]} for s in specs)
+    res = memory.measure(short, long, plan.mem_max_frames, plan.full, plan.particles,
+                         plan.seed, log)
+    res["wall_s"] = time.perf_counter() - t0
+    return res
+
+
+# -- the report ----------------------------------------------------------------------------------
+def _marker(name: str, end: bool = False) -> str:
+    return f"<!-- {'/' if end else ''}section:{name} -->"
+
+
+def old_sections(path: Path) -> dict:
+    if not path.is_file():
+        return {}
+    text = path.read_text()
+    out = {}
+    for name in SECTIONS:
+        m = re.search(re.escape(_marker(name)) + r"\n(.*?)" + re.escape(_marker(name, True)),
+                      text, re.DOTALL)
+        if m:
+            out[name] = m.group(1)
+    return out
+
+
+def section_block(name: str, body: str, meta: dict) -> str:
+    from benchmarks.common import describe_code
+
+    return (f"## {TITLES[name]}\n\n_Measured {meta['date']} at commit "
+            f"{describe_code(meta['code'])} by `{meta['command']}`._\n\n{body}\n")
+
+
+def write_report(path: Path, blocks: dict, meta: dict, timings: dict) -> None:
+    from benchmarks.common import describe_code
+
+    m = meta["machine"]
+    old = old_sections(path)
+    ran = ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
+    lines = [
+        "# Benchmarks", "",
+        "Generated by `benchmarks/run.py` (`make bench`); do not edit by hand. Every section "
+        "says when, at which commit and by which command it was measured (`--only` "
+        "re-measures one section and keeps the others).", "",
+        f"- Date: {meta['date']}",
+        f"- Machine: nproc {m['nproc']}, CPU {m['cpu_model']} ({m['logical_cpus']} logical "
+        f"CPUs in /proc/cpuinfo), {m['mem_gib']} GiB RAM; {m['platform']}",
+        f"- Software: Python {m['python']}, NumPy {m['numpy']}, Numba {m['numba']}, "
+        f"OpenCV {m['opencv']}",
+        f"- Code: commit {describe_code(meta['code'])}",
+        f"- Command: `{meta['command']}`",
+        f"- This run: {ran}",
+    ]
+    if meta.get("source_hash_end", meta["code"]["source_hash"]) != meta["code"]["source_hash"]:
+        lines.append(f"- **Note:** the package's source changed while this ran (hash "
+                     f"`{meta['code']['source_hash']}` at the start, `{meta['source_hash_end']}` "
+                     "at the end): its sections may have measured different code.")
+    lines.append("")
+    for name in SECTIONS:
+        lines.append(_marker(name))
+        if name in blocks:
+            lines.append(blocks[name])
+        elif name in old:
+            lines.append(old[name].rstrip("\n") + "\n")
+        else:
+            lines.append(f"## {TITLES[name]}\n\nNot measured yet (run `benchmarks/run.py "
+                         f"--only {name}`).\n")
+        lines += [_marker(name, True), ""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(lines).rstrip("\n") + "\n")
+    os.replace(tmp, path)
+
+
+def command_line(argv) -> str:
+    exe = Path(sys.executable)
+    exe_s = str(exe.relative_to(ROOT)) if exe.is_relative_to(ROOT) else exe.name
+    script = Path(sys.argv[0]).resolve()
+    script_s = str(script.relative_to(ROOT)) if script.is_relative_to(ROOT) else sys.argv[0]
+    return shlex.join([exe_s, script_s, *argv])
+
+
+def main(argv=None) -> int:
+    from benchmarks import accuracy, memory, speed
+    from benchmarks.common import (
+        BENCH_DIR,
+        SimSpec,
+        code_version,
+        current_source_hash,
+        machine,
+        minutes,
+    )
+
+    args = parse_args(argv)
+    plan = make_plan(args)
+    out_path = args.out or (BENCH_DIR / "benchmarks-quick.md" if plan.quick
+                            else ROOT / "docs" / "benchmarks.md")
+    if not out_path.is_absolute():
+        out_path = Path.cwd() / out_path
+    BENCH_DIR.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    meta = {"date": _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
+            "machine": machine(), "code": code_version(),
+            "command": command_line(sys.argv[1:] if argv is None else argv)}
+
+    def log(msg):
+        print(f"{time.perf_counter() - t_all:7.1f}s {msg}", flush=True)
+
+    log(f"sections: {', '.join(plan.sections)}; particles {plan.particles}; jobs {plan.jobs}; "
+        f"report -> {out_path}")
+    acc_specs = accuracy.specs(plan.motions, plan.clips, plan.seconds, plan.seed) \
+        if "accuracy" in plan.sections else []
+    speed_spec = SimSpec("tai-chi", motion="tai-chi", seconds=plan.seconds, seed=plan.seed)
+    mem_specs = [SimSpec(f"tai-chi-{s:g}s", motion="tai-chi", seconds=s, seed=plan.seed)
+                 for s in plan.mem_seconds]
+    others = ([speed_spec] if "speed" in plan.sections else []) + \
+        (mem_specs if "memory" in plan.sections else [])
+    if "accuracy" in plan.sections and not plan.clips:
+        log(f"[accuracy] no BVH clips: {accuracy.MOCAP} is absent; skipping them")
+    if args.fresh:
+        for s in set(acc_specs + others):
+            s.path.unlink(missing_ok=True)
+
+    t0 = time.perf_counter()
+    outcome = simulate_and_track(plan, acc_specs, others, log)
+    pool_s = time.perf_counter() - t0
+    timings, blocks, results = {}, {}, {"meta": meta, "plan": repr(plan)}
+    failed = [s.label for s in others if "error" in outcome["sims"].get(s, {"error": 1})]
+    if failed:
+        raise SystemExit(f"simulation failed for {', '.join(failed)}: "
+                         + "; ".join(outcome["sims"].get(s, {}).get("error", "?")
+                                     for s in others if s.label in failed))
+    if "accuracy" in plan.sections:
+        res = accuracy_result(plan, acc_specs, outcome, pool_s)
+        results["accuracy"] = res
+        blocks["accuracy"] = section_block("accuracy", accuracy.render(res), meta)
+        timings["simulation + accuracy"] = pool_s
+    elif others:
+        timings["simulation"] = pool_s
+    if "speed" in plan.sections:
+        log("[speed] running alone, serially")
+        res = speed_result(plan, speed_spec, log)
+        results["speed"] = res
+        blocks["speed"] = section_block("speed", speed.render(res), meta)
+        timings["speed"] = res["wall_s"]
+    if "memory" in plan.sections:
+        res = memory_result(plan, mem_specs, outcome, log)
+        results["memory"] = res
+        blocks["memory"] = section_block("memory", memory.render(res), meta)
+        timings["memory"] = res["wall_s"]
+    timings["total"] = time.perf_counter() - t_all
+    meta["source_hash_end"] = current_source_hash()
+    write_report(out_path, blocks, meta, timings)
+    (BENCH_DIR / ("results-quick.json" if plan.quick else "results.json")).write_text(
+        json.dumps(results, indent=1, default=str))
+    for name in SECTIONS:
+        if name in blocks:
+            print(f"\n{blocks[name]}")
+    log("times: " + ", ".join(f"{k} {minutes(v)}" for k, v in timings.items()))
+    log(f"wrote {out_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

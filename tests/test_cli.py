@@ -1,0 +1,557 @@
+"""The command line, every command, through click's CliRunner (and a few real subprocesses).
+
+Bad input must give exactly one line on stderr that names the file and the problem, a
+non-zero exit code, no traceback, and must leave every file as it was.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import bvh_reader
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from taichitrack.body.state import JOINTS
+from taichitrack.cli import main
+from taichitrack.export.csv import csv_header
+
+ROOT = Path(__file__).resolve().parents[1]
+SECONDS = 4  # 41 video frames at 10 fps
+N_FRAMES = 41
+PARTICLES = "100"
+
+
+def _runner() -> CliRunner:
+    try:  # click < 8.2 mixes stderr into the output unless told not to
+        return CliRunner(mix_stderr=False)
+    except TypeError:  # click >= 8.2: result.stdout and result.stderr are separate
+        return CliRunner()
+
+
+RUNNER = _runner()
+
+
+def invoke(*args, input=None):
+    """Run the CLI in-process; an exception other than SystemExit fails the test."""
+    return RUNNER.invoke(main, [str(a) for a in args], input=input, catch_exceptions=False)
+
+
+def ok(*args):
+    result = invoke(*args)
+    assert result.exit_code == 0, result.stderr
+    return result
+
+
+def sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def error_line(result, *needles, code=None) -> str:
+    """Check the result is one clean error line (and nothing on stdout); return it."""
+    out, err = result.stdout, result.stderr
+    assert "Traceback" not in out + err
+    assert result.exit_code != 0, (out, err)
+    if code is not None:
+        assert result.exit_code == code, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("taichitrack: error: "), err
+    for needle in needles:
+        assert str(needle) in lines[0], (needle, lines[0])
+    assert out == ""
+    return lines[0]
+
+
+def usage_error(result, *needles) -> None:
+    """Click's usage error: exit code 2, ``Error: ...`` naming the problem, no traceback."""
+    assert result.exit_code == 2, result.stderr
+    assert "Traceback" not in result.stdout + result.stderr
+    assert "Error:" in result.stderr
+    for needle in needles:
+        assert needle in result.stderr, (needle, result.stderr)
+
+
+def recorded(path) -> dict:
+    """Every dataset (dtype, shape, bytes) and attribute outside /tracking, by HDF5 path."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if name.split("/")[0] in ("tracking", "tracking_new"):
+                return
+            if isinstance(obj, h5py.Dataset):
+                a = obj[()]
+                out[name] = (a.dtype.str, a.shape, hashlib.sha256(a.tobytes()).hexdigest())
+            for k, v in obj.attrs.items():
+                out[f"{name}@{k}"] = np.asarray(v).tobytes()
+
+        for k, v in f.attrs.items():
+            out[f"@{k}"] = np.asarray(v).tobytes()
+        f.visititems(visit)
+    return out
+
+
+def tracking_state(path) -> np.ndarray:
+    with h5py.File(path, "r") as f:
+        assert "tracking_new" not in f
+        return f["tracking/state"][()]
+
+
+# -- sessions, made once per module -----------------------------------------------------
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    """A simulated, untracked 4 s hands-on-hips session (never modified: copy it)."""
+    path = tmp_path_factory.mktemp("session") / "session.h5"
+    ok("simulate", "--motion", "hands-on-hips", "--seconds", SECONDS, "--seed", 1,
+       "-o", path, "--quiet")
+    return path
+
+
+@pytest.fixture(scope="module")
+def tracked(session, tmp_path_factory) -> Path:
+    """The same session tracked with 100 particles, seed 3 (never modified: copy it)."""
+    path = tmp_path_factory.mktemp("tracked") / "tracked.h5"
+    shutil.copy(session, path)
+    ok("track", path, "--particles", PARTICLES, "--seed", 3, "--quiet")
+    return path
+
+
+@pytest.fixture
+def copy_of(tmp_path):
+    def make(src: Path, name: str | None = None) -> Path:
+        dst = tmp_path / (name or src.name)
+        shutil.copy(src, dst)
+        return dst
+
+    return make
+
+
+# -- help ----------------------------------------------------------------------------------
+COMMANDS = sorted(main.commands)
+
+
+def test_all_commands_are_tested():
+    assert COMMANDS == ["evaluate", "export", "info", "simulate", "track"]
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+@pytest.mark.parametrize("flag", ["--help", "-h"])
+def test_help(name, flag):
+    result = ok(name, flag)
+    assert result.stdout.startswith(f"Usage: main {name} ")
+    first = main.commands[name].help.split("\n")[0].split()[:3]
+    assert " ".join(first) in " ".join(result.stdout.split())
+
+
+def test_main_help_and_version():
+    text = ok("--help").stdout
+    for name in COMMANDS:
+        assert name in text
+    assert "taichitrack" in ok("--version").stdout
+
+
+def test_unknown_command():
+    usage_error(invoke("trak", "x.h5"), "No such command")
+
+
+# -- bad input: every command, the same checks -------------------------------------------
+def make_bad(kind: str, tracked: Path, session: Path, folder: Path) -> tuple[Path, str]:
+    """A bad session file in ``folder`` and the words its error must contain."""
+    path = folder / f"{kind}.h5"
+    if kind == "missing":
+        return path, "file not found"
+    if kind == "folder":
+        path.mkdir()
+        return path, "is a folder"
+    if kind == "text":
+        path.write_text("time_s,frame\n0.0,0\n")
+        return path, "not an HDF5 file"
+    if kind == "not-a-session":
+        with h5py.File(path, "w") as f:
+            f["x"] = np.arange(3)
+        return path, "not a taichitrack session"
+    shutil.copy(session if kind == "untracked" else tracked, path)
+    if kind == "truncated":
+        with open(path, "r+b") as fh:
+            fh.truncate(path.stat().st_size // 2)
+        return path, "truncated or corrupt"
+    if kind == "untracked":
+        return path, "not tracked yet"
+    with h5py.File(path, "r+") as f:
+        if kind == "no-accel-t":
+            del f["accel/t_s"]
+            return path, "missing dataset /accel/t_s"
+        if kind == "no-video-data":
+            del f["video/data"]
+            return path, "missing dataset /video/data"
+        if kind == "short-video-t":
+            t = f["video/t_s"][()]
+            del f["video/t_s"]
+            f["video/t_s"] = t[:-1]
+            return path, "inconsistent lengths"
+        if kind == "nan-video-t":
+            f["video/t_s"][3] = np.nan
+            return path, "NaN or infinite values in /video/t_s"
+        if kind == "nan-offset":
+            f["accel/calibration/offset"][2, 1] = np.nan
+            return path, "NaN or infinite values in /accel/calibration/offset"
+        if kind == "inf-accel-t":
+            f["accel/t_s"][5] = np.inf
+            return path, "NaN or infinite values in /accel/t_s"
+        if kind == "nan-ground-truth":
+            f["ground_truth/state"][5, 10] = np.nan
+            return path, "NaN or infinite values in /ground_truth/state"
+        if kind == "nan-tracking":
+            f["tracking/state"][5, 10] = np.nan
+            return path, "NaN or infinite values in /tracking/state"
+        if kind == "no-ground-truth":
+            del f["ground_truth"]
+            return path, "no ground truth"
+        if kind == "varying-params":  # a BVH skeleton needs one set of bone lengths
+            f["tracking/state"][5, 30] += 0.01
+            return path, "cannot be exported as BVH"
+    raise AssertionError(kind)
+
+
+COMMON = ["missing", "folder", "text", "truncated", "not-a-session", "no-accel-t",
+          "no-video-data", "short-video-t", "nan-video-t", "nan-offset", "inf-accel-t"]
+CASES = ([(cmd, kind) for cmd in ("info", "evaluate", "export", "track") for kind in COMMON]
+         + [("evaluate", k) for k in ("untracked", "nan-ground-truth", "nan-tracking",
+                                      "no-ground-truth")]
+         + [("export", k) for k in ("untracked", "nan-tracking")]
+         + [("export-bvh", "varying-params")])
+
+
+@pytest.mark.parametrize("command, kind", CASES)
+def test_bad_session_gives_one_line_and_changes_nothing(command, kind, tracked, session,
+                                                       tmp_path):
+    path, problem = make_bad(kind, tracked, session, tmp_path)
+    before = sha256(path) if path.is_file() else None
+    # existing outputs of export must survive a failed export
+    csv_out, bvh_out = tmp_path / "out.csv", tmp_path / "out.bvh"
+    csv_out.write_text("an older export\n")
+    bvh_out.write_text("an older export\n")
+    args = {"info": ["info", path],
+            "evaluate": ["evaluate", path, "--json"],
+            "export": ["export", path, "--csv", csv_out],
+            "export-bvh": ["export", path, "--csv", csv_out, "--bvh", bvh_out],
+            "track": ["track", path, "--particles", PARTICLES, "--quiet"]}[command]
+    contents = sorted(p.name for p in tmp_path.iterdir())
+    line = error_line(invoke(*args), path, problem, code=2)
+    assert line.startswith(f"taichitrack: error: {path}: ")
+    assert line == " ".join(line.split())
+    if before is not None:
+        assert sha256(path) == before
+    else:
+        assert path.is_dir() or not path.exists()
+    assert csv_out.read_text() == bvh_out.read_text() == "an older export\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == contents  # no temporaries left
+
+
+# -- simulate ------------------------------------------------------------------------------
+def test_simulate_wrote_a_session(session):
+    info = json.loads(ok("info", session, "--json").stdout)
+    assert info["source"] == "simulate"
+    assert info["video_frames"] == N_FRAMES
+    assert info["has_ground_truth"] is True and info["tracked"] is False
+
+
+def test_simulate_refuses_an_existing_output(session):
+    before = sha256(session)
+    error_line(invoke("simulate", "--motion", "tai-chi", "-o", session, "--quiet"), session,
+               "already exists", code=3)
+    assert sha256(session) == before
+
+
+def test_simulate_into_a_missing_folder(tmp_path):
+    out = tmp_path / "nowhere" / "s.h5"
+    error_line(invoke("simulate", "--motion", "tai-chi", "-o", out, "--quiet"), out,
+               "does not exist", code=3)
+    assert not out.parent.exists()
+
+
+@pytest.mark.parametrize("args", [[], ["--motion", "tai-chi", "--bvh", "clip.bvh"]])
+def test_simulate_needs_exactly_one_source(args, tmp_path):
+    usage_error(invoke("simulate", *args, "-o", tmp_path / "s.h5"), "--motion", "--bvh")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_unknown_motion(tmp_path):
+    line = error_line(invoke("simulate", "--motion", "tai-cha", "-o", tmp_path / "s.h5",
+                             "--quiet"), "'tai-cha'", code=2)
+    assert "tai-chi" in line and "hands-on-hips" in line  # it says what there is
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, words", [(["--size", "320"], "--size"),
+                                         (["--seed", "-1"], "--seed"),
+                                         (["--seconds", "abc"], "--seconds")])
+def test_simulate_bad_options(args, words, tmp_path):
+    usage_error(invoke("simulate", "--motion", "tai-chi", *args, "-o", tmp_path / "s.h5"),
+                words)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_simulate_seconds_out_of_range(tmp_path):
+    error_line(invoke("simulate", "--motion", "tai-chi", "--seconds", "0.5",
+                      "-o", tmp_path / "s.h5", "--quiet"), "--seconds", code=2)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kind, problem", [("missing", "not found"),
+                                           ("text", "not a BVH"),
+                                           ("truncated", "expected 8 frames")])
+def test_simulate_bad_bvh(kind, problem, tmp_path):
+    from test_bvh import synthetic_bvh
+
+    clip = tmp_path / "clip.bvh"
+    if kind == "text":
+        clip.write_text("hello\nworld\n")
+    elif kind == "truncated":
+        text = synthetic_bvh()
+        clip.write_text(text[: len(text) - 40])
+    out = tmp_path / "s.h5"
+    error_line(invoke("simulate", "--bvh", clip, "-o", out, "--quiet"), clip, problem, code=2)
+    assert not out.exists()
+
+
+def test_simulate_from_a_bvh_clip(tmp_path):
+    from test_bvh import synthetic_bvh
+
+    clip = tmp_path / "clip.bvh"
+    clip.write_text(synthetic_bvh())
+    out = tmp_path / "s.h5"
+    result = ok("simulate", "--bvh", clip, "-o", out, "--quiet")
+    assert result.stdout == ""
+    assert str(out) in result.stderr
+    info = json.loads(ok("info", out, "--json").stdout)
+    assert info["video_frames"] > 10 and info["has_ground_truth"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.bvh", "s.h5"]
+
+
+# -- track ---------------------------------------------------------------------------------
+def test_track_is_deterministic_and_leaves_recorded_data_alone(session, tracked, copy_of):
+    path = copy_of(session, "again.h5")
+    want = recorded(session)
+    ok("track", path, "--particles", PARTICLES, "--seed", 3, "--quiet")
+    first = tracking_state(path)
+    assert first.shape == (N_FRAMES, 38) and np.all(np.isfinite(first))
+    np.testing.assert_array_equal(first, tracking_state(tracked))  # same seed, same result
+    assert recorded(path) == want
+    # tracking again replaces the result; the seed matters
+    ok("track", path, "--particles", PARTICLES, "--seed", 4, "--quiet")
+    assert not np.array_equal(tracking_state(path), first)
+    assert recorded(path) == want
+    settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
+    assert settings["seed"] == 4 and settings["particles"] == int(PARTICLES)
+
+
+def test_track_reports_on_stderr(session, copy_of):
+    path = copy_of(session)
+    result = ok("track", path, "--particles", "20", "--no-video")
+    assert result.stdout == ""
+    assert f"tracked {N_FRAMES} frames" in result.stderr and str(path) in result.stderr
+    settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
+    assert settings["use_video"] is False and settings["use_accel"] is True
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--no-accel", "--no-video"], ["--no-accel", "--no-video"]),
+    (["--particles", "1"], ["--particles"]),
+    (["--particles", "many"], ["--particles"]),
+    (["--seed", "-2"], ["--seed"]),
+    (["--method", "best"], ["--method"]),
+    (["--max-frames", "10"], ["--max-frames", f"{N_FRAMES} video frames"]),
+    (["--max-frames", "0"], ["--max-frames"]),
+])
+def test_track_bad_options_change_nothing(args, words, session, copy_of):
+    path = copy_of(session)
+    before = sha256(path)
+    usage_error(invoke("track", path, *args, "--quiet"), *words)
+    assert sha256(path) == before
+
+
+# -- export --------------------------------------------------------------------------------
+def test_export_csv_to_stdout(tracked):
+    before = sha256(tracked)
+    result = ok("export", tracked, "--csv", "-")
+    assert result.stderr == ""
+    rows = list(csv.reader(io.StringIO(result.stdout)))
+    assert rows[0] == csv_header()
+    body = rows[1:]
+    assert len(body) == N_FRAMES
+    assert all(len(r) == len(rows[0]) for r in body)
+    values = np.array(body, dtype=float)
+    assert np.all(np.isfinite(values))
+    np.testing.assert_array_equal(values[:, 1], np.arange(N_FRAMES))
+    with h5py.File(tracked, "r") as f:
+        t = f["video/t_s"][()]
+        joints = f["tracking/joints"][()]
+    np.testing.assert_allclose(values[:, 0], t, atol=1e-4)
+    cols = [rows[0].index(f"{j}_{a}") for j in JOINTS for a in "xyz"]
+    np.testing.assert_allclose(values[:, cols], joints.reshape(N_FRAMES, -1), atol=1e-5)
+    assert sha256(tracked) == before
+
+
+def test_export_bvh_to_stdout(tracked):
+    result = ok("export", tracked, "--bvh", "-")
+    assert result.stderr == ""
+    bvh = bvh_reader.parse(result.stdout)
+    assert bvh.n_frames == N_FRAMES
+    assert bvh.frame_time == pytest.approx(0.1)
+    assert bvh.joints[0].name == "Hips"
+
+
+def test_export_files_replace_existing_ones_atomically(tracked, tmp_path):
+    before = sha256(tracked)
+    csv_out, bvh_out = tmp_path / "a.csv", tmp_path / "a.bvh"
+    csv_out.write_text("old\n")
+    result = ok("export", tracked, "--csv", csv_out, "--bvh", bvh_out)
+    assert result.stdout == result.stderr == ""
+    assert csv_out.read_text() == ok("export", tracked, "--csv", "-").stdout
+    assert bvh_out.read_text() == ok("export", tracked, "--bvh", "-").stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh", "a.csv"]
+    assert sha256(tracked) == before
+
+
+def test_export_that_cannot_write_leaves_existing_outputs(tracked, tmp_path, monkeypatch):
+    import taichitrack.atomic
+
+    def disk_full(src, dst):
+        raise OSError(28, "No space left on device", str(src), None, str(dst))
+
+    csv_out, bvh_out = tmp_path / "a.csv", tmp_path / "a.bvh"
+    csv_out.write_text("old\n")
+    bvh_out.write_text("old\n")
+    monkeypatch.setattr(taichitrack.atomic.os, "replace", disk_full)
+    result = invoke("export", tracked, "--csv", csv_out, "--bvh", bvh_out)
+    error_line(result, "No space left on device", code=3)
+    assert csv_out.read_text() == bvh_out.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bvh", "a.csv"]
+
+
+def test_export_never_overwrites_the_session(tracked, copy_of):
+    path = copy_of(tracked)
+    before = sha256(path)
+    error_line(invoke("export", path, "--csv", path), path, "session file", code=3)
+    error_line(invoke("export", path, "--bvh", path.parent / "." / path.name), "session file")
+    assert sha256(path) == before
+
+
+@pytest.mark.parametrize("args, words", [
+    ([], ["--csv", "--bvh"]),
+    (["--csv", "-", "--bvh", "-"], ["stdout"]),
+    (["--csv", "same.txt", "--bvh", "./same.txt"], ["different files"]),
+])
+def test_export_usage_errors(args, words, tracked, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    usage_error(invoke("export", tracked, *args), *words)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_export_into_a_folder_or_missing_folder(tracked, tmp_path):
+    usage_error(invoke("export", tracked, "--csv", tmp_path), "--csv", "directory")
+    out = tmp_path / "nowhere" / "a.csv"
+    error_line(invoke("export", tracked, "--csv", out), out, "does not exist", code=3)
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- evaluate ------------------------------------------------------------------------------
+def test_evaluate_json(tracked):
+    before = sha256(tracked)
+    result = ok("evaluate", tracked, "--json")
+    assert result.stderr == ""
+    r = json.loads(result.stdout)
+    assert r["frames"] == N_FRAMES
+    assert list(r["per_joint_mm"]) == list(JOINTS) and len(JOINTS) == 15
+    for key in ("mpjpe_mm", "root_relative_mpjpe_mm", "angle_error_deg"):
+        assert np.isfinite(r[key]) and r[key] > 0, key
+    assert all(np.isfinite(v) and v > 0 for v in r["per_joint_mm"].values())
+    # the same number from the file directly
+    with h5py.File(tracked, "r") as f:
+        err = np.linalg.norm(f["tracking/joints"][()] - f["ground_truth/joints"][()], axis=2)
+    assert r["mpjpe_mm"] == pytest.approx(1000 * err.mean(), rel=1e-9)
+    assert r["mpjpe_mm"] == pytest.approx(np.mean(list(r["per_joint_mm"].values())))
+    assert sha256(tracked) == before
+
+
+def test_evaluate_text(tracked):
+    text = ok("evaluate", tracked).stdout
+    assert "MPJPE" in text and "joint-angle error" in text
+    assert all(j in text for j in JOINTS)
+
+
+# -- info ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("which", ["session", "tracked"])
+def test_info_json(which, request):
+    path = request.getfixturevalue(which)
+    before = sha256(path)
+    result = ok("info", path, "--json")
+    assert result.stderr == ""
+    d = json.loads(result.stdout)
+    assert d["duration_s"] == pytest.approx(SECONDS + 0.1)
+    assert d["video_frames"] == N_FRAMES
+    assert isinstance(d["accel_frames"], int) and 100 <= d["accel_frames"] <= 130  # ~30 Hz
+    assert d["crc_failures"] == 0
+    assert isinstance(d["lost_frames"], int) and d["lost_frames"] >= 0
+    assert d["tracked"] is (which == "tracked")
+    assert sha256(path) == before
+
+
+def test_info_text(tracked):
+    text = ok("info", tracked).stdout
+    assert "video_frames" in text and str(N_FRAMES) in text and "tracked" in text
+
+
+# -- real processes: what reaches a terminal -----------------------------------------------
+def run_cli(*args, **kwargs) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return subprocess.run([sys.executable, "-m", "taichitrack.cli", *map(str, args)],
+                          capture_output=True, text=True, env=env, timeout=120, **kwargs)
+
+
+@pytest.mark.parametrize("command", ["info", "evaluate", "export", "track"])
+def test_subprocess_bad_input_has_no_traceback(command, tmp_path):
+    path = tmp_path / "notes.h5"
+    path.write_text("not a session\n")
+    extra = ["--csv", tmp_path / "out.csv"] if command == "export" else []
+    p = run_cli(command, path, *extra)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stdout + p.stderr
+    assert p.stdout == ""
+    assert p.stderr.strip() == (f"taichitrack: error: {path}: not an HDF5 file (a session "
+                                "file is HDF5)")
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["notes.h5"]
+
+
+def test_subprocess_simulate_refuses_existing(session):
+    before = sha256(session)
+    p = run_cli("simulate", "--motion", "tai-chi", "-o", session)
+    assert p.returncode == 3 and "Traceback" not in p.stderr
+    assert p.stderr.strip() == f"taichitrack: error: {session}: already exists; refusing to " \
+                               "overwrite it"
+    assert sha256(session) == before
+
+
+def test_subprocess_export_to_a_closed_pipe(tracked):
+    """``taichitrack export S --csv - | head -0``: the reader is gone; no traceback."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen([sys.executable, "-m", "taichitrack.cli", "export", str(tracked),
+                             "--csv", "-"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env)
+    proc.stdout.close()  # before the command gets to write
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    assert proc.wait(timeout=120) == 0
+    assert "Traceback" not in err and "Exception ignored" not in err, err
