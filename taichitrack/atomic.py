@@ -30,6 +30,7 @@ def atomic_path(target, overwrite: bool = True):
         yield Path(tmp)
         if not overwrite and target.exists():
             raise OutputError(target, "appeared while writing; refusing to overwrite it")
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs follow the umask
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):
@@ -45,3 +46,9 @@ def atomic_text(target):
         return
     with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
         yield fh
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -131,8 +131,7 @@ def simulate(motion_name, bvh_path, output, seed, seconds, fps, size, measuremen
 @click.option("--no-accel", is_flag=True, help="ablation: ignore the accelerometers")
 @click.option("--no-video", is_flag=True, help="ablation: ignore the camera")
 @click.option("--max-frames", type=click.IntRange(min=3),
-              help="track only the first N frames (N must reach the session's last frame: "
-                   "the session file stores one result per video frame)")
+              help="track only the first N frames (the result covers those frames)")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, max_frames, quiet):
@@ -148,13 +147,6 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, max_fr
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video)
     with Session.open(session) as s:
-        n_video = s.n_video_frames
-        if max_frames is not None and max_frames < n_video:
-            # write_tracking stores exactly one row per video frame; fail now, not after
-            # the whole run
-            raise click.BadParameter(
-                f"{max_frames} is fewer than the {n_video} video frames of {session}; "
-                "partial results cannot be stored in the session file", param_hint="--max-frames")
         res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
     write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),
                    res.elapsed_s)

@@ -371,7 +371,6 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--particles", "many"], ["--particles"]),
     (["--seed", "-2"], ["--seed"]),
     (["--method", "best"], ["--method"]),
-    (["--max-frames", "10"], ["--max-frames", f"{N_FRAMES} video frames"]),
     (["--max-frames", "0"], ["--max-frames"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
@@ -379,6 +378,15 @@ def test_track_bad_options_change_nothing(args, words, session, copy_of):
     before = sha256(path)
     usage_error(invoke("track", path, *args, "--quiet"), *words)
     assert sha256(path) == before
+
+
+def test_track_max_frames_stores_a_prefix(session, copy_of):
+    path = copy_of(session)
+    ok("track", path, "--particles", "20", "--max-frames", "10", "--quiet")
+    rows = list(csv.reader(io.StringIO(ok("export", path, "--csv", "-").stdout)))
+    assert len(rows) == 1 + 10
+    assert json.loads(ok("evaluate", path, "--json").stdout)["frames"] == 10
+    assert json.loads(ok("info", path, "--json").stdout)["tracked"] is True
 
 
 # -- export --------------------------------------------------------------------------------

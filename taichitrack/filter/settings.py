@@ -33,16 +33,19 @@ class TrackSettings:
     coverage: bool | None = None    # None = the method's own
     lookahead: bool | None = None   # None = the method's own (default: on)
     smooth_frames: float | None = None  # batch smoothing sigma in frames; None = method's
+    stance: bool | None = None      # the lower foot does not slide; None = the method's own
+    sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle
     floor: bool = False             # ground-contact prior (measured: not yet a gain)
     sigma_floor_m: float = 0.02     # lowest ankle vs ankle height
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
-    sample_step_px: float = 1.5
+    sample_step_px: float = 2.0
     init_iterations: int = 8
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
     noise_upper_deg: float = 5.0
     noise_lower_deg: float = 7.0
     noise_param_m: float = 0.0015
+    param_prior: float = 0.05       # sd of the subject parameters around the subject file
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -77,6 +80,10 @@ class TrackSettings:
     @property
     def use_lookahead(self) -> bool:
         return self.method == "default" if self.lookahead is None else bool(self.lookahead)
+
+    @property
+    def use_stance(self) -> bool:
+        return self.method == "default" if self.stance is None else bool(self.stance)
 
     @property
     def use_floor(self) -> bool:

@@ -74,6 +74,11 @@ class Tracker:
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
         self.inv_dt2 = 1.0 / dt**2
         self.inv_2var_f = 1.0 / (2 * s.sigma_floor_m**2)
+        self.inv_2var_st = 1.0 / (2 * s.sigma_stance_m**2)
+        p0 = model.default_params()
+        self.params0 = [p0[3 * li:3 * li + 3] for li in range(4)]
+        # relative sd on |y| and the length, absolute (as a fraction of 1 m) on the height
+        self.params_scale = [np.array([p[0], 0.5, p[2]]) for p in self.params0]
         self.state = None
         self.hist = None  # (2, 9, 3) sensor positions at t-1, t-2
 
@@ -118,6 +123,13 @@ class Tracker:
                              self.hist[1, part], self.inv_dt2, obs.f[part], obs.sat[part],
                              obs.sat_value[part], self.inv_2var_a, dynamics)
 
+    def _stance(self, ankles: np.ndarray, previous: np.ndarray) -> np.ndarray:
+        """Motion prior: the stance ankle (N, 3) m stays on the floor and does not slide
+        from ``previous`` (3,) m."""
+        d2 = ((ankles[:, :2] - previous[:2]) ** 2).sum(axis=1)
+        d2 += (ankles[:, 2] - self.model.m.ankle_height) ** 2
+        return -d2 * self.inv_2var_st
+
     def _claimable(self, obs: FrameInput, context: list[Primitives], skip: tuple,
                    center=None, radius=None) -> np.ndarray:
         """(Hc, Wc) uint8 silhouette cells not explained by the other parts' current or
@@ -143,7 +155,11 @@ class Tracker:
         prev = self.state
         est = prev.copy()
         context = g.body_primitives(prev[None]) if cover else None
-        prev_pose = self.model.forward(prev) if look else None
+        prev_pose = self.model.forward(prev)
+        # stance: the lower ankle (both when level) stays where it was
+        ank = prev_pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
+        stance = {2 + k: ank[k] for k in range(2)
+                  if s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02}
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng) if propagate_ \
             else self.p_torso
@@ -160,6 +176,8 @@ class Tracker:
                     prims += g.limb_shapes(li, up, lo)
                     if li >= 2:
                         ankles.append(lo[2][:, 2])
+                    if li in stance:
+                        ll += self._stance(lo[2], stance[li])
                 if s.use_floor:  # someone doing Tai-Chi stands on the floor
                     low = np.minimum(*ankles) - self.model.m.ankle_height
                     ll += -(low * low) * self.inv_2var_f
@@ -191,6 +209,8 @@ class Tracker:
                 lower = g.carried_lower(li, R, end, prev_pose.seg_R[part], prev_pose.seg_R[lp])
                 if s.use_accel and obs.valid[lp]:
                     ll += self._acc(lp, lower[0], lower[1], obs, False)
+                if li in stance:
+                    ll += self._stance(lower[2], stance[li])
             if video:
                 if look:
                     prims = g.limb_shapes(li, (R, o, end), lower)
@@ -205,6 +225,9 @@ class Tracker:
                     c, rad = self._region(o[0], reach, self.model.radius[part - 1])
                     claim = self._claimable(obs, context, skip, c, rad)
                 ll += self._silhouette(prims, obs, claim)
+            if s.param_prior > 0:  # the subject file's measurements, +-param_prior
+                dz = (X[:, 3:] - self.params0[li]) / (s.param_prior * self.params_scale[li])
+                ll -= 0.5 * (dz * dz).sum(axis=1)
             xu, b = estimate(X, ll, s.estimator)
             a0, p0 = 6 + 5 * li, 26 + 3 * li
             est[a0:a0 + 3], est[p0:p0 + 3] = xu[:3], xu[3:]
@@ -235,6 +258,8 @@ class Tracker:
                     skip = (shape_index(li, "lower"), shape_index(li, "extra"))
                     claim = self._claimable(obs, context, skip, c, rad)
                 ll += self._silhouette(prims, obs, claim)
+            if li in stance:
+                ll += self._stance(end, stance[li])
             if li >= 2 and s.use_floor:  # an ankle cannot go through the floor
                 below = np.minimum(end[:, 2] - self.model.m.ankle_height, 0.0)
                 ll += -(below * below) * self.inv_2var_f

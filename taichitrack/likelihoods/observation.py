@@ -73,7 +73,7 @@ def accel_at_video_times(video_t: np.ndarray, accel_t: np.ndarray, counts: np.nd
 class SilhouetteObserver:
     """Turns real camera frames into silhouettes in the ideal (undistorted) image."""
 
-    def __init__(self, camera: Camera, background: BackgroundModel, cell: int = 2):
+    def __init__(self, camera: Camera, background: BackgroundModel, cell: int = 4):
         self.maps = camera.undistort_maps()
         self.bg = background
         self.cell = cell

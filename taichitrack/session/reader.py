@@ -313,11 +313,22 @@ class Session:
         return float(t[-1] - t[0] + np.median(np.diff(t)))
 
     # -- optional groups --------------------------------------------------------------------
-    def _optional(self, group: str, table: dict) -> dict | None:
+    def _optional(self, group: str, table: dict, prefix: bool = False) -> dict | None:
+        """Read an optional group; ``prefix``: it may cover only the first M <= N video
+        frames (a tracking run with --max-frames)."""
         if group not in self._file:
             return None
         dims = {"N": self.n_video_frames}
         first = {"N": "video/t_s"}
+        if prefix:
+            name = f"{group}/state"
+            if name in self._file:
+                m = self._file[name].shape[0] if self._file[name].ndim else -1
+                if not 1 <= m <= dims["N"]:
+                    raise self._bad(f"/{name} has {m} rows; expected 1 to {dims['N']} "
+                                    "(one per video frame, from the first)")
+                dims = {"N": m}
+                first = {"N": name}
         self._layout(fmt.check_datasets, self._file, table, dims, first)
         return {path.split("/", 1)[1]: self._finite(path) for path in table}
 
@@ -336,10 +347,11 @@ class Session:
 
     @property
     def tracking(self) -> dict | None:
-        """None, or the tracker's results: dict(state (N, 38) float64, joints (N, 15, 3)
-        float64 metres world frame, confidence (N, 9) float64 in [0, 1] in PARTS order,
+        """None, or the tracker's results for the first M <= N video frames: dict(state
+        (M, 38) float64, joints (M, 15, 3) float64 metres world frame, confidence (M, 9)
+        float64 in [0, 1] in PARTS order,
         settings (dict), elapsed_s (float), completed_utc, software_version (str))."""
-        out = self._optional(fmt.TRACKING, fmt.TRACKING_DATASETS)
+        out = self._optional(fmt.TRACKING, fmt.TRACKING_DATASETS, prefix=True)
         if out is None:
             return None
         c = out["confidence"]

@@ -81,8 +81,9 @@ def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.n
     elapsed = fmt.check_scalar("elapsed_s", elapsed_s, minimum=0.0)
     with Session.open(path) as session:
         n_video = session.n_video_frames
-    if n != n_video:
-        raise ValueError(f"Expected one row per video frame (N = {n_video}), got {n} rows")
+    if not 1 <= n <= n_video:
+        raise ValueError(f"Expected one row per video frame from the first (1 to "
+                         f"{n_video} rows), got {n} rows")
 
     try:
         f = h5py.File(path, "r+", libver=fmt.LIBVER)

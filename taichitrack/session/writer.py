@@ -303,6 +303,9 @@ class SessionWriter:
         self._closed = True
 
     def _publish(self) -> None:
+        from ..atomic import _umask
+
+        os.chmod(self.tmp_path, 0o666 & ~_umask())  # mkstemp made it 0600
         if self.overwrite:
             os.replace(self.tmp_path, self.path)
         else:

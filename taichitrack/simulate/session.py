@@ -85,6 +85,8 @@ def build_motion(model: BodyModel, motion_name, bvh_path, seconds, yaw):
             raise InputError(p, "BVH file not found")
         try:
             return motion_from_bvh(p, model, yaw=yaw)
+        except InputError:
+            raise
         except (ValueError, UnicodeDecodeError) as exc:
             raise InputError(p, str(exc)) from None
     return builtin_motion(motion_name, model, seconds=seconds, yaw=yaw)
