@@ -88,6 +88,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     bar.close()
     states = smooth_states(session_wide_params(states), settings.smoothing)
     joints = model.joints(states)
+    timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})
     return TrackResult(states, joints, conf, settings, time.perf_counter() - t_start, timings)
 
 

@@ -8,6 +8,8 @@ resamples; children are then tracked in the frame of their parent's estimate.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
@@ -80,7 +82,9 @@ class Tracker:
         # relative sd on |y| and the length, absolute (as a fraction of 1 m) on the height
         self.params_scale = [np.array([p[0], 0.5, p[2]]) for p in self.params0]
         self.state = None
-        self.hist = None  # (2, 9, 3) sensor positions at t-1, t-2
+        self.hist = None
+        #: seconds spent per stage of the filter, summed over the frames
+        self.timing: dict[str, float] = {}  # (2, 9, 3) sensor positions at t-1, t-2
 
     # -- setup ----------------------------------------------------------------------------
     def start(self, state0: np.ndarray, spread: float = 1.0):
@@ -123,6 +127,11 @@ class Tracker:
                              self.hist[1, part], self.inv_dt2, obs.f[part], obs.sat[part],
                              obs.sat_value[part], self.inv_2var_a, dynamics)
 
+    def _tick(self, stage: str, since: float) -> float:
+        now = time.perf_counter()
+        self.timing[stage] = self.timing.get(stage, 0.0) + now - since
+        return now
+
     def _stance(self, ankles: np.ndarray, previous: np.ndarray) -> np.ndarray:
         """Motion prior: the stance ankle (N, 3) m stays on the floor and does not slide
         from ``previous`` (3,) m."""
@@ -160,6 +169,7 @@ class Tracker:
         ank = prev_pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
         stance = {2 + k: ank[k] for k in range(2)
                   if s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02}
+        clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng) if propagate_ \
             else self.p_torso
@@ -193,6 +203,7 @@ class Tracker:
         Rt, ot, nt = g.torso_frames(xt[None])
         if cover:
             context[0:3] = [_take(p, 0) for p in g.torso_shapes(Rt, ot, nt)]
+        clock = self._tick("torso", clock)
         # -- upper segments ------------------------------------------------------------
         upper_est = []
         for li in range(4):
@@ -238,6 +249,7 @@ class Tracker:
             if cover:
                 context[shape_index(li, "upper")] = _take(
                     g.capsule(ou, eu, self.model.radius[part - 1]), 0)
+        clock = self._tick("upper arms and thighs", clock)
         # -- lower segments ------------------------------------------------------------
         for li in range(4):
             part = LOWER_PART[li]
@@ -268,6 +280,7 @@ class Tracker:
             est[a0 + 3:a0 + 5] = xl
             conf[part] = np.exp(ll[b])
             self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
+        self._tick("forearms and shanks", clock)
         self.state = est
         p = self.model.forward(est).sensor_p
         self.hist = np.stack([p, self.hist[0]])
