@@ -33,6 +33,7 @@ class TrackSettings:
     coverage: bool | None = None    # None = the method's own
     lookahead: bool | None = None   # None = the method's own (default: on)
     smooth_frames: float | None = None  # batch smoothing sigma in frames; None = method's
+    velocity: float | None = None   # constant-velocity prediction, damped; None = method's
     stance: bool | None = None      # the lower foot does not slide; None = the method's own
     sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle
     floor: bool = False             # ground-contact prior (measured: not yet a gain)
@@ -80,6 +81,12 @@ class TrackSettings:
     @property
     def use_lookahead(self) -> bool:
         return self.method == "default" if self.lookahead is None else bool(self.lookahead)
+
+    @property
+    def velocity_gain(self) -> float:
+        if self.velocity is not None:
+            return float(self.velocity)
+        return 0.0  # measured: a damped constant-velocity drift amplified jitter (off)
 
     @property
     def use_stance(self) -> bool:

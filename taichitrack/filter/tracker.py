@@ -91,6 +91,7 @@ class Tracker:
         """Initialise every part's particles around the (38,) state ``state0``."""
         x = np.asarray(state0, float)
         self.state = x.copy()
+        self.prev2 = x.copy()  # the estimate before the last: velocity zero at the start
         n, rng = self.n, self.rng
         self.p_torso = x[0:6] + rng.standard_normal((n, 6)) * self.sig_torso * spread
         self.p_upper, self.p_lower = [], []
@@ -171,8 +172,9 @@ class Tracker:
                   if s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02}
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
-        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng) if propagate_ \
-            else self.p_torso
+        vel = s.velocity_gain * (prev - self.prev2) if propagate_ else np.zeros(38)
+        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng, vel[0:6]) \
+            if propagate_ else self.p_torso
         R, o, neck = g.torso_frames(X)
         ll = np.zeros(n)
         if s.use_accel and obs.valid[0]:
@@ -208,7 +210,9 @@ class Tracker:
         upper_est = []
         for li in range(4):
             part = UPPER_PART[li]
-            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng) \
+            a0 = 6 + 5 * li
+            drift = np.r_[vel[a0:a0 + 3], 0.0, 0.0, 0.0]
+            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng, drift) \
                 if propagate_ else self.p_upper[li]
             R, o, end = g.upper_frames(li, Rt[0], ot[0], X)
             ll = np.zeros(n)
@@ -254,8 +258,9 @@ class Tracker:
         for li in range(4):
             part = LOWER_PART[li]
             Ru, eu = upper_est[li]
-            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng) \
-                if propagate_ else self.p_lower[li]
+            a0 = 6 + 5 * li
+            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng,
+                          vel[a0 + 3:a0 + 5]) if propagate_ else self.p_lower[li]
             R, o, end = g.lower_frames(li, Ru, eu, X)
             ll = np.zeros(n)
             if s.use_accel and obs.valid[part]:
@@ -281,6 +286,8 @@ class Tracker:
             conf[part] = np.exp(ll[b])
             self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
         self._tick("forearms and shanks", clock)
+        if propagate_:
+            self.prev2 = prev
         self.state = est
         p = self.model.forward(est).sensor_p
         self.hist = np.stack([p, self.hist[0]])

@@ -84,7 +84,11 @@ def build_motion(model: BodyModel, motion_name, bvh_path, seconds, yaw):
         if not p.is_file():
             raise InputError(p, "BVH file not found")
         try:
-            return motion_from_bvh(p, model, yaw=yaw)
+            # centre the clip's path on the capture area (a walk would otherwise leave
+            # the camera's view): start where its mean floor position lands on the origin
+            m0 = motion_from_bvh(p, model, yaw=yaw)
+            xy = m0.states(np.linspace(0.0, m0.duration, 200))[:, 0:2].mean(axis=0)
+            return motion_from_bvh(p, model, x=-xy[0], y=-xy[1], yaw=yaw)
         except InputError:
             raise
         except (ValueError, UnicodeDecodeError) as exc:
