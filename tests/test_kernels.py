@@ -142,3 +142,24 @@ def test_reflect_into(rng):
     _reflect_into(x, lo, hi)
     np.testing.assert_allclose(x, want)
     assert np.all((x[:, 0] >= -1) & (x[:, 0] <= 1) & (x[:, 2] >= 0) & (x[:, 2] <= 2))
+
+
+def test_project_capsule(rng):
+    from taichitrack.likelihoods.silhouette import _project_capsule
+
+    p0 = rng.normal(size=(40, 3)) + [0, 0, 3]
+    p1 = rng.normal(size=(40, 3)) + [0, 0, 3]
+    R = naive.torso_rotations(rng.uniform(-0.2, 0.2, (1, 3)))[0]
+    t = np.array([0.1, -0.1, 0.2])
+    p1[5] = R.T @ (np.array([0.3, 0.2, 0.02]) - t)  # an end at the camera plane
+    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
+    a, b, ra, rb = _project_capsule(p0, p1, 0.05, R, t, K)
+    a2, za = naive.project(p0, R, t, K)
+    b2, zb = naive.project(p1, R, t, K)
+    np.testing.assert_allclose(a, a2, atol=1e-9)
+    np.testing.assert_allclose(b, b2, atol=1e-9)
+    want_ra = 300 * 0.05 / np.maximum(za, 1e-3)
+    want_ra[(za < 0.05) | (zb < 0.05)] = -1.0
+    np.testing.assert_allclose(ra, want_ra)
+    np.testing.assert_allclose(rb, 300 * 0.05 / np.maximum(zb, 1e-3))
+    assert ra[5] == -1.0

@@ -10,7 +10,7 @@ import numpy as np
 from ..body.camera import Camera
 from ..body.kernels import _chain_rotations, _limb_origins, _segment_ends, _torso_rotations
 from ..body.model import SIGNS, BodyModel
-from ..likelihoods.silhouette import _project
+from ..likelihoods.silhouette import _project, _project_capsule
 
 
 @dataclass
@@ -74,12 +74,9 @@ class PartGeometry:
 
     def capsule(self, o: np.ndarray, end: np.ndarray, radius: float) -> Primitives:
         """A limb cylinder of ``radius`` m between o and end (N, 3) as a 2-D capsule."""
-        a, za = self.project(o)
-        b, zb = self.project(end)
-        ra = self.fx * radius / np.maximum(za, 1e-3)
-        rb = self.fx * radius / np.maximum(zb, 1e-3)
-        behind = (za < 0.05) | (zb < 0.05)
-        ra[behind] = -1.0
+        c = self.cam
+        a, b, ra, rb = _project_capsule(np.ascontiguousarray(o), np.ascontiguousarray(end),
+                                        float(radius), c.R, c.t, c.K)
         return Primitives(a, b, ra, rb, True)
 
     def appendage(self, limb: int, R: np.ndarray, end: np.ndarray) -> Primitives:

@@ -188,3 +188,34 @@ class SilhouetteScorer:
         rnd = np.array([p.round_ends for p in prims])
         _capsule_sample(a, b, ra, rb, rnd, self.mask, self.step, claim, self.shift,
                         self.stamp, base, out)
+
+
+@njit(**JIT)
+def _project_capsule(p0, p1, radius, R_cw, t_cw, K):
+    """A cylinder of ``radius`` m between world points p0 and p1 (N, 3) as the 2-D
+    primitive of ``_capsule_sample``: ends a, b (N, 2) px and half-widths ra, rb (N,) px
+    (fx * radius / depth); ra = -1 where an end is within 5 cm of the camera plane."""
+    n = p0.shape[0]
+    a = np.empty((n, 2))
+    b = np.empty((n, 2))
+    ra = np.empty(n)
+    rb = np.empty(n)
+    for i in range(n):
+        za = 0.0
+        zb = 0.0
+        for e in range(2):
+            P = p0 if e == 0 else p1
+            x = R_cw[0, 0] * P[i, 0] + R_cw[0, 1] * P[i, 1] + R_cw[0, 2] * P[i, 2] + t_cw[0]
+            y = R_cw[1, 0] * P[i, 0] + R_cw[1, 1] * P[i, 1] + R_cw[1, 2] * P[i, 2] + t_cw[1]
+            z = R_cw[2, 0] * P[i, 0] + R_cw[2, 1] * P[i, 1] + R_cw[2, 2] * P[i, 2] + t_cw[2]
+            d = max(z, 1e-3)
+            u = K[0, 0] * x / d + K[0, 1] * y / d + K[0, 2]
+            v = K[1, 1] * y / d + K[1, 2]
+            r = K[0, 0] * radius / d
+            if e == 0:
+                a[i, 0], a[i, 1], ra[i], za = u, v, r, z
+            else:
+                b[i, 0], b[i, 1], rb[i], zb = u, v, r, z
+        if za < 0.05 or zb < 0.05:
+            ra[i] = -1.0
+    return a, b, ra, rb
