@@ -163,3 +163,14 @@ def test_project_capsule(rng):
     np.testing.assert_allclose(ra, want_ra)
     np.testing.assert_allclose(rb, 300 * 0.05 / np.maximum(zb, 1e-3))
     assert ra[5] == -1.0
+
+
+def test_rotate_and_place_all(rng):
+    from taichitrack.body.kernels import _place_all, _rotate_all
+
+    R = _rot(rng, 30)
+    M = _rot(rng, 1)[0]
+    o = rng.normal(size=(30, 3))
+    v = rng.normal(size=3)
+    np.testing.assert_allclose(_rotate_all(R, M), R @ M, atol=1e-12)
+    np.testing.assert_allclose(_place_all(R, o, v), o + R @ v, atol=1e-12)

@@ -8,7 +8,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..body.camera import Camera
-from ..body.kernels import _chain_rotations, _limb_origins, _segment_ends, _torso_rotations
+from ..body.kernels import (
+    _chain_rotations,
+    _limb_origins,
+    _place_all,
+    _rotate_all,
+    _segment_ends,
+    _torso_rotations,
+)
 from ..body.model import SIGNS, BodyModel
 from ..likelihoods.silhouette import _project, _project_capsule
 
@@ -144,9 +151,9 @@ class PartGeometry:
         Ru0, ou0, _ = self.upper_frames(limb, Rt0, est[0:3], xu)
         Rl0, _, _ = self.lower_frames(limb, Ru0[0], ou0[0], est[None, a0 + 3:a0 + 5])
         s_loc = Rt0.T @ (ou0[0] - est[0:3])
-        Ru = R_T @ (Rt0.T @ Ru0[0])
-        ou = o_T + R_T @ s_loc
-        eu = ou - est[p0 + 2] * Ru[:, :, 2]
+        Ru = _rotate_all(R_T, Rt0.T @ Ru0[0])
+        ou = _place_all(R_T, o_T, s_loc)
+        eu = _place_all(Ru, ou, np.array([0.0, 0.0, -est[p0 + 2]]))
         lower = self.carried_lower(limb, Ru, eu, Ru0[0], Rl0[0])
         return (Ru, ou, eu), lower
 
@@ -154,8 +161,8 @@ class PartGeometry:
                       R_up0: np.ndarray, R_lo0: np.ndarray):
         """A lower segment carried by N upper-segment hypotheses (R_up (N, 3, 3), its
         distal ends o_lo (N, 3)) at the relative rotation R_up0^T R_lo0 (both (3, 3))."""
-        Rl = R_up @ (R_up0.T @ R_lo0)
-        el = o_lo - self.model.lower_length[limb] * Rl[:, :, 2]
+        Rl = _rotate_all(R_up, R_up0.T @ R_lo0)
+        el = _place_all(Rl, o_lo, np.array([0.0, 0.0, -self.model.lower_length[limb]]))
         return Rl, o_lo, el
 
     def limb_shapes(self, limb: int, upper, lower) -> list[Primitives]:
