@@ -70,7 +70,33 @@ def initial_state(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer
                 st[3] += yaw
                 fine.append(st)
     fine = np.array(fine)
-    return fine[int(np.argmax(_body_score(geom, fine, scorer, w)))]
+    best = fine[int(np.argmax(_body_score(geom, fine, scorer, w)))]
+    return refine_subject(model, geom, scorer, best, w)
+
+
+#: subject parameters refined from the reference pose, one at a time (both sides at
+#: once): state indices of the left and right copies and the search range (x the value)
+_REFINE = (((34, 37), "thigh_length"), ((28, 31), "upper_arm_length"),
+           ((26, 29), "shoulder_offset_y"), ((32, 35), "hip_offset_y"))
+
+
+def refine_subject(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer,
+                   state: np.ndarray, w=(1.0, 1.0), rel: float = 0.12) -> np.ndarray:
+    """The hard-to-measure subject parameters from the reference pose (the paper's
+    parameters l0,x, l0,y and the upper segments' lengths): one-dimensional searches of
+    +-``rel`` around the subject file's values, with the pelvis kept on the legs."""
+    st = state.copy()
+    for idx, _name in _REFINE:
+        cands = []
+        for f in np.linspace(1 - rel, 1 + rel, 13):
+            c = st.copy()
+            c[list(idx)] *= f
+            if idx == (34, 37):  # longer thighs lift the pelvis
+                c[2] = st[2] + (c[34] - st[34])
+            cands.append(c)
+        cands = np.array(cands)
+        st = cands[int(np.argmax(_body_score(geom, cands, scorer, w)))]
+    return st
 
 
 def _body_score(geom: PartGeometry, states: np.ndarray, scorer: SilhouetteScorer,

@@ -91,6 +91,8 @@ class Tracker:
         """Initialise every part's particles around the (38,) state ``state0``."""
         x = np.asarray(state0, float)
         self.state = x.copy()
+        # the subject parameters' prior: where initialisation found them
+        self.params0 = [x[26 + 3 * li:29 + 3 * li].copy() for li in range(4)]
         self.prev2 = x.copy()  # the estimate before the last: velocity zero at the start
         n, rng = self.n, self.rng
         self.p_torso = x[0:6] + rng.standard_normal((n, 6)) * self.sig_torso * spread
@@ -100,7 +102,7 @@ class Tracker:
             xu = np.r_[x[a0:a0 + 3], x[p0:p0 + 3]]
             pu = xu + rng.standard_normal((n, 6)) * self.sig_upper * spread
             pl = x[a0 + 3:a0 + 5] + rng.standard_normal((n, 2)) * self.sig_lower * spread
-            pu[:, 3:] = xu[3:]  # subject parameters start from the subject file
+            pu[:, 3:] = xu[3:]  # subject parameters start from the initial estimate
             for arr, (lo, hi) in ((pu, self.lim_upper[li]), (pl, self.lim_lower[li])):
                 np.clip(arr, lo, hi, out=arr)
             self.p_upper.append(pu)
