@@ -110,11 +110,15 @@ class PartGeometry:
         e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
         ext = width_half * np.abs(np.einsum("ni,ni->n", e, R[:, :, 1])) + depth_half * np.abs(
             np.einsum("ni,ni->n", e, R[:, :, 0]))
+        # the outline's edges lie on the near half of the cuboid: take their depth there
+        v = view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+        near = 0.5 * (width_half * np.abs(np.einsum("ni,ni->n", v, R[:, :, 1]))
+                      + depth_half * np.abs(np.einsum("ni,ni->n", v, R[:, :, 0])))
         base = o - axis * self.model.m.hip_drop  # the cuboid covers the pelvis too
         a, za = self.project(base)
         b, zb = self.project(neck)
-        ra = self.fx * ext / np.maximum(za, 1e-3)
-        rb = self.fx * ext / np.maximum(zb, 1e-3)
+        ra = self.fx * ext / np.maximum(za - near, 1e-3)
+        rb = self.fx * ext / np.maximum(zb - near, 1e-3)
         behind = (za < 0.05) | (zb < 0.05)
         ra[behind] = -1.0
         return Primitives(a, b, ra, rb, False)

@@ -27,12 +27,13 @@ class TrackSettings:
     use_accel: bool = True
     use_video: bool = True
     estimate: str = ""              # "map" | "mean"; "" = the method's own
-    sigma_accel: float = 0.8        # m/s^2
+    sigma_accel: float = 0.4        # m/s^2
     sigma_silhouette: float = 0.15  # fraction of predicted pixels outside the silhouette
     sigma_coverage: float = 0.4     # fraction of claimable pixels left unexplained
     coverage: bool | None = None    # None = the method's own
     lookahead: bool | None = None   # None = the method's own (default: on)
     smooth_frames: float | None = None  # batch smoothing sigma in frames; None = method's
+    sigma_heading_deg: float = 0.0  # prior: the heading stays near the initial one (0: off)
     velocity: float | None = None   # constant-velocity prediction, damped; None = method's
     stance: bool | None = None      # the lower foot does not slide; None = the method's own
     sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle

@@ -91,6 +91,7 @@ class Tracker:
         """Initialise every part's particles around the (38,) state ``state0``."""
         x = np.asarray(state0, float)
         self.state = x.copy()
+        self.yaw0 = float(x[3])
         # the subject parameters' prior: where initialisation found them
         self.params0 = [x[26 + 3 * li:29 + 3 * li].copy() for li in range(4)]
         self.prev2 = x.copy()  # the estimate before the last: velocity zero at the start
@@ -179,6 +180,9 @@ class Tracker:
             if propagate_ else self.p_torso
         R, o, neck = g.torso_frames(X)
         ll = np.zeros(n)
+        if s.sigma_heading_deg > 0:  # subjects face the camera, more or less
+            dyaw = (X[:, 3] - self.yaw0 + np.pi) % (2 * np.pi) - np.pi
+            ll -= 0.5 * (dyaw / np.radians(s.sigma_heading_deg)) ** 2
         if s.use_accel and obs.valid[0]:
             ll += self._acc(0, R, o, obs, dyn)
         if video:
