@@ -10,7 +10,9 @@ import hashlib
 import json
 import os
 import platform
+import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -80,8 +82,19 @@ class SimSpec:
         return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
     @property
+    def stem(self) -> str:
+        length = "" if self.seconds is None else f"-{self.seconds:g}s"
+        return f"{self.label}{length}-seed{self.seed}"
+
+    @property
     def path(self) -> Path:
-        return SESSIONS_DIR / f"{self.label}-{self.key()}.h5"
+        return SESSIONS_DIR / f"{self.stem}-{self.key()}.h5"
+
+    def stale(self) -> list[Path]:
+        """Cached versions of this session from another simulator source (or BVH file)."""
+        pat = re.compile(re.escape(self.stem) + r"-[0-9a-f]{12}\.h5")
+        return [p for p in SESSIONS_DIR.glob(f"{self.stem}-*.h5")
+                if pat.fullmatch(p.name) and p != self.path]
 
 
 def simulate_spec(spec: SimSpec, path) -> dict:
@@ -96,6 +109,8 @@ def simulate_spec(spec: SimSpec, path) -> dict:
     t0 = time.perf_counter()
     info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh, seed=spec.seed,
                             options=SimOptions(seconds=spec.seconds), progress=False)
+    for old in spec.stale():
+        old.unlink(missing_ok=True)
     return {"path": str(path), "cached": False, "wall_s": time.perf_counter() - t0, **info}
 
 
@@ -145,24 +160,43 @@ def track_cmd(session, particles: int, seed: int, *extra: str) -> list[str]:
             "--particles", str(particles), "--seed", str(seed), *extra]
 
 
+#: Runs argv[2:] and writes its ru_maxrss (KiB) and CPU seconds to argv[1]. Linux starts a
+#: process' peak RSS at the RSS of the process it was forked from, so the command is started
+#: from this small launcher (a few MiB), not from the benchmark (hundreds of MiB).
+_LAUNCHER = """\
+import os, sys
+pid = os.posix_spawnp(sys.argv[2], sys.argv[2:], os.environ)
+_, status, ru = os.wait4(pid, 0)
+with open(sys.argv[1], "w") as fh:
+    fh.write(f"{ru.ru_maxrss} {ru.ru_utime + ru.ru_stime}")
+sys.exit(os.waitstatus_to_exitcode(status) & 255)
+"""
+
+
 def run_child(cmd, env=None) -> ChildRun:
     """Run ``cmd`` (cwd: the repository) and return its wall time and its own peak RSS."""
-    with tempfile.TemporaryFile() as err:
+    TMP_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryFile() as err, \
+            tempfile.TemporaryDirectory(dir=TMP_DIR, prefix="child-") as d:
+        report = Path(d) / "rusage"
         t0 = time.perf_counter()
-        p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
-                             stdout=subprocess.DEVNULL, stderr=err)
+        p = subprocess.Popen([sys.executable, "-S", "-c", _LAUNCHER, str(report), *cmd],
+                             cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
+                             stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
         try:
-            _, status, usage = os.wait4(p.pid, 0)
+            p.wait()
         except BaseException:
-            p.kill()
+            os.killpg(p.pid, signal.SIGKILL)
             p.wait()
             raise
         wall = time.perf_counter() - t0
-        p.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         text = err.read().decode(errors="replace")
-    return ChildRun(p.returncode, wall, usage.ru_maxrss / 1024.0,  # Linux: KiB
-                    usage.ru_utime + usage.ru_stime, text)
+        try:
+            maxrss_kib, cpu_s = (float(v) for v in report.read_text().split())
+        except (OSError, ValueError):  # the launcher itself failed
+            maxrss_kib, cpu_s = float("nan"), float("nan")
+    return ChildRun(p.returncode, wall, maxrss_kib / 1024.0, cpu_s, text)  # Linux: KiB
 
 
 # -- other users of the CPUs ---------------------------------------------------------------------

@@ -13,6 +13,8 @@ from .common import cli_env, md_table, num, run_child, scratch_copy, track_cmd
 
 CLI = "`taichitrack track`"
 CHILD = "`track_session`"
+IMPORTS = "imports"
+IMPORT_CODE = "import taichitrack.cli, taichitrack.filter.run, taichitrack.session"
 
 
 def _child_cmd(session, particles: int, seed: int, max_frames: int) -> list[str]:
@@ -21,6 +23,8 @@ def _child_cmd(session, particles: int, seed: int, max_frames: int) -> list[str]
 
 
 def _run(kind: str, sess: dict, max_frames, particles, seed, env):
+    if kind == IMPORTS:
+        return run_child([sys.executable, "-c", IMPORT_CODE], env).check("imports")
     if kind == CLI:
         with scratch_copy(sess["path"]) as copy:
             return run_child(track_cmd(copy, particles, seed), env).check("taichitrack track")
@@ -33,6 +37,7 @@ def measure(short: dict, long: dict, max_frames: int, full: bool, particles: int
     """``short``/``long``: {"path", "facts", "seconds"}."""
     env = cli_env()
     plan = [(None, CHILD, short, 3),  # warm-up: fills the Numba cache if it is cold
+            ("imports only", IMPORTS, short, 0),
             ("baseline", CHILD, short, 3),
             ("whole session", CLI, short, None),
             (f"first {max_frames} frames", CHILD, short, max_frames),
@@ -46,11 +51,13 @@ def measure(short: dict, long: dict, max_frames: int, full: bool, particles: int
             continue
         n = sess["facts"]["frames"]
         tracked = n if limit is None else min(n, limit)
+        if kind == IMPORTS:
+            n = tracked = "–"
         rows.append({"run": what, "kind": kind, "seconds": sess["seconds"],
                      "session_frames": n, "tracked": tracked, "file_mb": sess["facts"]["mb"],
                      "max_rss_mib": r.max_rss_mib, "wall_s": r.wall_s})
         log(f"[memory] {sess['seconds']:g} s session, {what} ({kind.strip('`')}): peak RSS "
-            f"{r.max_rss_mib:.0f} MiB, {tracked} frames in {r.wall_s:.1f} s")
+            f"{r.max_rss_mib:.1f} MiB, {tracked} frames in {r.wall_s:.1f} s")
     return {"rows": rows, "full": full, "max_frames": max_frames, "particles": particles,
             "sim_s": {short["seconds"]: short.get("sim_s"), long["seconds"]: long.get("sim_s")}}
 
@@ -61,35 +68,46 @@ def _length(seconds: float) -> str:
 
 def render(res: dict) -> str:
     rows = res["rows"]
-    table = [[_length(r["seconds"]), r["run"], r["kind"], r["session_frames"], r["tracked"],
-              num(r["file_mb"]), f"**{r['max_rss_mib']:.0f}**", num(r["wall_s"])]
+    table = [["–", r["run"], "`python -c 'import …'`", "–", "–", "–",
+              num(r["max_rss_mib"]), num(r["wall_s"])] if r["kind"] == IMPORTS else
+             [_length(r["seconds"]), r["run"], r["kind"], r["session_frames"], r["tracked"],
+              num(r["file_mb"]), f"**{num(r['max_rss_mib'])}**", num(r["wall_s"])]
              for r in rows]
+    rows = [r for r in rows if r["kind"] != IMPORTS]
     long = max(r["seconds"] for r in rows)
     short = min(r["seconds"] for r in rows)
     p = res["particles"]
     lines = [
-        "Peak resident memory (`ru_maxrss` of the child process, read with `os.wait4`) of "
-        f"one child at a time, {p} particles, warm Numba cache, on a simulated `tai-chi` "
+        "Peak resident memory (`ru_maxrss` of the child process, read with `os.wait4` by a "
+        "10 MiB launcher that starts it: Linux starts a process' peak at the RSS of the "
+        f"process it was forked from) of one child at a time, {p} particles, warm Numba "
+        "cache, on a simulated `tai-chi` "
         "session (the motion time-stretched to the session's length; 10 fps, 320×240 JPEG). "
         f"{CLI} = `python -m taichitrack.cli track SESSION --quiet --particles {p}` on a "
         "fresh copy of the session (it stores its result there); "
         f"{CHILD} = `python -m benchmarks.track_child SESSION --max-frames N`, the library "
         "call on the first N frames, nothing stored (the command refuses `--max-frames` below "
-        "a session's length). The baseline tracks 3 frames: interpreter, imports, compiled "
-        "kernels, the open session and the background model.", "",
+        f"a session's length). *imports only* = `python -c '{IMPORT_CODE}'`; the baseline "
+        "tracks 3 frames: interpreter, imports, compiled kernels, the open session and the "
+        "background model.", "",
         md_table(["session", "run", "by", "frames in session", "frames tracked", "file (MB)",
                   "peak RSS (MiB)", "wall (s)"], table, {3, 4, 5, 6, 7}), ""]
     same = [r for r in rows if r["kind"] == CHILD and r["tracked"] == res["max_frames"]]
     if len(same) == 2 and same[0]["seconds"] != same[1]["seconds"]:
         d = same[1]["max_rss_mib"] - same[0]["max_rss_mib"]
         lines.append(f"Same {res['max_frames']} frames tracked, {_length(long)} instead of "
-                     f"{_length(short)} session: {d:+.0f} MiB peak.")
+                     f"{_length(short)} session: {d:+.1f} MiB peak.")
+    peaks = [r["max_rss_mib"] for r in rows]
+    if max(peaks) - min(peaks) < 2.0:
+        lines.append("The peak is the same within 2 MiB in every tracking run: it is reached "
+                     "by the time 3 frames are tracked (start-up: imports, compiled kernels, "
+                     "background model); more frames or a longer session do not raise it.")
     if res["full"]:
         a = next(r for r in rows if r["kind"] == CLI and r["seconds"] == short)
         b = next(r for r in rows if r["kind"] == CLI and r["seconds"] == long)
         per = (b["max_rss_mib"] - a["max_rss_mib"]) / max(1, b["tracked"] - a["tracked"])
         lines.append(f"The {_length(long)} session was also tracked whole (`--full`): "
-                     f"{b['max_rss_mib'] - a['max_rss_mib']:+.0f} MiB peak against the "
+                     f"{b['max_rss_mib'] - a['max_rss_mib']:+.1f} MiB peak against the "
                      f"{_length(short)} one, {1024 * per:.1f} KiB per extra frame.")
     else:
         lines.append(f"The {_length(long)} session was tracked for its first "

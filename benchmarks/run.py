@@ -1,9 +1,9 @@
 """taichitrack benchmarks: accuracy, speed and peak memory; prints the numbers and writes
 docs/benchmarks.md (``make bench``).
 
-    .venv/bin/python benchmarks/run.py                  # everything (about 10 min on 2 cores)
-    .venv/bin/python benchmarks/run.py --full           # + the full 10-minute memory run
-    .venv/bin/python benchmarks/run.py --quick          # smoke test (a few minutes)
+    .venv/bin/python benchmarks/run.py                  # everything (about 9 min on 2 cores)
+    .venv/bin/python benchmarks/run.py --full           # + the whole 10-minute memory run
+    .venv/bin/python benchmarks/run.py --quick          # smoke test (about 2 min)
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
 
 Simulated sessions are cached in out/bench/sessions/ (git-ignored), keyed by their
@@ -72,7 +72,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="worker processes for the accuracy section (default: up to 2)")
     ap.add_argument("--full", action="store_true",
-                    help="memory: also track the whole 10-minute session (about 7 min more)")
+                    help="memory: also track the whole 10-minute session (6001 frames; about "
+                         "3 min more at 35 frames/s)")
     ap.add_argument("--idle-wait", type=float, default=60.0, metavar="SECONDS",
                     help="before the speed section, wait up to this long for other processes "
                          "to leave the CPUs idle (default 60; 0: do not wait)")
@@ -157,10 +158,10 @@ def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> d
         if kind == "sim":
             if isinstance(out, Exception):
                 sims[spec] = {"error": f"{type(out).__name__}: {out}"}
-                log(f"[simulate] {spec.label}: FAILED {sims[spec]['error']}")
+                log(f"[simulate] {spec.stem}: FAILED {sims[spec]['error']}")
                 return []
             sims[spec] = out
-            log(f"[simulate] {spec.label}: {out.get('video_frames', '?')} frames in "
+            log(f"[simulate] {spec.stem}: {out.get('video_frames', '?')} frames in "
                 f"{out['wall_s']:.1f} s")
             return track_jobs(spec)
         config = tag[2]
@@ -341,7 +342,7 @@ def main(argv=None) -> int:
     acc_specs = accuracy.specs(plan.motions, plan.clips, plan.seconds, plan.seed) \
         if "accuracy" in plan.sections else []
     speed_spec = SimSpec("tai-chi", motion="tai-chi", seconds=plan.seconds, seed=plan.seed)
-    mem_specs = [SimSpec(f"tai-chi-{s:g}s", motion="tai-chi", seconds=s, seed=plan.seed)
+    mem_specs = [SimSpec("tai-chi", motion="tai-chi", seconds=s, seed=plan.seed)
                  for s in plan.mem_seconds]
     others = ([speed_spec] if "speed" in plan.sections else []) + \
         (mem_specs if "memory" in plan.sections else [])
@@ -355,11 +356,11 @@ def main(argv=None) -> int:
     outcome = simulate_and_track(plan, acc_specs, others, log)
     pool_s = time.perf_counter() - t0
     timings, blocks, results = {}, {}, {"meta": meta, "plan": repr(plan)}
-    failed = [s.label for s in others if "error" in outcome["sims"].get(s, {"error": 1})]
+    failed = [s.stem for s in others if "error" in outcome["sims"].get(s, {"error": 1})]
     if failed:
         raise SystemExit(f"simulation failed for {', '.join(failed)}: "
                          + "; ".join(outcome["sims"].get(s, {}).get("error", "?")
-                                     for s in others if s.label in failed))
+                                     for s in others if s.stem in failed))
     if "accuracy" in plan.sections:
         res = accuracy_result(plan, acc_specs, outcome, pool_s)
         results["accuracy"] = res
