@@ -3,7 +3,7 @@ session (warm Numba cache), one child at a time.
 
 Two kinds of child: the ``taichitrack track`` command (whole sessions; it stores the result
 in a throw-away copy of the session) and ``benchmarks.track_child`` (``track_session`` on the
-first N frames, nothing stored: the command refuses ``--max-frames`` below the length)."""
+first N frames, nothing stored, so that the session file is not touched)."""
 
 from __future__ import annotations
 
@@ -86,8 +86,8 @@ def render(res: dict) -> str:
         f"{CLI} = `python -m taichitrack.cli track SESSION --quiet --particles {p}` on a "
         "fresh copy of the session (it stores its result there); "
         f"{CHILD} = `python -m benchmarks.track_child SESSION --max-frames N`, the library "
-        "call on the first N frames, nothing stored (the command refuses `--max-frames` below "
-        f"a session's length). *imports only* = `python -c '{IMPORT_CODE}'`; the baseline "
+        "call on the first N frames, nothing stored. "
+        f"*imports only* = `python -c '{IMPORT_CODE}'`; the baseline "
         "tracks 3 frames: interpreter, imports, compiled kernels, the open session and the "
         "background model.", "",
         md_table(["session", "run", "by", "frames in session", "frames tracked", "file (MB)",

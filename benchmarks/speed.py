@@ -123,7 +123,8 @@ def render(res: dict) -> str:
         "",
     ]
     rows = []
-    other = h["wall_s"] - sum(h["timings"].values())
+    # "filter: <stage>" keys split the "filter" time; they are not added again
+    other = h["wall_s"] - sum(v for k, v in h["timings"].items() if ":" not in k)
     for k, v in [*h["timings"].items(), ("other", other)]:
         rows.append([k, num(v, 2), num(1000 * v / h["frames"], 2),
                      f"{100 * v / h['wall_s']:.0f} %"])

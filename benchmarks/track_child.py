@@ -1,6 +1,5 @@
 """A child process for the memory benchmark: open a session and ``track_session`` its first
-frames, storing nothing (``taichitrack track`` refuses ``--max-frames`` below the session's
-length, since it cannot store a partial result).
+frames, storing nothing (the session file is not touched).
 
     python -m benchmarks.track_child SESSION --particles 500 --seed 0 --max-frames 600
 """
