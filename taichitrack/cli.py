@@ -257,7 +257,8 @@ def info(session, as_json):
         click.echo(json.dumps(d, default=_jsonable))
     else:
         for k, v in d.items():
-            click.echo(f"{k:<22s} {_jsonable(v) if not isinstance(v, (str, int)) else v}")
+            v = _jsonable(v)
+            click.echo(f"{k:<22s} {f'{v:.6g}' if isinstance(v, float) else v}")
 
 
 def _jsonable(v):
