@@ -51,7 +51,7 @@ def initial_state(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer
     face = np.arctan2(toward[1], toward[0])  # heading that faces the camera
     # The silhouette's lowest point is the front of the feet on the floor, which fixes the
     # depth far better than the body's apparent size does (one pixel row ~ 3 cm there).
-    toe = model.subject.shape.foot_length - 0.06
+    toe = model.subject.shape.foot_length
     fp = fp - toward * toe
     cands = []
     for d in np.arange(-0.12, 0.121, 0.03):
@@ -60,7 +60,15 @@ def initial_state(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer
                 xy = fp - toward * d + side * lat
                 cands.append(model.reference_state(xy[0], xy[1], face + yaw))
     cands = np.array(cands)
-    best = cands[int(np.argmax(_body_score(geom, cands, scorer, w)))]
+
+    def prior(states):
+        """Log-prior x 2 (the score's units): facing the camera (CONVENTIONS.md: within
+        about 30 degrees; sd 15), standing where the feet meet the floor (sd 4 cm)."""
+        dyaw = (states[:, 3] - face + np.pi) % (2 * np.pi) - np.pi
+        dd = (states[:, 0:2] - fp) @ toward
+        return -((dyaw / np.radians(15.0)) ** 2 + (dd / 0.04) ** 2)
+
+    best = cands[int(np.argmax(_body_score(geom, cands, scorer, w) + prior(cands)))]
     fine = []  # finer pass around the best candidate
     for d in np.arange(-0.03, 0.031, 0.01):
         for lat in np.arange(-0.03, 0.031, 0.015):
@@ -70,7 +78,7 @@ def initial_state(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer
                 st[3] += yaw
                 fine.append(st)
     fine = np.array(fine)
-    best = fine[int(np.argmax(_body_score(geom, fine, scorer, w)))]
+    best = fine[int(np.argmax(_body_score(geom, fine, scorer, w) + prior(fine)))]
     return refine_subject(model, geom, scorer, best, w)
 
 
