@@ -92,6 +92,7 @@ class Tracker:
         x = np.asarray(state0, float)
         self.state = x.copy()
         self.yaw0 = float(x[3])
+        self.anchor = [None, None]  # where each standing foot's ankle landed
         # the subject parameters' prior: where initialisation found them
         self.params0 = [x[26 + 3 * li:29 + 3 * li].copy() for li in range(4)]
         self.prev2 = x.copy()  # the estimate before the last: velocity zero at the start
@@ -169,10 +170,17 @@ class Tracker:
         est = prev.copy()
         context = g.body_primitives(prev[None]) if cover else None
         prev_pose = self.model.forward(prev)
-        # stance: the lower ankle (both when level) stays where it was
+        # stance: the lower ankle (both when level) stays where it landed: its anchor is
+        # set when it becomes a stance foot and kept until it lifts (no drift while planted)
         ank = prev_pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
-        stance = {2 + k: ank[k] for k in range(2)
-                  if s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02}
+        stance = {}
+        for k in range(2):
+            if s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02:
+                if self.anchor[k] is None:
+                    self.anchor[k] = ank[k].copy()
+                stance[2 + k] = self.anchor[k]
+            elif propagate_:
+                self.anchor[k] = None
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
         vel = s.velocity_gain * (prev - self.prev2) if propagate_ else np.zeros(38)
