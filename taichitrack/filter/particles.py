@@ -54,21 +54,17 @@ def _systematic_resample(logw, u0):
 
 
 def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              rng: np.random.Generator, drift: np.ndarray | None = None) -> np.ndarray:
-    """Step 1: sample the transition p(x_t | x_t-1): a Gaussian random walk (plus an
-    optional common drift, the constant-velocity prediction) kept in the limits.
+              rng: np.random.Generator) -> np.ndarray:
+    """Step 1: sample the transition p(x_t | x_t-1): Gaussian random walk kept in limits.
 
     Args:
         particles: (N, d) float64, the part's state (radians / metres).
         sigma: (d,) step standard deviations, same units.
         lo, hi: (d,) limits.
-        drift: (d,) added to every particle, same units, or None.
     Returns:
         (N, d) new particles.
     """
     x = particles + rng.standard_normal(particles.shape) * sigma
-    if drift is not None:
-        x += drift
     _reflect_into(x, lo, hi)
     return x
 

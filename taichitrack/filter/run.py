@@ -75,10 +75,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         if i == 0:
             state0 = _start_state(model, geom, sil, settings)
             tracker.start(state0, spread=1.5)
-            for _ in range(settings.init_iterations):  # standing still: no velocity
-                tracker.prev2 = tracker.state
+            for _ in range(settings.init_iterations):  # standing still
                 tracker.step(fi, dynamics=False)
-            tracker.prev2 = tracker.state
             tracker.hist[:] = model.forward(tracker.state).sensor_p
             t2b = time.perf_counter()
             timings["init"] += t2b - t2

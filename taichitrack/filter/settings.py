@@ -33,12 +33,8 @@ class TrackSettings:
     coverage: bool | None = None    # None = the method's own
     lookahead: bool | None = None   # None = the method's own (default: on)
     smooth_frames: float | None = None  # batch smoothing sigma in frames; None = method's
-    sigma_heading_deg: float = 0.0  # prior: the heading stays near the initial one (0: off)
-    velocity: float | None = None   # constant-velocity prediction, damped; None = method's
     stance: bool | None = None      # the lower foot does not slide; None = the method's own
     sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle
-    floor: bool = False             # ground-contact prior (measured: not yet a gain)
-    sigma_floor_m: float = 0.02     # lowest ankle vs ankle height
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
     sample_step_px: float = 2.0
     init_iterations: int = 8
@@ -84,18 +80,8 @@ class TrackSettings:
         return self.method == "default" if self.lookahead is None else bool(self.lookahead)
 
     @property
-    def velocity_gain(self) -> float:
-        if self.velocity is not None:
-            return float(self.velocity)
-        return 0.0  # measured: a damped constant-velocity drift amplified jitter (off)
-
-    @property
     def use_stance(self) -> bool:
         return self.method == "default" if self.stance is None else bool(self.stance)
-
-    @property
-    def use_floor(self) -> bool:
-        return bool(self.floor)
 
     @property
     def use_dynamics(self) -> bool:

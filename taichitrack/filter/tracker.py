@@ -75,7 +75,6 @@ class Tracker:
         self.inv_2var_s = 1.0 / (2 * s.sigma_silhouette**2)
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
         self.inv_dt2 = 1.0 / dt**2
-        self.inv_2var_f = 1.0 / (2 * s.sigma_floor_m**2)
         self.inv_2var_st = 1.0 / (2 * s.sigma_stance_m**2)
         p0 = model.default_params()
         self.params0 = [p0[3 * li:3 * li + 3] for li in range(4)]
@@ -91,11 +90,9 @@ class Tracker:
         """Initialise every part's particles around the (38,) state ``state0``."""
         x = np.asarray(state0, float)
         self.state = x.copy()
-        self.yaw0 = float(x[3])
         self.anchor = [None, None]  # where each standing foot's ankle landed
         # the subject parameters' prior: where initialisation found them
         self.params0 = [x[26 + 3 * li:29 + 3 * li].copy() for li in range(4)]
-        self.prev2 = x.copy()  # the estimate before the last: velocity zero at the start
         n, rng = self.n, self.rng
         self.p_torso = x[0:6] + rng.standard_normal((n, 6)) * self.sig_torso * spread
         self.p_upper, self.p_lower = [], []
@@ -183,30 +180,20 @@ class Tracker:
                 self.anchor[k] = None
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
-        vel = s.velocity_gain * (prev - self.prev2) if propagate_ else np.zeros(38)
-        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng, vel[0:6]) \
-            if propagate_ else self.p_torso
+        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng) if propagate_ \
+            else self.p_torso
         R, o, neck = g.torso_frames(X)
         ll = np.zeros(n)
-        if s.sigma_heading_deg > 0:  # subjects face the camera, more or less
-            dyaw = (X[:, 3] - self.yaw0 + np.pi) % (2 * np.pi) - np.pi
-            ll -= 0.5 * (dyaw / np.radians(s.sigma_heading_deg)) ** 2
         if s.use_accel and obs.valid[0]:
             ll += self._acc(0, R, o, obs, dyn)
         if video:
             prims = g.torso_shapes(R, o, neck)
             if look:  # the limbs ride along at their previous joint angles
-                ankles = []
                 for li in range(4):
                     up, lo = g.carried_limb(li, R, o, prev)
                     prims += g.limb_shapes(li, up, lo)
-                    if li >= 2:
-                        ankles.append(lo[2][:, 2])
                     if li in stance:
                         ll += self._stance(lo[2], stance[li])
-                if s.use_floor:  # someone doing Tai-Chi stands on the floor
-                    low = np.minimum(*ankles) - self.model.m.ankle_height
-                    ll += -(low * low) * self.inv_2var_f
             claim = None
             if cover:
                 skip = tuple(range(len(context))) if look else (0, 1, 2)
@@ -224,9 +211,7 @@ class Tracker:
         upper_est = []
         for li in range(4):
             part = UPPER_PART[li]
-            a0 = 6 + 5 * li
-            drift = np.r_[vel[a0:a0 + 3], 0.0, 0.0, 0.0]
-            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng, drift) \
+            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng) \
                 if propagate_ else self.p_upper[li]
             R, o, end = g.upper_frames(li, Rt[0], ot[0], X)
             ll = np.zeros(n)
@@ -272,9 +257,8 @@ class Tracker:
         for li in range(4):
             part = LOWER_PART[li]
             Ru, eu = upper_est[li]
-            a0 = 6 + 5 * li
-            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng,
-                          vel[a0 + 3:a0 + 5]) if propagate_ else self.p_lower[li]
+            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng) \
+                if propagate_ else self.p_lower[li]
             R, o, end = g.lower_frames(li, Ru, eu, X)
             ll = np.zeros(n)
             if s.use_accel and obs.valid[part]:
@@ -291,17 +275,12 @@ class Tracker:
                 ll += self._silhouette(prims, obs, claim)
             if li in stance:
                 ll += self._stance(end, stance[li])
-            if li >= 2 and s.use_floor:  # an ankle cannot go through the floor
-                below = np.minimum(end[:, 2] - self.model.m.ankle_height, 0.0)
-                ll += -(below * below) * self.inv_2var_f
             xl, b = estimate(X, ll, s.estimator)
             a0 = 6 + 5 * li
             est[a0 + 3:a0 + 5] = xl
             conf[part] = np.exp(ll[b])
             self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
         self._tick("forearms and shanks", clock)
-        if propagate_:
-            self.prev2 = prev
         self.state = est
         p = self.model.forward(est).sensor_p
         self.hist = np.stack([p, self.hist[0]])
