@@ -81,9 +81,3 @@ def estimate(particles: np.ndarray, logw: np.ndarray, how: str) -> tuple[np.ndar
     w /= w.sum()
     return w @ particles, best
 
-
-def effective_sample_size(logw: np.ndarray) -> float:
-    """ESS = 1 / sum(w^2) of the normalised weights."""
-    w = np.exp(logw - logw.max())
-    w /= w.sum()
-    return float(1.0 / np.sum(w * w))

@@ -13,7 +13,6 @@ import time
 import numpy as np
 
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
-from ..body.state import STATE_DIM
 from ..likelihoods.accel import _accel_loglik
 from .geometry import PartGeometry, Primitives, shape_index
 from .particles import _systematic_resample, estimate, propagate
@@ -155,7 +154,7 @@ class Tracker:
         return claim
 
     # -- one frame --------------------------------------------------------------------------
-    def step(self, obs: FrameInput, dynamics: bool | None = None, propagate_: bool = True):
+    def step(self, obs: FrameInput, dynamics: bool | None = None):
         """Track one frame; returns the (38,) estimate and (9,) per-part confidence."""
         s, g, n, rng = self.s, self.geom, self.n, self.rng
         dyn = s.use_dynamics if dynamics is None else dynamics
@@ -176,12 +175,11 @@ class Tracker:
                 if self.anchor[k] is None:
                     self.anchor[k] = ank[k].copy()
                 stance[2 + k] = self.anchor[k]
-            elif propagate_:
+            else:
                 self.anchor[k] = None
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
-        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng) if propagate_ \
-            else self.p_torso
+        X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
         R, o, neck = g.torso_frames(X)
         ll = np.zeros(n)
         if s.use_accel and obs.valid[0]:
@@ -211,8 +209,7 @@ class Tracker:
         upper_est = []
         for li in range(4):
             part = UPPER_PART[li]
-            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng) \
-                if propagate_ else self.p_upper[li]
+            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng)
             R, o, end = g.upper_frames(li, Rt[0], ot[0], X)
             ll = np.zeros(n)
             if s.use_accel and obs.valid[part]:
@@ -257,8 +254,7 @@ class Tracker:
         for li in range(4):
             part = LOWER_PART[li]
             Ru, eu = upper_est[li]
-            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng) \
-                if propagate_ else self.p_lower[li]
+            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng)
             R, o, end = g.lower_frames(li, Ru, eu, X)
             ll = np.zeros(n)
             if s.use_accel and obs.valid[part]:
@@ -297,6 +293,3 @@ def _take(p: Primitives, i: int) -> Primitives:
     return Primitives(p.a[i:i + 1].copy(), p.b[i:i + 1].copy(), p.ra[i:i + 1].copy(),
                       p.rb[i:i + 1].copy(), p.round_ends)
 
-
-def empty_state() -> np.ndarray:
-    return np.zeros(STATE_DIM)
