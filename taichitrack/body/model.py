@@ -88,6 +88,8 @@ class BodyModel:
         self.lower_consts = np.stack([R[4], (R[0] @ R[1] @ R[2] @ R[3] @ R[4]).T])  # M1, C5
         self.R0 = R[0]
         self.R3 = R[3]
+        #: upper segment's anatomical frame -> the base of its lower segment's chain
+        self.lower_base = (R[0] @ R[1] @ R[2]) @ R[3]
         self.lower_length = np.array([m.forearm_length, m.forearm_length,
                                       m.shank_length, m.shank_length])
         s = subject.shape
@@ -141,7 +143,7 @@ class BodyModel:
 
     def lower_rotation(self, limb: int, R_upper: np.ndarray, q2: np.ndarray) -> np.ndarray:
         """(3, 3) anatomical frame of a limb's lower segment from the upper one's."""
-        Rf = R_upper @ (self.R0 @ self.R_chain[1] @ self.R_chain[2]) @ self.R3
+        Rf = R_upper @ self.lower_base
         for k in range(2):
             Rf = Rf @ rotz3(SIGNS[limb, 3 + k] * q2[k]) @ self.lower_consts[k]
         return Rf

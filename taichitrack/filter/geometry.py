@@ -16,7 +16,7 @@ from ..body.kernels import (
     _segment_ends,
     _torso_rotations,
 )
-from ..body.model import SIGNS, BodyModel
+from ..body.model import SIGNS, BodyModel, Pose
 from ..likelihoods.silhouette import _project, _project_capsule
 
 
@@ -65,7 +65,7 @@ class PartGeometry:
     def lower_frames(self, limb: int, R_upper: np.ndarray, o_lower: np.ndarray, x: np.ndarray):
         """(N, 2) lower-segment particles -> R, o, end; R_upper (3, 3), o_lower (3,)."""
         mdl = self.model
-        R_base = R_upper @ (mdl.R0 @ mdl.R_chain[1] @ mdl.R_chain[2]) @ mdl.R3
+        R_base = R_upper @ mdl.lower_base
         R = _chain_rotations(R_base, mdl.lower_consts, SIGNS[limb, 3:],
                              np.ascontiguousarray(x))
         n = x.shape[0]
@@ -140,25 +140,21 @@ class PartGeometry:
         r[z < 0.05] = -1.0
         return Primitives(c, c.copy(), r, r.copy(), True)
 
-    def carried_limb(self, limb: int, R_T: np.ndarray, o_T: np.ndarray, est: np.ndarray):
-        """A limb carried rigidly by N torso hypotheses, its joint angles and parameters
-        taken from the (38,) state ``est``: the default method's look-ahead.
+    def carried_limb(self, limb: int, R_T: np.ndarray, o_T: np.ndarray, pose: Pose):
+        """A limb carried rigidly by N torso hypotheses at its pose in ``pose`` (the
+        previous estimate): the default method's look-ahead.
 
         Args:
             R_T: (N, 3, 3) torso frames, world. o_T: (N, 3) pelvis positions, world m.
         Returns:
             upper (R, o, end) and lower (R, o, end), each (N, 3, 3), (N, 3), (N, 3).
         """
-        Rt0 = _torso_rotations(est[None, 3:6])[0]
-        a0, p0 = 6 + 5 * limb, 26 + 3 * limb
-        xu = np.r_[est[a0:a0 + 3], est[p0:p0 + 3]][None]
-        Ru0, ou0, _ = self.upper_frames(limb, Rt0, est[0:3], xu)
-        Rl0, _, _ = self.lower_frames(limb, Ru0[0], ou0[0], est[None, a0 + 3:a0 + 5])
-        s_loc = Rt0.T @ (ou0[0] - est[0:3])
-        Ru = _rotate_all(R_T, Rt0.T @ Ru0[0])
-        ou = _place_all(R_T, o_T, s_loc)
-        eu = _place_all(Ru, ou, np.array([0.0, 0.0, -est[p0 + 2]]))
-        lower = self.carried_lower(limb, Ru, eu, Ru0[0], Rl0[0])
+        iu, il = _UP[limb], _LO[limb]
+        Rt0, o0 = pose.seg_R[0], pose.seg_o[0]
+        Ru = _rotate_all(R_T, Rt0.T @ pose.seg_R[iu])
+        ou = _place_all(R_T, o_T, Rt0.T @ (pose.seg_o[iu] - o0))
+        eu = _place_all(R_T, o_T, Rt0.T @ (pose.seg_end[iu] - o0))
+        lower = self.carried_lower(limb, Ru, eu, pose.seg_R[iu], pose.seg_R[il])
         return (Ru, ou, eu), lower
 
     def carried_lower(self, limb: int, R_up: np.ndarray, o_lo: np.ndarray,
@@ -176,31 +172,23 @@ class PartGeometry:
                 self.capsule(lower[1], lower[2], r[_LO[limb] - 1]),
                 self.appendage(limb, lower[0], lower[2])]
 
-    def body_primitives(self, states: np.ndarray) -> list[Primitives]:
-        """The shapes of N full (N, 38) states, for initialisation and coverage: torso,
-        head, neck, then per limb its upper segment, lower segment and hand/foot (15 in all,
-        the order of :func:`shape_index`)."""
-        x = np.atleast_2d(states)
-        R, o, neck = self.torso_frames(x[:, 0:6])
-        prims = self.torso_shapes(R, o, neck)
+    def pose_primitives(self, poses: list[Pose]) -> list[Primitives]:
+        """The shapes of N poses, for initialisation and coverage: torso, head, neck, then
+        per limb its upper segment, lower segment and hand/foot (15 in all, the order of
+        :func:`shape_index`), each with N hypotheses."""
+        R = np.stack([p.seg_R for p in poses])  # (N, 9, 3, 3)
+        o = np.stack([p.seg_o for p in poses])
+        end = np.stack([p.seg_end for p in poses])
+        prims = self.torso_shapes(R[:, 0], o[:, 0], end[:, 0])
         for limb in range(4):
-            a0 = 6 + 5 * limb
-            p0 = 26 + 3 * limb
-            xu = np.concatenate([x[:, a0:a0 + 3], x[:, p0:p0 + 3]], axis=1)
-            Ru, ou, eu = self._upper_each(limb, R, o, xu)
-            prims.append(self.capsule(ou, eu, self.model.radius[_UP[limb] - 1]))
-            Rl, ol, el = self._lower_each(limb, Ru, eu, x[:, a0 + 3:a0 + 5])
-            prims.append(self.capsule(ol, el, self.model.radius[_LO[limb] - 1]))
-            prims.append(self.appendage(limb, Rl, el))
+            iu, il = _UP[limb], _LO[limb]
+            prims += self.limb_shapes(limb, (R[:, iu], o[:, iu], end[:, iu]),
+                                      (R[:, il], o[:, il], end[:, il]))
         return prims
 
-    def _upper_each(self, limb, R, o, xu):
-        out = [self.upper_frames(limb, R[i], o[i], xu[i:i + 1]) for i in range(len(xu))]
-        return tuple(np.concatenate(z) for z in zip(*out))
-
-    def _lower_each(self, limb, Ru, eu, xl):
-        out = [self.lower_frames(limb, Ru[i], eu[i], xl[i:i + 1]) for i in range(len(xl))]
-        return tuple(np.concatenate(z) for z in zip(*out))
+    def body_primitives(self, states: np.ndarray) -> list[Primitives]:
+        """:meth:`pose_primitives` of N (N, 38) states."""
+        return self.pose_primitives([self.model.forward(s) for s in np.atleast_2d(states)])
 
 
 def shape_index(limb: int, which: str) -> int:

@@ -77,7 +77,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
             tracker.start(state0, spread=1.5)
             for _ in range(settings.init_iterations):  # standing still
                 tracker.step(fi, dynamics=False)
-            tracker.hist[:] = model.forward(tracker.state).sensor_p
+            tracker.hist[:] = tracker.pose.sensor_p
             t2b = time.perf_counter()
             timings["init"] += t2b - t2
             t2 = t2b

@@ -75,14 +75,11 @@ class Tracker:
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
         self.inv_dt2 = 1.0 / dt**2
         self.inv_2var_st = 1.0 / (2 * s.sigma_stance_m**2)
-        p0 = model.default_params()
-        self.params0 = [p0[3 * li:3 * li + 3] for li in range(4)]
-        # relative sd on |y| and the length, absolute (as a fraction of 1 m) on the height
-        self.params_scale = [np.array([p[0], 0.5, p[2]]) for p in self.params0]
-        self.state = None
-        self.hist = None
+        self.state = None  # (38,) the last estimate
+        self.pose = None  # its forward kinematics
+        self.hist = None  # (2, 9, 3) estimated sensor positions at t-1, t-2, m, world
         #: seconds spent per stage of the filter, summed over the frames
-        self.timing: dict[str, float] = {}  # (2, 9, 3) sensor positions at t-1, t-2
+        self.timing: dict[str, float] = {}
 
     # -- setup ----------------------------------------------------------------------------
     def start(self, state0: np.ndarray, spread: float = 1.0):
@@ -90,8 +87,10 @@ class Tracker:
         x = np.asarray(state0, float)
         self.state = x.copy()
         self.anchor = [None, None]  # where each standing foot's ankle landed
-        # the subject parameters' prior: where initialisation found them
+        # the subject parameters' prior: where initialisation found them, sd param_prior
+        # relative on |y| and the length, absolute (as a fraction of 0.5 m) on the height
         self.params0 = [x[26 + 3 * li:29 + 3 * li].copy() for li in range(4)]
+        self.params_scale = [np.array([p[0], 0.5, p[2]]) for p in self.params0]
         n, rng = self.n, self.rng
         self.p_torso = x[0:6] + rng.standard_normal((n, 6)) * self.sig_torso * spread
         self.p_upper, self.p_lower = [], []
@@ -105,8 +104,8 @@ class Tracker:
                 np.clip(arr, lo, hi, out=arr)
             self.p_upper.append(pu)
             self.p_lower.append(pl)
-        p = self.model.forward(self.state).sensor_p
-        self.hist = np.stack([p, p])
+        self.pose = self.model.forward(self.state)
+        self.hist = np.stack([self.pose.sensor_p, self.pose.sensor_p])
 
     # -- likelihood pieces ----------------------------------------------------------------
     def _silhouette(self, prims: list[Primitives], obs: FrameInput, claim) -> np.ndarray:
@@ -164,8 +163,8 @@ class Tracker:
         conf = np.zeros(9)
         prev = self.state
         est = prev.copy()
-        context = g.body_primitives(prev[None]) if cover else None
-        prev_pose = self.model.forward(prev)
+        prev_pose = self.pose  # forward kinematics of prev, computed once
+        context = g.pose_primitives([prev_pose]) if cover else None
         # stance: the lower ankle (both when level) stays where it landed: its anchor is
         # set when it becomes a stance foot and kept until it lifts (no drift while planted)
         ank = prev_pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
@@ -188,7 +187,7 @@ class Tracker:
             prims = g.torso_shapes(R, o, neck)
             if look:  # the limbs ride along at their previous joint angles
                 for li in range(4):
-                    up, lo = g.carried_limb(li, R, o, prev)
+                    up, lo = g.carried_limb(li, R, o, prev_pose)
                     prims += g.limb_shapes(li, up, lo)
                     if li in stance:
                         ll += self._stance(lo[2], stance[li])
@@ -236,7 +235,7 @@ class Tracker:
                     c, rad = self._region(o[0], reach, self.model.radius[part - 1])
                     claim = self._claimable(obs, context, skip, c, rad)
                 ll += self._silhouette(prims, obs, claim)
-            if s.param_prior > 0:  # the subject file's measurements, +-param_prior
+            if s.param_prior > 0:  # measurement uncertainty around the initial estimate
                 dz = (X[:, 3:] - self.params0[li]) / (s.param_prior * self.params_scale[li])
                 ll -= 0.5 * (dz * dz).sum(axis=1)
             xu, b = estimate(X, ll, s.estimator)
@@ -276,10 +275,15 @@ class Tracker:
             est[a0 + 3:a0 + 5] = xl
             conf[part] = np.exp(ll[b])
             self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
+            if cover:  # later parts' claimable cells see this estimate
+                Rl, ol, el = g.lower_frames(li, Ru, eu, xl[None])
+                context[shape_index(li, "lower")] = _take(
+                    g.capsule(ol, el, self.model.radius[part - 1]), 0)
+                context[shape_index(li, "extra")] = _take(g.appendage(li, Rl, el), 0)
         self._tick("forearms and shanks", clock)
         self.state = est
-        p = self.model.forward(est).sensor_p
-        self.hist = np.stack([p, self.hist[0]])
+        self.pose = self.model.forward(est)
+        self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
 
     def _region(self, origin_w: np.ndarray, length: float, radius: float):
