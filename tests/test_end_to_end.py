@@ -11,10 +11,13 @@ root-relative MPJPE in mm, 2026-12-13):
   121.8 / 110.5; the true first frame held 116.1 / 103.6; the true torso pose in every
   frame with the limbs in the reference pose 99.0 / 106.1;
 - the tracker of commit 5630d99, seeds 0, 1, 2 at 200 particles: 72.8 / 57.2,
-  92.9 / 68.9, 72.9 / 43.4 (this test runs seed 0).
+  92.9 / 68.9, 72.9 / 43.4;
+- the tracker of commit bda3a21, seeds 0, 1, 2, 3 at 200 particles: 45.9 / 31.7,
+  48.5 / 33.2, 44.9 / 30.9, 48.6 / 35.3 (this test runs seed 0).
 
-So MPJPE < 100 mm rules out the trackers that do nothing, and root-relative MPJPE < 85 mm
-also the one handed the true torso (a tracker that moves no limb). (The 10 s
+So MPJPE < 65 mm rules out the trackers that do nothing and a tracker that has lost a good
+part of its accuracy, and root-relative MPJPE < 50 mm also the one handed the true torso (a
+tracker that moves no limb). (The 10 s
 hands-on-hips clip is no use here: its subject barely moves, and holding the reference
 pose scores 29 mm there, better than the tracker's 40-50 mm.)
 """
@@ -39,8 +42,8 @@ from taichitrack.session import Session
 SECONDS = 20
 N_FRAMES = 201
 PARTICLES = 200
-MPJPE_BOUND_MM = 100.0
-ROOT_RELATIVE_BOUND_MM = 85.0
+MPJPE_BOUND_MM = 65.0
+ROOT_RELATIVE_BOUND_MM = 50.0
 #: Where each named joint is in the BVH file, written out here rather than taken from the
 #: exporter (docs/bvh.md): a joint, or the End Site of a joint.
 BVH_SOURCE = {"pelvis": "Hips", "neck": "Neck", "head": "Head",

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from ..body.camera import Camera
-from ..capture.protocol import counts_to_mps2, saturation
+from ..capture.protocol import AccelCalibration, counts_to_mps2, saturation
 from .background import BackgroundModel
 
 #: A gap between accelerometer samples longer than this leaves the video frames inside it
@@ -45,15 +45,10 @@ def accel_at_video_times(video_t: np.ndarray, accel_t: np.ndarray, counts: np.nd
         counts: (K, 9, 3) uint16 raw counts.
         offset, counts_per_g: (9, 3) float64 calibration (SENSOR_PROTOCOL.md).
     """
-    from ..capture.protocol import AccelCalibration
-
     n = video_t.size
-    f = np.zeros((n, 9, 3))
-    sat = np.zeros((n, 9, 3), np.int8)
-    satv = np.zeros((n, 9, 3))
-    valid = np.zeros((n, 9), bool)
     if accel_t.size < 2:
-        return AccelAtVideo(f, sat, satv, valid)
+        return AccelAtVideo(np.zeros((n, 9, 3)), np.zeros((n, 9, 3), np.int8),
+                            np.zeros((n, 9, 3)), np.zeros((n, 9), bool))
     cal = AccelCalibration(offset=offset, counts_per_g=counts_per_g)
     a = counts_to_mps2(counts, cal)
     s = saturation(counts)
@@ -62,12 +57,9 @@ def accel_at_video_times(video_t: np.ndarray, accel_t: np.ndarray, counts: np.nd
     w = np.clip((video_t - t0) / (t1 - t0), 0.0, 1.0)
     f = a[k] * (1 - w)[:, None, None] + a[k + 1] * w[:, None, None]
     near = np.where(w < 0.5, k, k + 1)
-    sat = s[near]
-    satv = a[near]
     ok = (video_t >= accel_t[0] - 1e-6) & (video_t <= accel_t[-1] + 1e-6) & (
         t1 - t0 <= MAX_ACCEL_GAP_S)
-    valid[:] = ok[:, None]
-    return AccelAtVideo(f, sat, satv, valid)
+    return AccelAtVideo(f, s[near], a[near], np.repeat(ok[:, None], 9, axis=1))
 
 
 class SilhouetteObserver:
