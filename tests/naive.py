@@ -62,72 +62,88 @@ def project(points, R, t, K):
     return np.stack([u, v], axis=1), z
 
 
-def _samples(a, b, ra, rb, round_ends, step):
+def _section(y, a, b, ra, rb, round_ends):
+    """[lo, hi] of a primitive on the row at height y, from the quad's half-planes and the
+    end discs (lo > hi: empty)."""
     d = b - a
     L = np.hypot(*d)
-    u = d / L if L > 1e-9 else np.array([1.0, 0.0])
-    nrm = np.array([-u[1], u[0]])
-    s0, s1 = (-ra, L + rb) if round_ends else (0.0, L)
-    pts = []
-    for s in np.arange(s0 + 0.5 * step, s1, step):
-        if s < 0:
-            w = np.sqrt(max(ra * ra - s * s, 0))
-        elif s > L:
-            w = np.sqrt(max(rb * rb - (s - L) ** 2, 0))
-        else:
-            w = ra + (rb - ra) * (s / L if L > 1e-9 else 0)
-        for v in np.arange(-w + 0.5 * step, w, step):
-            pts.append(a + s * u + v * nrm)
-    return np.array(pts).reshape(-1, 2)
+    n = np.array([-d[1], d[0]]) / L if L > 1e-9 else np.array([0.0, 1.0])
+    q = np.array([a + n * ra, b + n * rb, b - n * rb, a - n * ra])
+    area2 = sum(q[k, 0] * q[(k + 1) % 4, 1] - q[(k + 1) % 4, 0] * q[k, 1] for k in range(4))
+    sections = []
+    if abs(area2) > 1e-12:
+        lo, hi = -np.inf, np.inf
+        sgn = 1.0 if area2 > 0 else -1.0
+        for k in range(4):  # inside: sgn * cross(edge, X - corner) >= 0
+            e = q[(k + 1) % 4] - q[k]
+            c0 = sgn * e[0] * (y - q[k, 1])  # + sgn * (-e[1]) * (x - q[k, 0]) >= 0
+            g = -sgn * e[1]
+            if g > 0:
+                lo = max(lo, q[k, 0] - c0 / g)
+            elif g < 0:
+                hi = min(hi, q[k, 0] - c0 / g)
+            elif c0 < 0:
+                lo, hi = np.inf, -np.inf
+        if lo <= hi:
+            sections.append((lo, hi))
+    else:  # zero area (a disc's quad, a = b): the segment from a + n ra to a - n ra
+        ys = q[:, 1]
+        if ys.min() <= y <= ys.max() and ys.max() > ys.min():
+            t = (y - q[0, 1]) / (q[3, 1] - q[0, 1]) if q[3, 1] != q[0, 1] else 0.0
+            x = q[0, 0] + t * (q[3, 0] - q[0, 0])
+            sections.append((x, x))
+    if round_ends:
+        for c, r in ((a, ra), (b, rb)):
+            if (y - c[1]) ** 2 <= r * r:
+                h = np.sqrt(r * r - (y - c[1]) ** 2)
+                sections.append((c[0] - h, c[0] + h))
+    if not sections:
+        return np.inf, -np.inf
+    return min(s[0] for s in sections), max(s[1] for s in sections)
 
 
-def capsule_sample(a, b, ra, rb, round_ends, mask, step, claim, cell_shift, stamp, base, out):
-    """(P, N) primitives: per particle, outside/total samples and distinct claimable cells
-    reached by any of its primitives."""
+def span_score(a, b, ra, rb, round_ends, mask, row_step, claim, cover, cell_shift, stamp,
+               base, out):
+    """(P, N) primitives: per particle, pixels outside the mask and all pixels on the rows
+    y = 0 mod row_step, and the distinct claimable cells whose centre any primitive covers."""
     H, W = mask.shape
     P, n = ra.shape
+    c = 1 << cell_shift
     for i in range(n):
         cells = set()
         for p in range(P):
             if ra[p, i] < 0:
                 out[i, :2] += 1
                 continue
-            pts = _samples(a[p, i], b[p, i], ra[p, i], rb[p, i], round_ends[p], step)
-            if len(pts) == 0:
-                pts = (0.5 * (a[p, i] + b[p, i]))[None]
-            ix = np.floor(pts[:, 0] + 0.5).astype(int)
-            iy = np.floor(pts[:, 1] + 0.5).astype(int)
-            inside = (ix >= 0) & (iy >= 0) & (ix < W) & (iy < H)
-            fg = np.zeros(len(pts), bool)
-            fg[inside] = mask[iy[inside], ix[inside]] > 0
-            c = 1 << cell_shift
-            ys, xs = np.nonzero(claim)
-            centres = np.stack([xs * c + c // 2, ys * c + c // 2], 1).astype(float)
-            inside_c = capsule_cover(a[p, i][None], b[p, i][None], ra[p, i][None],
-                                     rb[p, i][None], round_ends[p], centres)[0]
-            new = {(y, x) for y, x, k in zip(ys, xs, inside_c) if k and (y, x) not in cells}
-            cells |= new
-            out[i] += ((~fg).sum(), len(pts), len(new))
+            args = (a[p, i], b[p, i], ra[p, i], rb[p, i], bool(round_ends[p]))
+            r = max(ra[p, i], rb[p, i])
+            ys = np.arange(np.floor(min(a[p, i, 1], b[p, i, 1]) - r) - 1,
+                           np.ceil(max(a[p, i, 1], b[p, i, 1]) + r) + 2)
+            bad = cnt = 0
+            for y in ys[ys % row_step == 0]:
+                lo, hi = _section(y, *args)
+                xs = np.arange(np.ceil(lo), np.floor(hi) + 1) if lo <= hi else np.zeros(0)
+                inside = (xs >= 0) & (xs < W) & (0 <= y < H)
+                fg = mask[int(y), xs[inside].astype(int)].sum() if 0 <= y < H else 0
+                cnt += xs.size
+                bad += xs.size - fg
+            if cnt == 0:
+                m = np.floor(0.5 * (a[p, i] + b[p, i]) + 0.5).astype(int)
+                cnt = 1
+                bad = 0 if (0 <= m[0] < W and 0 <= m[1] < H and mask[m[1], m[0]]) else 1
+            out[i, 0] += bad
+            out[i, 1] += cnt
+            if not cover:
+                continue
+            new = 0
+            for cy, cx in zip(*np.nonzero(claim)):
+                lo, hi = _section(cy * c + c // 2, *args)
+                if lo <= cx * c + c // 2 <= hi and (cy, cx) not in cells:
+                    cells.add((cy, cx))
+                    new += 1
+            out[i, 2] += new
         for y, x in cells:
             stamp[y, x] = base + i
-
-
-def capsule_cover(a, b, ra, rb, round_ends, pts):
-    """(N, P) uint8: which points lie inside each primitive."""
-    cov = np.zeros((len(a), len(pts)), np.uint8)
-    for i in range(len(a)):
-        d = b[i] - a[i]
-        L2 = d @ d
-        q = pts - a[i]
-        t = q @ d / L2 if L2 > 1e-12 else np.zeros(len(pts))
-        tc = np.clip(t, 0, 1)
-        e = q - tc[:, None] * d
-        w = ra[i] + (rb[i] - ra[i]) * tc
-        ok = (e**2).sum(axis=1) <= w * w
-        if not round_ends:
-            ok &= (t >= 0) & (t <= 1)
-        cov[i] = ok
-    return cov
 
 
 def systematic_resample(logw, u0):

@@ -14,7 +14,12 @@ from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
-from taichitrack.likelihoods.silhouette import _capsule_sample, _project
+from taichitrack.likelihoods.silhouette import (
+    _project,
+    _row_prefix,
+    _span_score,
+    _span_score_threads,
+)
 
 
 @pytest.fixture
@@ -79,48 +84,98 @@ def test_project(rng):
     np.testing.assert_allclose(z, z2)
 
 
-def test_capsule_sample(rng):
+def test_span_score(rng):
     mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
     claim = (rng.random((15, 20)) > 0.3).astype(np.uint8)
-    P, n = 3, 25
+    P, n = 3, 40
     a = rng.uniform(-10, 90, (P, n, 2))
     b = a + rng.normal(size=(P, n, 2)) * 15
     b[0, 0] = a[0, 0]  # degenerate: a disc
-    b[1, 2] = a[1, 2] + 0.1  # smaller than one sample
+    b[1, 2] = a[1, 2] + 0.1  # smaller than one pixel row
     ra = rng.uniform(0.2, 8, (P, n))
     rb = rng.uniform(0.2, 8, (P, n))
+    ra[1, 2] = rb[1, 2] = 0.3
     ra[1, 3] = -1.0  # behind the camera
     rnd = np.array([True, False, True])
-    got, want = np.zeros((n, 3)), np.zeros((n, 3))
-    st1 = np.zeros((15, 20), np.int64)
-    st2 = st1.copy()
-    _capsule_sample(a, b, ra, rb, rnd, mask, 1.5, claim, 2, st1, 1, got)
-    naive.capsule_sample(a, b, ra, rb, rnd, mask, 1.5, claim, 2, st2, 1, want)
-    np.testing.assert_allclose(got, want)
+    for row_step, cover in ((1, True), (2, True), (3, False)):
+        got, want = np.zeros((n, 3)), np.zeros((n, 3))
+        st1 = np.zeros((15, 20), np.int64)
+        st2 = st1.copy()
+        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claim, cover, 2, st1, 1,
+                    got)
+        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claim, cover, 2, st2, 1, want)
+        np.testing.assert_allclose(got, want)
+        np.testing.assert_array_equal(st1 > 0, st2 > 0)
 
 
-def test_capsule_sample_counts_pixels_and_cells():
-    """A 20 x 10 px quad fully inside the mask: about 200 samples at 1 px, none outside,
-    and the 4 x 4 px cells it spans counted once each, however many samples or primitives
-    of the same hypothesis reach them."""
+def test_span_score_threads_match_the_serial_kernel(rng):
+    mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
+    claim = (rng.random((15, 20)) > 0.3).astype(np.uint8)
+    P, n = 4, 301
+    a = rng.uniform(-10, 90, (P, n, 2))
+    b = a + rng.normal(size=(P, n, 2)) * 15
+    ra = rng.uniform(0.2, 8, (P, n))
+    rb = rng.uniform(0.2, 8, (P, n))
+    rnd = np.array([True, False, True, True])
+    want = np.zeros((n, 3))
+    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claim, True, 2,
+                np.zeros((15, 20), np.int64), 1, want)
+    for threads in (1, 2, 3, 7):
+        got = np.zeros((n, 3))
+        _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claim, True, 2,
+                            np.zeros((threads, 15, 20), np.int64), 1, got)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_span_score_counts_pixels_and_cells():
+    """A 20 x 10 px quad fully inside the mask: 21 x 11 pixel centres, none outside, and
+    the 4 x 4 px cells it spans counted once each, however many primitives of the same
+    hypothesis reach them."""
     mask = np.ones((48, 48), np.uint8)
     claim = np.ones((12, 12), np.uint8)
     stamp = np.zeros((12, 12), np.int64)
     quad = (np.array([[[8.0, 20.0]]]), np.array([[[28.0, 20.0]]]), np.array([[5.0]]),
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
-    _capsule_sample(*quad, mask, 1.0, claim, 2, stamp, 1, out)
-    assert out[0, 0] == 0 and 190 <= out[0, 1] <= 210
+    _span_score(*quad, _row_prefix(mask), 1, claim, True, 2, stamp, 1, out)
+    assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
     assert out[0, 2] == (stamp == 1).sum() == 10
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
-    _capsule_sample(*twice, mask, 1.0, claim, 2, stamp, 2, out2)
+    _span_score(*twice, _row_prefix(mask), 1, claim, True, 2, stamp, 2, out2)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
-    mask[:, 18:] = 0  # half of it now outside
+    mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _capsule_sample(*quad, mask, 1.0, claim, 2, stamp, 3, out)
-    assert abs(out[0, 0] / out[0, 1] - 0.5) < 0.06
+    _span_score(*quad, _row_prefix(mask), 1, claim, True, 2, stamp, 3, out)
+    assert out[0, 0] == 11 * 11
+    out = np.zeros((1, 3))  # every other row: 5 of its 11 rows (15..25): 16, 18, ..., 24
+    _span_score(*quad, _row_prefix(mask), 2, claim, False, 2, stamp, 4, out)
+    assert out[0, 1] == 21 * 5
+
+
+def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
+    """At any angle a capsule covers the pixel centres within r of its axis segment (counted
+    by brute force), up to the pixels on its boundary; a disc those within r of its
+    centre."""
+    mask = np.ones((200, 200), np.uint8)
+    claim = np.zeros((50, 50), np.uint8)
+    stamp = np.zeros((50, 50), np.int64)
+    yy, xx = np.mgrid[0:200, 0:200]
+    pix = np.stack([xx, yy], -1).astype(float)
+    for th in np.linspace(0, np.pi, 13):
+        c = np.array([100.0, 100.0]) + rng.uniform(-1, 1, 2)
+        r = 6.3
+        for half in (30.0, 0.0):
+            d = half * np.array([np.cos(th), np.sin(th)])
+            out = np.zeros((1, 3))
+            _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
+                        np.array([[r]]), np.array([True]), _row_prefix(mask), 1, claim,
+                        False, 2, stamp, 1, out)
+            q = pix - (c - d)
+            t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
+            want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()
+            assert abs(out[0, 1] - want) <= 0.015 * want
 
 
 def test_systematic_resample(rng):

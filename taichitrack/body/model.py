@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cpc
+from .kernels import _chain_rotations, _torso_rotations
 from .state import STATE_DIM, limb_angles, limb_params
 from .subject import Subject
 
@@ -46,11 +47,6 @@ def rotation_zyx(yaw, pitch, roll) -> np.ndarray:
     return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                      [-sp, cp * sr, cp * cr]])
-
-
-def rotz3(theta) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
 
 
 @dataclass(frozen=True)
@@ -133,57 +129,61 @@ class BodyModel:
         side = 1.0 if limb in (0, 2) else -1.0
         return np.array([-params3[1], side * params3[0], 0.0])
 
-    # -- forward kinematics (closed form, as in the kernels) ----------------------------
-    def upper_rotation(self, limb: int, R_torso: np.ndarray, q3: np.ndarray) -> np.ndarray:
-        """(3, 3) anatomical frame of a limb's upper segment, world; q3 (3,) radians."""
-        Rf = R_torso @ self.R0
-        for k in range(3):
-            Rf = Rf @ rotz3(SIGNS[limb, k] * q3[k]) @ self.upper_consts[k]
-        return Rf
+    # -- forward kinematics (closed form, batched through the kernels) -------------------
+    def segments(self, states: np.ndarray):
+        """Segment frames of N postures.
 
-    def lower_rotation(self, limb: int, R_upper: np.ndarray, q2: np.ndarray) -> np.ndarray:
-        """(3, 3) anatomical frame of a limb's lower segment from the upper one's."""
-        Rf = R_upper @ self.lower_base
-        for k in range(2):
-            Rf = Rf @ rotz3(SIGNS[limb, 3 + k] * q2[k]) @ self.lower_consts[k]
-        return Rf
+        Args:
+            states: (N, 38) or (38,) float64 states (metres, radians).
+        Returns:
+            seg_R (N, 9, 3, 3) segment frame -> world, seg_o (N, 9, 3) proximal joints and
+            seg_end (N, 9, 3) distal ends (torso: neck), metres, world, PARTS order.
+        """
+        x = np.atleast_2d(np.asarray(states, dtype=np.float64))
+        if x.ndim != 2 or x.shape[1] != STATE_DIM:
+            raise ValueError(f"Expected states of shape (N, {STATE_DIM}), got {x.shape}")
+        n = x.shape[0]
+        seg_R = np.empty((n, 9, 3, 3))
+        seg_o = np.empty((n, 9, 3))
+        seg_end = np.empty((n, 9, 3))
+        Rt = _torso_rotations(np.ascontiguousarray(x[:, 3:6]))
+        seg_R[:, 0], seg_o[:, 0] = Rt, x[:, 0:3]
+        seg_end[:, 0] = x[:, 0:3] + Rt[:, :, 2] * self.m.torso_length
+        Rb = Rt @ self.R0
+        eye = np.eye(3)
+        for limb in range(4):
+            q = x[:, limb_angles(limb)]
+            par = x[:, limb_params(limb)]
+            iu, il = _UPPER_PART[limb], _LOWER_PART[limb]
+            Ru = Rb @ _chain_rotations(eye, self.upper_consts, SIGNS[limb, :3],
+                                       np.ascontiguousarray(q[:, :3]))
+            side = 1.0 if limb in (0, 2) else -1.0
+            ou = x[:, 0:3] - Rb[:, :, 0] * par[:, 1:2] + Rb[:, :, 1] * (side * par[:, 0:1])
+            eu = ou - Ru[:, :, 2] * par[:, 2:3]
+            Rl = Ru @ (self.lower_base @ _chain_rotations(eye, self.lower_consts,
+                                                           SIGNS[limb, 3:],
+                                                           np.ascontiguousarray(q[:, 3:])))
+            seg_R[:, iu], seg_o[:, iu], seg_end[:, iu] = Ru, ou, eu
+            seg_R[:, il], seg_o[:, il] = Rl, eu
+            seg_end[:, il] = eu - Rl[:, :, 2] * self.lower_length[limb]
+        return seg_R, seg_o, seg_end
 
     def forward(self, state: np.ndarray) -> Pose:
         """Forward kinematics of one (38,) state (metres, radians) to a :class:`Pose`."""
         state = np.asarray(state, dtype=np.float64)
         if state.shape != (STATE_DIM,):
             raise ValueError(f"Expected a state of shape ({STATE_DIM},), got {state.shape}")
-        m = self.m
-        seg_R = np.zeros((9, 3, 3))
-        seg_o = np.zeros((9, 3))
-        seg_end = np.zeros((9, 3))
-        Rt = rotation_zyx(*state[3:6])
-        seg_R[0], seg_o[0] = Rt, state[0:3]
-        seg_end[0] = state[0:3] + Rt @ [0, 0, m.torso_length]
-        for limb in range(4):
-            q = state[limb_angles(limb)]
-            par = state[limb_params(limb)]
-            iu, il = _UPPER_PART[limb], _LOWER_PART[limb]
-            Ru = self.upper_rotation(limb, Rt, q[:3])
-            ou = state[0:3] + Rt @ (self.R0 @ self.l0(limb, par))
-            eu = ou + Ru @ [0, 0, -par[2]]
-            Rl = self.lower_rotation(limb, Ru, q[3:])
-            el = eu + Rl @ [0, 0, -self.lower_length[limb]]
-            seg_R[iu], seg_o[iu], seg_end[iu] = Ru, ou, eu
-            seg_R[il], seg_o[il], seg_end[il] = Rl, eu, el
-        neck = seg_end[0]
-        head = state[0:3] + Rt @ [0, 0, m.torso_length + m.neck_length]
-        joints = np.stack([seg_o[0], neck, head,
-                           seg_o[1], seg_o[3], seg_end[3], seg_o[2], seg_o[4], seg_end[4],
-                           seg_o[5], seg_o[7], seg_end[7], seg_o[6], seg_o[8], seg_end[8]])
+        seg_R, seg_o, seg_end = (v[0] for v in self.segments(state))
+        head = seg_o[0] + seg_R[0, :, 2] * (self.m.torso_length + self.m.neck_length)
         sensor_p = seg_o + np.einsum("sij,sj->si", seg_R, self.mount_p)
         sensor_R = seg_R @ self.mount_R
-        return Pose(seg_R, seg_o, seg_end, joints, sensor_p, sensor_R)
+        return Pose(seg_R, seg_o, seg_end, _named(seg_o, seg_end, head), sensor_p, sensor_R)
 
     def joints(self, states: np.ndarray) -> np.ndarray:
         """(N, 38) states -> (N, 15, 3) named joint positions, metres, world."""
-        states = np.atleast_2d(states)
-        return np.stack([self.forward(s).joints for s in states])
+        seg_R, seg_o, seg_end = self.segments(states)
+        head = seg_o[:, 0] + seg_R[:, 0, :, 2] * (self.m.torso_length + self.m.neck_length)
+        return _named(seg_o, seg_end, head)
 
     # -- the paper's 4x4 CPC chain (reference implementation) -------------------------------
     def limb_chain_cpc(self, limb: int, state: np.ndarray) -> list[np.ndarray]:
@@ -199,6 +199,16 @@ class BodyModel:
         bs = list(_B) + [(0.0, 0.0, 1.0)]
         V = [cpc.v_matrix(0.0, b, l) for b, l in zip(bs, ls)]
         return cpc.chain(T0, V, SIGNS[limb], q)
+
+
+def _named(seg_o: np.ndarray, seg_end: np.ndarray, head: np.ndarray) -> np.ndarray:
+    """(..., 15, 3) named joints (JOINTS order) from segment origins and ends (..., 9, 3)
+    and the head centre (..., 3), metres."""
+    o, e = seg_o, seg_end
+    return np.stack([o[..., 0, :], e[..., 0, :], head,
+                     o[..., 1, :], o[..., 3, :], e[..., 3, :], o[..., 2, :], o[..., 4, :],
+                     e[..., 4, :], o[..., 5, :], o[..., 7, :], e[..., 7, :], o[..., 6, :],
+                     o[..., 8, :], e[..., 8, :]], axis=-2)
 
 
 #: PARTS index of each limb's upper and lower segment.

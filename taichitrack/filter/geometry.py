@@ -173,12 +173,16 @@ class PartGeometry:
                 self.appendage(limb, lower[0], lower[2])]
 
     def pose_primitives(self, poses: list[Pose]) -> list[Primitives]:
-        """The shapes of N poses, for initialisation and coverage: torso, head, neck, then
-        per limb its upper segment, lower segment and hand/foot (15 in all, the order of
+        """The shapes of N poses, for coverage: see :meth:`segment_primitives`."""
+        return self.segment_primitives(np.stack([p.seg_R for p in poses]),
+                                       np.stack([p.seg_o for p in poses]),
+                                       np.stack([p.seg_end for p in poses]))
+
+    def segment_primitives(self, R: np.ndarray, o: np.ndarray, end: np.ndarray):
+        """The shapes of N postures given their segment frames (R (N, 9, 3, 3), o and end
+        (N, 9, 3), world, as from :meth:`BodyModel.segments`): torso, head, neck, then per
+        limb its upper segment, lower segment and hand/foot (15 in all, the order of
         :func:`shape_index`), each with N hypotheses."""
-        R = np.stack([p.seg_R for p in poses])  # (N, 9, 3, 3)
-        o = np.stack([p.seg_o for p in poses])
-        end = np.stack([p.seg_end for p in poses])
         prims = self.torso_shapes(R[:, 0], o[:, 0], end[:, 0])
         for limb in range(4):
             iu, il = _UP[limb], _LO[limb]
@@ -187,8 +191,8 @@ class PartGeometry:
         return prims
 
     def body_primitives(self, states: np.ndarray) -> list[Primitives]:
-        """:meth:`pose_primitives` of N (N, 38) states."""
-        return self.pose_primitives([self.model.forward(s) for s in np.atleast_2d(states)])
+        """:meth:`segment_primitives` of N (N, 38) states."""
+        return self.segment_primitives(*self.model.segments(states))
 
 
 def shape_index(limb: int, which: str) -> int:

@@ -67,7 +67,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         sil = centres = None
         if observer is not None:
             sil = SilhouetteScorer(*observer.scorer_inputs(observer.mask(frame)),
-                                   observer.cell, settings.sample_step_px)
+                                   observer.cell, settings.row_step)
             centres = observer.cell_centres
         t2 = time.perf_counter()
         timings["silhouette"] += t2 - t1

@@ -36,7 +36,7 @@ class TrackSettings:
     stance: bool | None = None      # the lower foot does not slide; None = the method's own
     sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
-    sample_step_px: float = 2.0
+    row_step: int = 2               # eq 16 counts every row_step-th image row
     init_iterations: int = 8
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
@@ -52,6 +52,8 @@ class TrackSettings:
             raise ValueError(f"particles must be at least 2, got {self.particles}")
         if not (self.use_accel or self.use_video):
             raise ValueError("--no-accel and --no-video together leave nothing to track with")
+        if self.row_step < 1:
+            raise ValueError(f"row_step must be at least 1, got {self.row_step}")
         if self.estimate not in ("", "map", "mean"):
             raise ValueError(f"estimate must be 'map' or 'mean', got {self.estimate!r}")
         for f in dataclasses.fields(self):

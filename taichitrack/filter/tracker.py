@@ -139,14 +139,12 @@ class Tracker:
         d2 += (ankles[:, 2] - self.model.m.ankle_height) ** 2
         return -d2 * self.inv_2var_st
 
-    def _claimable(self, obs: FrameInput, context: list[Primitives], skip: tuple,
-                   center=None, radius=None) -> np.ndarray:
+    @staticmethod
+    def _claimable(obs: FrameInput, context: _Context, skip: tuple, center=None,
+                   radius=None) -> np.ndarray:
         """(Hc, Wc) uint8 silhouette cells not explained by the other parts' current or
         previous estimates, optionally within ``radius`` px of ``center``."""
-        claim = obs.sil.fg.copy()
-        others = [p for i, p in enumerate(context) if i not in skip]
-        if others:
-            claim[obs.sil.covered(others)] = 0
+        claim = context.claimable(skip)
         if center is not None:
             d2 = ((obs.cell_centres - center) ** 2).sum(axis=2)
             claim[d2 > radius * radius] = 0
@@ -164,7 +162,7 @@ class Tracker:
         prev = self.state
         est = prev.copy()
         prev_pose = self.pose  # forward kinematics of prev, computed once
-        context = g.pose_primitives([prev_pose]) if cover else None
+        context = _Context(obs.sil, g.pose_primitives([prev_pose])) if cover else None
         # stance: the lower ankle (both when level) stays where it landed: its anchor is
         # set when it becomes a stance foot and kept until it lifts (no drift while planted)
         ank = prev_pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
@@ -193,7 +191,7 @@ class Tracker:
                         ll += self._stance(lo[2], stance[li])
             claim = None
             if cover:
-                skip = tuple(range(len(context))) if look else (0, 1, 2)
+                skip = tuple(range(len(context.cells))) if look else (0, 1, 2)
                 claim = self._claimable(obs, context, skip)
             ll += self._silhouette(prims, obs, claim)
         xt, b = estimate(X, ll, s.estimator)
@@ -202,7 +200,8 @@ class Tracker:
         self.p_torso = X[_systematic_resample(ll, rng.random())]
         Rt, ot, nt = g.torso_frames(xt[None])
         if cover:
-            context[0:3] = [_take(p, 0) for p in g.torso_shapes(Rt, ot, nt)]
+            for k, p in enumerate(g.torso_shapes(Rt, ot, nt)):
+                context.set(k, p)
         clock = self._tick("torso", clock)
         # -- upper segments ------------------------------------------------------------
         upper_est = []
@@ -246,8 +245,8 @@ class Tracker:
             Ru, ou, eu = g.upper_frames(li, Rt[0], ot[0], xu[None])
             upper_est.append((Ru[0], eu[0]))
             if cover:
-                context[shape_index(li, "upper")] = _take(
-                    g.capsule(ou, eu, self.model.radius[part - 1]), 0)
+                context.set(shape_index(li, "upper"),
+                            g.capsule(ou, eu, self.model.radius[part - 1]))
         clock = self._tick("upper arms and thighs", clock)
         # -- lower segments ------------------------------------------------------------
         for li in range(4):
@@ -277,9 +276,9 @@ class Tracker:
             self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
             if cover:  # later parts' claimable cells see this estimate
                 Rl, ol, el = g.lower_frames(li, Ru, eu, xl[None])
-                context[shape_index(li, "lower")] = _take(
-                    g.capsule(ol, el, self.model.radius[part - 1]), 0)
-                context[shape_index(li, "extra")] = _take(g.appendage(li, Rl, el), 0)
+                context.set(shape_index(li, "lower"),
+                            g.capsule(ol, el, self.model.radius[part - 1]))
+                context.set(shape_index(li, "extra"), g.appendage(li, Rl, el))
         self._tick("forearms and shanks", clock)
         self.state = est
         self.pose = self.model.forward(est)
@@ -293,7 +292,27 @@ class Tracker:
         return uv[0], 1.1 * px + 4.0
 
 
-def _take(p: Primitives, i: int) -> Primitives:
-    return Primitives(p.a[i:i + 1].copy(), p.b[i:i + 1].copy(), p.ra[i:i + 1].copy(),
-                      p.rb[i:i + 1].copy(), p.round_ends)
+class _Context:
+    """The body's 15 shapes at the current estimate (the previous frame's, replaced part by
+    part as this frame's estimates come in) and the silhouette cells each one covers.
 
+    Args:
+        scorer: the frame's SilhouetteScorer. prims: 15 Primitives of one hypothesis each,
+            in the order of :func:`shape_index`.
+    """
+
+    def __init__(self, scorer, prims: list[Primitives]):
+        self.scorer = scorer
+        self.cells = np.stack([scorer.covered([p]) for p in prims]).astype(np.int16)
+        self.count = self.cells.sum(axis=0)
+
+    def set(self, k: int, prim: Primitives):
+        """Replace shape k by ``prim`` (one hypothesis)."""
+        new = self.scorer.covered([prim]).astype(np.int16)
+        self.count += new - self.cells[k]
+        self.cells[k] = new
+
+    def claimable(self, skip: tuple) -> np.ndarray:
+        """(Hc, Wc) uint8: silhouette cells that no shape outside ``skip`` covers."""
+        own = self.cells[list(skip)].sum(axis=0)
+        return (self.scorer.fg & (self.count == own)).astype(np.uint8)
