@@ -102,15 +102,17 @@ def _section(y, a, b, ra, rb, round_ends):
     return min(s[0] for s in sections), max(s[1] for s in sections)
 
 
-def span_score(a, b, ra, rb, round_ends, mask, row_step, claim, cover, cell_shift, stamp,
-               base, out):
+def span_score(a, b, ra, rb, round_ends, mask, row_step, claims, claim_of, cover, cell_shift,
+               stamp, base, out):
     """(P, N) primitives: per particle, pixels outside the mask and all pixels on the rows
-    y = 0 mod row_step, and the distinct claimable cells whose centre any primitive covers."""
+    y = c // 2 (mod row_step) (c the cell size), and the distinct claimable cells whose centre any
+    primitive covers."""
     H, W = mask.shape
     P, n = ra.shape
     c = 1 << cell_shift
     for i in range(n):
         cells = set()
+        claim = claims[claim_of[i]]
         for p in range(P):
             if ra[p, i] < 0:
                 out[i, :2] += 1
@@ -120,7 +122,7 @@ def span_score(a, b, ra, rb, round_ends, mask, row_step, claim, cover, cell_shif
             ys = np.arange(np.floor(min(a[p, i, 1], b[p, i, 1]) - r) - 1,
                            np.ceil(max(a[p, i, 1], b[p, i, 1]) + r) + 2)
             bad = cnt = 0
-            for y in ys[ys % row_step == 0]:
+            for y in ys[ys % row_step == ((1 << cell_shift) // 2) % row_step]:
                 lo, hi = _section(y, *args)
                 xs = np.arange(np.ceil(lo), np.floor(hi) + 1) if lo <= hi else np.zeros(0)
                 inside = (xs >= 0) & (xs < W) & (0 <= y < H)
@@ -163,3 +165,97 @@ def reflect_into(x, lo, hi):
         r = np.mod(x[out, j] - lo[j], 2 * span)
         x[out, j] = lo[j] + np.where(r <= span, r, 2 * span - r)
     return x
+
+
+# -- predicted silhouette primitives (likelihoods.shapes) --------------------------------
+def capsule(p0, p1, radius, R, t, K):
+    """Cylinders between (N, 3) world points -> a, b (N, 2), ra, rb (N,) px."""
+    a, za = project(p0, R, t, K)
+    b, zb = project(p1, R, t, K)
+    ra = K[0, 0] * radius / np.maximum(za, 1e-3)
+    rb = K[0, 0] * radius / np.maximum(zb, 1e-3)
+    ra[(za < 0.05) | (zb < 0.05)] = -1.0
+    return a, b, ra, rb
+
+
+def torso_shapes(R, o, dims, R_cw, t_cw, K, cam_c):
+    """Quad, head disc, neck capsule of N torso hypotheses: list of (a, b, ra, rb)."""
+    from taichitrack.likelihoods import shapes as S
+
+    tl = dims[S.TORSO_LENGTH]
+    dh, wh = dims[S.DEPTH_HALF], dims[S.WIDTH_HALF]
+    axis = R[:, :, 2]
+    neck = o + axis * tl
+    view = 0.5 * (o + neck) - cam_c
+    e = np.cross(axis, view)
+    e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
+    ext = wh * np.abs((e * R[:, :, 1]).sum(1)) + dh * np.abs((e * R[:, :, 0]).sum(1))
+    v = view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+    near = 0.5 * (wh * np.abs((v * R[:, :, 1]).sum(1)) + dh * np.abs((v * R[:, :, 0]).sum(1)))
+    a, za = project(o - axis * dims[S.HIP_DROP], R_cw, t_cw, K)
+    b, zb = project(neck, R_cw, t_cw, K)
+    ra = K[0, 0] * ext / np.maximum(za - near, 1e-3)
+    rb = K[0, 0] * ext / np.maximum(zb - near, 1e-3)
+    ra[(za < 0.05) | (zb < 0.05)] = -1.0
+    c, z = project(o + axis * (tl + dims[S.NECK_LENGTH]), R_cw, t_cw, K)
+    r = K[0, 0] * dims[S.HEAD_RADIUS] / np.maximum(z, 1e-3)
+    head = (c, c.copy(), np.where(z < 0.05, -1.0, r), r)
+    neck_c = capsule(neck, o + axis * (tl + dims[S.NECK_LENGTH] - 0.5 * dims[S.HEAD_RADIUS]),
+                     dims[S.NECK_RADIUS], R_cw, t_cw, K)
+    return [(a, b, ra, rb), head, neck_c]
+
+
+def limb_shapes(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, with_upper=True):
+    """Upper capsule (optional), lower capsule, hand or foot of N limb hypotheses."""
+    from taichitrack.likelihoods import shapes as S
+
+    up, lo = (1, 2, 5, 6)[limb], (3, 4, 7, 8)[limb]
+    out = []
+    if with_upper:
+        out.append(capsule(o_up, o_lo, dims[S.RADIUS + up - 1], R_cw, t_cw, K))
+    out.append(capsule(o_lo, end_lo, dims[S.RADIUS + lo - 1], R_cw, t_cw, K))
+    if limb < 2:
+        out.append(capsule(end_lo, end_lo - dims[S.HAND_LENGTH] * R_lo[:, :, 2],
+                           dims[S.HAND_RADIUS], R_cw, t_cw, K))
+    else:
+        drop = R_lo[:, :, 2] * (dims[S.ANKLE_HEIGHT] * 0.5)
+        out.append(capsule(end_lo - drop - 0.03 * R_lo[:, :, 0],
+                           end_lo - drop + (dims[S.FOOT_LENGTH] - 0.06) * R_lo[:, :, 0],
+                           dims[S.FOOT_RADIUS], R_cw, t_cw, K))
+    return out
+
+
+def body_shapes(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c):
+    """The 15 shapes of N bodies from their segment frames."""
+    out = torso_shapes(seg_R[:, 0], seg_o[:, 0], dims, R_cw, t_cw, K, cam_c)
+    for limb in range(4):
+        up, lo = (1, 2, 5, 6)[limb], (3, 4, 7, 8)[limb]
+        out += limb_shapes(limb, seg_R[:, lo], seg_o[:, up], seg_o[:, lo], seg_end[:, lo],
+                           dims, R_cw, t_cw, K)
+    return out
+
+
+def carry(R_T, o_T, rel_R, rel_o, rel_end):
+    """Segments in the torso frame carried by N torso hypotheses."""
+    seg_R = np.einsum("nij,sjk->nsik", R_T, rel_R)
+    seg_o = o_T[:, None] + np.einsum("nij,sj->nsi", R_T, rel_o)
+    seg_end = o_T[:, None] + np.einsum("nij,sj->nsi", R_T, rel_end)
+    return seg_R, seg_o, seg_end
+
+
+def claimable_cells(fg, cells, count, lo, hi, centres, cx, cy, r2):
+    others = count - cells[lo:hi].sum(axis=0)
+    ok = (fg > 0) & (others == 0)
+    if r2 >= 0:
+        ok &= ((centres - [cx, cy]) ** 2).sum(axis=2) <= r2
+    return ok.astype(np.uint8)
+
+
+def carry_lower(R_up, o_lo, M, lengths):
+    R = np.einsum("lnij,ljk->lnik", R_up, M)
+    return R, o_lo - lengths[:, None, None] * R[..., :, 2]
+
+
+def row_prefix(mask):
+    return np.concatenate([np.zeros((mask.shape[0], 1), np.int32),
+                           np.cumsum(mask != 0, axis=1, dtype=np.int32)], axis=1)

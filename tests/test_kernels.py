@@ -7,19 +7,24 @@ import pytest
 from taichitrack.body.kernels import (
     _chain_rotations,
     _limb_origins,
+    _lower_frames,
     _segment_ends,
     _torso_rotations,
+    _upper_frames,
 )
 from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
 from taichitrack.likelihoods.silhouette import (
+    _claimable_cells,
     _project,
     _row_prefix,
     _span_score,
     _span_score_threads,
 )
+
+ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
 
 
 @pytest.fixture
@@ -58,6 +63,24 @@ def test_origins_and_ends(rng):
                                atol=1e-12)
 
 
+def test_upper_and_lower_frames(rng):
+    m = BodyModel(Subject())
+    Rb = _rot(rng, 1)[0]
+    o = rng.normal(size=3)
+    x = np.c_[rng.uniform(-2, 2, (30, 3)), rng.uniform(0.05, 0.5, (30, 3))]
+    R, oo, end = _upper_frames(Rb, o, -1.0, m.upper_consts, SIGNS[1, :3], x)
+    np.testing.assert_allclose(R, naive.chain_rotations(Rb, m.upper_consts, SIGNS[1, :3],
+                                                        x[:, :3]), atol=1e-12)
+    np.testing.assert_allclose(oo, naive.limb_origins(o, Rb, -1.0, x[:, 3:5]), atol=1e-12)
+    np.testing.assert_allclose(end, naive.segment_ends(oo, R, x[:, 5]), atol=1e-12)
+    q = rng.uniform(-2, 2, (30, 2))
+    R, oo, end = _lower_frames(Rb, m.lower_base, m.lower_consts, SIGNS[2, 3:], o, 0.4, q)
+    np.testing.assert_allclose(R, naive.chain_rotations(Rb @ m.lower_base, m.lower_consts,
+                                                        SIGNS[2, 3:], q), atol=1e-12)
+    np.testing.assert_array_equal(oo, np.tile(o, (30, 1)))
+    np.testing.assert_allclose(end, naive.segment_ends(oo, R, np.full(30, 0.4)), atol=1e-12)
+
+
 @pytest.mark.parametrize("dynamics", [True, False])
 def test_accel_loglik(rng, dynamics):
     n = 64
@@ -84,10 +107,17 @@ def test_project(rng):
     np.testing.assert_allclose(z, z2)
 
 
+def test_row_prefix(rng):
+    mask = (rng.random((13, 17)) > 0.5).astype(np.uint8) * rng.integers(1, 255, (13, 17),
+                                                                         dtype=np.uint8)
+    np.testing.assert_array_equal(_row_prefix(mask), naive.row_prefix(mask))
+
+
 def test_span_score(rng):
     mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
-    claim = (rng.random((15, 20)) > 0.3).astype(np.uint8)
+    claims = (rng.random((3, 15, 20)) > 0.3).astype(np.uint8)
     P, n = 3, 40
+    claim_of = rng.integers(0, 3, n)
     a = rng.uniform(-10, 90, (P, n, 2))
     b = a + rng.normal(size=(P, n, 2)) * 15
     b[0, 0] = a[0, 0]  # degenerate: a disc
@@ -97,32 +127,34 @@ def test_span_score(rng):
     ra[1, 2] = rb[1, 2] = 0.3
     ra[1, 3] = -1.0  # behind the camera
     rnd = np.array([True, False, True])
-    for row_step, cover in ((1, True), (2, True), (3, False)):
+    for row_step, cover in ((1, True), (2, True), (3, False), (4, True)):  # 4: the cells
         got, want = np.zeros((n, 3)), np.zeros((n, 3))
         st1 = np.zeros((15, 20), np.int64)
         st2 = st1.copy()
-        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claim, cover, 2, st1, 1,
-                    got)
-        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claim, cover, 2, st2, 1, want)
+        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
+                    2, st1, 1, got)
+        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, st2, 1,
+                         want)
         np.testing.assert_allclose(got, want)
         np.testing.assert_array_equal(st1 > 0, st2 > 0)
 
 
 def test_span_score_threads_match_the_serial_kernel(rng):
     mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
-    claim = (rng.random((15, 20)) > 0.3).astype(np.uint8)
+    claims = (rng.random((4, 15, 20)) > 0.3).astype(np.uint8)
     P, n = 4, 301
+    claim_of = np.repeat(np.arange(4), 76)[:n]
     a = rng.uniform(-10, 90, (P, n, 2))
     b = a + rng.normal(size=(P, n, 2)) * 15
     ra = rng.uniform(0.2, 8, (P, n))
     rb = rng.uniform(0.2, 8, (P, n))
     rnd = np.array([True, False, True, True])
     want = np.zeros((n, 3))
-    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claim, True, 2,
+    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
                 np.zeros((15, 20), np.int64), 1, want)
     for threads in (1, 2, 3, 7):
         got = np.zeros((n, 3))
-        _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claim, True, 2,
+        _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
                             np.zeros((threads, 15, 20), np.int64), 1, got)
         np.testing.assert_array_equal(got, want)
 
@@ -132,25 +164,25 @@ def test_span_score_counts_pixels_and_cells():
     the 4 x 4 px cells it spans counted once each, however many primitives of the same
     hypothesis reach them."""
     mask = np.ones((48, 48), np.uint8)
-    claim = np.ones((12, 12), np.uint8)
+    claim = np.ones((1, 12, 12), np.uint8)
     stamp = np.zeros((12, 12), np.int64)
     quad = (np.array([[[8.0, 20.0]]]), np.array([[[28.0, 20.0]]]), np.array([[5.0]]),
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, True, 2, stamp, 1, out)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 1, out)
     assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
     assert out[0, 2] == (stamp == 1).sum() == 10
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
-    _span_score(*twice, _row_prefix(mask), 1, claim, True, 2, stamp, 2, out2)
+    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 2, out2)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
     mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, True, 2, stamp, 3, out)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 3, out)
     assert out[0, 0] == 11 * 11
-    out = np.zeros((1, 3))  # every other row: 5 of its 11 rows (15..25): 16, 18, ..., 24
-    _span_score(*quad, _row_prefix(mask), 2, claim, False, 2, stamp, 4, out)
+    out = np.zeros((1, 3))  # rows 0 mod 2 (cells of 4 px): 5 of its rows 15..25: 16, ..., 24
+    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, stamp, 4, out)
     assert out[0, 1] == 21 * 5
 
 
@@ -159,7 +191,7 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
     by brute force), up to the pixels on its boundary; a disc those within r of its
     centre."""
     mask = np.ones((200, 200), np.uint8)
-    claim = np.zeros((50, 50), np.uint8)
+    claim = np.zeros((1, 50, 50), np.uint8)
     stamp = np.zeros((50, 50), np.int64)
     yy, xx = np.mgrid[0:200, 0:200]
     pix = np.stack([xx, yy], -1).astype(float)
@@ -171,11 +203,25 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
             out = np.zeros((1, 3))
             _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
                         np.array([[r]]), np.array([True]), _row_prefix(mask), 1, claim,
-                        False, 2, stamp, 1, out)
+                        ZERO, False, 2, stamp, 1, out)
             q = pix - (c - d)
             t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
             want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()
             assert abs(out[0, 1] - want) <= 0.015 * want
+
+
+def test_claimable_cells(rng):
+    fg = (rng.random((15, 20)) > 0.3).astype(np.uint8)
+    cells = (rng.random((6, 15, 20)) > 0.8).astype(np.int16)
+    count = cells.sum(axis=0)
+    ys, xs = np.mgrid[0:15, 0:20]
+    centres = np.stack([xs * 4 + 2, ys * 4 + 2], axis=-1).astype(float)
+    for lo, hi, r2 in ((0, 6, -1.0), (2, 4, -1.0), (1, 2, 300.0), (3, 6, 0.0)):
+        got = np.empty((15, 20), np.uint8)
+        _claimable_cells(fg, cells, count, lo, hi, centres, 30.0, 21.0, r2, got)
+        want = naive.claimable_cells(fg, cells, count, lo, hi, centres, 30.0, 21.0, r2)
+        np.testing.assert_array_equal(got, want)
+    assert want.sum() == 0 and got.sum() == 0  # r2 = 0: only a cell exactly at the centre
 
 
 def test_systematic_resample(rng):
@@ -199,27 +245,6 @@ def test_reflect_into(rng):
     assert np.all((x[:, 0] >= -1) & (x[:, 0] <= 1) & (x[:, 2] >= 0) & (x[:, 2] <= 2))
 
 
-def test_project_capsule(rng):
-    from taichitrack.likelihoods.silhouette import _project_capsule
-
-    p0 = rng.normal(size=(40, 3)) + [0, 0, 3]
-    p1 = rng.normal(size=(40, 3)) + [0, 0, 3]
-    R = naive.torso_rotations(rng.uniform(-0.2, 0.2, (1, 3)))[0]
-    t = np.array([0.1, -0.1, 0.2])
-    p1[5] = R.T @ (np.array([0.3, 0.2, 0.02]) - t)  # an end at the camera plane
-    K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
-    a, b, ra, rb = _project_capsule(p0, p1, 0.05, R, t, K)
-    a2, za = naive.project(p0, R, t, K)
-    b2, zb = naive.project(p1, R, t, K)
-    np.testing.assert_allclose(a, a2, atol=1e-9)
-    np.testing.assert_allclose(b, b2, atol=1e-9)
-    want_ra = 300 * 0.05 / np.maximum(za, 1e-3)
-    want_ra[(za < 0.05) | (zb < 0.05)] = -1.0
-    np.testing.assert_allclose(ra, want_ra)
-    np.testing.assert_allclose(rb, 300 * 0.05 / np.maximum(zb, 1e-3))
-    assert ra[5] == -1.0
-
-
 def test_rotate_and_place_all(rng):
     from taichitrack.body.kernels import _place_all, _rotate_all
 
@@ -229,3 +254,69 @@ def test_rotate_and_place_all(rng):
     v = rng.normal(size=3)
     np.testing.assert_allclose(_rotate_all(R, M), R @ M, atol=1e-12)
     np.testing.assert_allclose(_place_all(R, o, v), o + R @ v, atol=1e-12)
+
+
+def test_four_limbs_at_once_are_each_limb_alone(rng):
+    from taichitrack.body.kernels import _lower_frames_limbs, _upper_frames_limbs
+
+    m = BodyModel(Subject())
+    Rb, o = _rot(rng, 1)[0], rng.normal(size=3)
+    x = np.c_[rng.uniform(-2, 2, (4, 30, 3)).reshape(120, 3),
+              rng.uniform(0.05, 0.5, (120, 3))].reshape(4, 30, 6)
+    sides = np.array([1.0, -1.0, 1.0, -1.0])
+    signs = np.ascontiguousarray(SIGNS[:, :3])
+    got = _upper_frames_limbs(Rb, o, sides, m.upper_consts, signs, x)
+    for k in range(4):
+        want = _upper_frames(Rb, o, sides[k], m.upper_consts, signs[k], x[k])
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g[k], w)
+    R_up, o_lo = _rot(rng, 4), rng.normal(size=(4, 3))
+    q = rng.uniform(-2, 2, (4, 30, 2))
+    lengths = np.array([0.25, 0.26, 0.4, 0.41])
+    signs = np.ascontiguousarray(SIGNS[:, 3:])
+    got = _lower_frames_limbs(R_up, m.lower_base, m.lower_consts, signs, o_lo, lengths, q)
+    for k in range(4):
+        want = _lower_frames(R_up[k], m.lower_base, m.lower_consts, signs[k], o_lo[k],
+                             lengths[k], q[k])
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g[k], w)
+
+
+def test_carry_lower(rng):
+    from taichitrack.body.kernels import _carry_lower
+
+    R_up = _rot(rng, 80).reshape(4, 20, 3, 3)
+    o_lo = rng.normal(size=(4, 20, 3))
+    M = _rot(rng, 4)
+    lengths = rng.uniform(0.2, 0.5, 4)
+    for g, w in zip(_carry_lower(R_up, o_lo, M, lengths),
+                    naive.carry_lower(R_up, o_lo, M, lengths)):
+        np.testing.assert_allclose(g, w, atol=1e-12)
+
+
+def test_resample_groups_are_each_group_alone(rng):
+    from taichitrack.filter.particles import _systematic_resample_groups
+
+    lw = rng.normal(size=(4, 50)) * 3
+    u0 = rng.random(4)
+    got = _systematic_resample_groups(lw, u0)
+    for k in range(4):
+        np.testing.assert_array_equal(got[k], naive.systematic_resample(lw[k], u0[k]))
+
+
+@pytest.mark.parametrize("how", ["map", "mean"])
+def test_estimate_and_propagate_side_by_side(rng, how):
+    from taichitrack.filter.particles import estimate, propagate
+
+    X = rng.normal(size=(4, 50, 3))
+    lw = rng.normal(size=(4, 50))
+    est, best = estimate(X, lw, how)
+    for k in range(4):
+        e, b = estimate(X[k], lw[k], how)
+        np.testing.assert_allclose(est[k], e, atol=1e-12)
+        assert best[k] == b
+    lo = np.array([[-1.0, -0.5, 0.0]] * 4) * (1 + np.arange(4))[:, None]
+    hi = -lo + 0.1
+    Y = propagate(X, np.ones(3), lo, hi, rng)
+    assert Y.shape == X.shape
+    assert np.all((Y >= lo[:, None]) & (Y <= hi[:, None]))

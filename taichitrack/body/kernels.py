@@ -128,3 +128,92 @@ def _place_all(R, o, v):
         for r in range(3):
             out[i, r] = o[i, r] + R[i, r, 0] * v[0] + R[i, r, 1] * v[1] + R[i, r, 2] * v[2]
     return out
+
+
+@njit(**JIT)
+def _upper_frames(R_base, o_base, side, consts, signs, x):
+    """Frames of N upper-segment (upper arm / thigh) hypotheses of one limb.
+
+    Args:
+        R_base: (3, 3) torso rotation times the CPC R_0; o_base: (3,) pelvis, world m.
+        side: +1 left, -1 right. consts, signs: as ``_chain_rotations`` (3 joints).
+        x: (N, 6) particles: 3 joint angles (rad), |y| offset, z height, length (m).
+    Returns:
+        R (N, 3, 3) segment frames, o (N, 3) shoulder/hip and end (N, 3) elbow/knee, world.
+    """
+    o = _limb_origins(o_base, R_base, side, x[:, 3:5])
+    R = _chain_rotations(R_base, consts, signs, x[:, 0:3])
+    return R, o, _segment_ends(o, R, x[:, 5].copy())
+
+
+@njit(**JIT)
+def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
+    """Frames of N lower-segment (forearm / shank) hypotheses below one upper segment.
+
+    Args:
+        R_upper: (3, 3) the upper segment's frame; lower_base: (3, 3) the constant
+            rotation from it to the base of the lower chain. consts, signs: as
+            ``_chain_rotations`` (2 joints). o_lower: (3,) elbow/knee, world m.
+        length: the lower segment's length, m. q: (N, 2) joint angles, rad.
+    Returns:
+        R (N, 3, 3), o (N, 3) (all o_lower) and end (N, 3) wrist/ankle, world.
+    """
+    Rb = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            Rb[r, c] = (R_upper[r, 0] * lower_base[0, c] + R_upper[r, 1] * lower_base[1, c]
+                        + R_upper[r, 2] * lower_base[2, c])
+    R = _chain_rotations(Rb, consts, signs, q)
+    n = q.shape[0]
+    o = np.empty((n, 3))
+    for i in range(n):
+        o[i] = o_lower
+    return R, o, _segment_ends(o, R, np.full(n, length))
+
+
+@njit(**JIT)
+def _upper_frames_limbs(R_base, o_base, sides, consts, signs, x):
+    """``_upper_frames`` of L limbs at once: sides (L,), signs (L, 3), x (L, N, 6) ->
+    R (L, N, 3, 3), o (L, N, 3), end (L, N, 3)."""
+    L, n = x.shape[0], x.shape[1]
+    R = np.empty((L, n, 3, 3))
+    o = np.empty((L, n, 3))
+    end = np.empty((L, n, 3))
+    for k in range(L):
+        R[k], o[k], end[k] = _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k])
+    return R, o, end
+
+
+@njit(**JIT)
+def _lower_frames_limbs(R_upper, lower_base, consts, signs, o_lower, lengths, q):
+    """``_lower_frames`` of L limbs at once: R_upper (L, 3, 3), signs (L, 2), o_lower (L, 3),
+    lengths (L,), q (L, N, 2) -> R (L, N, 3, 3), o (L, N, 3), end (L, N, 3)."""
+    L, n = q.shape[0], q.shape[1]
+    R = np.empty((L, n, 3, 3))
+    o = np.empty((L, n, 3))
+    end = np.empty((L, n, 3))
+    for k in range(L):
+        R[k], o[k], end[k] = _lower_frames(R_upper[k], lower_base, consts, signs[k],
+                                           o_lower[k], lengths[k], q[k])
+    return R, o, end
+
+
+@njit(**JIT)
+def _carry_lower(R_up, o_lo, M, lengths):
+    """Lower segments carried rigidly by hypotheses of their upper segments.
+
+    Args:
+        R_up: (L, N, 3, 3) upper-segment frames; o_lo: (L, N, 3) their distal ends, m.
+        M: (L, 3, 3) each limb's lower frame in its upper frame; lengths: (L,) m.
+    Returns:
+        R (L, N, 3, 3) = R_up M and the distal ends (L, N, 3) = o_lo - length R[:, :, 2].
+    """
+    L, n = o_lo.shape[0], o_lo.shape[1]
+    R = np.empty((L, n, 3, 3))
+    end = np.empty((L, n, 3))
+    for k in range(L):
+        R[k] = _rotate_all(R_up[k], M[k])
+        for i in range(n):
+            for r in range(3):
+                end[k, i, r] = o_lo[k, i, r] - lengths[k] * R[k, i, r, 2]
+    return R, end

@@ -9,27 +9,46 @@ import numpy as np
 
 from ..body.camera import Camera
 from ..body.kernels import (
-    _chain_rotations,
-    _limb_origins,
-    _place_all,
-    _rotate_all,
-    _segment_ends,
+    _carry_lower,
+    _lower_frames_limbs,
     _torso_rotations,
+    _upper_frames_limbs,
 )
 from ..body.model import SIGNS, BodyModel, Pose
-from ..likelihoods.silhouette import _project, _project_capsule
+from ..likelihoods import shapes as S
+from ..likelihoods.silhouette import _project
 
 
 @dataclass
-class Primitives:
-    """2-D primitives of N hypotheses: ends a, b (N, 2) px, half-widths ra, rb (N,) px
-    (negative: behind the camera), round caps or flat ends."""
+class Shapes:
+    """2-D primitives of N hypotheses in P slots (see likelihoods.shapes): ends a, b
+    (P, N, 2) px, half-widths ra, rb (P, N) px (ra < 0: behind the camera), round caps or
+    flat ends round_ends (P,) bool."""
 
     a: np.ndarray
     b: np.ndarray
     ra: np.ndarray
     rb: np.ndarray
-    round_ends: bool
+    round_ends: np.ndarray
+
+    @classmethod
+    def empty(cls, round_ends, n: int) -> Shapes:
+        p = len(round_ends)
+        return cls(np.empty((p, n, 2)), np.empty((p, n, 2)), np.empty((p, n)),
+                   np.empty((p, n)), np.asarray(round_ends, bool))
+
+    def flat(self) -> Shapes:
+        """Every (slot, hypothesis) as a slot of one hypothesis, hypothesis by hypothesis:
+        P slots of N hypotheses -> N P slots of one."""
+        p, n = self.ra.shape
+        return Shapes(self.a.transpose(1, 0, 2).reshape(n * p, 1, 2).copy(),
+                      self.b.transpose(1, 0, 2).reshape(n * p, 1, 2).copy(),
+                      self.ra.T.reshape(n * p, 1).copy(), self.rb.T.reshape(n * p, 1).copy(),
+                      np.tile(self.round_ends, n))
+
+    def slots(self, sl) -> Shapes:
+        """The shapes in slots ``sl`` (a slice), every hypothesis."""
+        return Shapes(self.a[sl], self.b[sl], self.ra[sl], self.rb[sl], self.round_ends[sl])
 
 
 class PartGeometry:
@@ -40,8 +59,19 @@ class PartGeometry:
         self.cam = camera
         self.fx = float(camera.K[0, 0])
         self.cam_center = camera.center_world
-        m = model.m
-        self.head_offset = m.torso_length + m.neck_length
+        self._cam = (camera.R, camera.t, camera.K)
+        m, sh = model.m, model.subject.shape
+        d = np.zeros(S.N_DIMS)
+        d[S.TORSO_LENGTH], d[S.NECK_LENGTH], d[S.HEAD_RADIUS] = (m.torso_length, m.neck_length,
+                                                                 m.head_radius)
+        d[S.NECK_RADIUS], d[S.HIP_DROP] = sh.neck_radius, m.hip_drop
+        d[S.DEPTH_HALF], d[S.WIDTH_HALF] = model.torso_half[0], model.torso_half[1]
+        d[S.HAND_LENGTH], d[S.HAND_RADIUS] = sh.hand_length, sh.hand_radius
+        d[S.FOOT_LENGTH], d[S.FOOT_RADIUS] = sh.foot_length, sh.foot_radius
+        d[S.ANKLE_HEIGHT] = m.ankle_height
+        d[S.RADIUS:S.RADIUS + 8] = model.radius
+        #: (N_DIMS,) the subject's shape for the kernels (likelihoods.shapes)
+        self.dims = d
 
     # -- kinematics ---------------------------------------------------------------------
     def torso_frames(self, x: np.ndarray):
@@ -51,27 +81,20 @@ class PartGeometry:
         neck = o + R[:, :, 2] * self.model.m.torso_length
         return R, o, neck
 
-    def upper_frames(self, limb: int, R_torso: np.ndarray, o_torso: np.ndarray, x: np.ndarray):
-        """(N, 6) upper-segment particles (3 angles, |y|, z, length) -> R, o, end."""
+    def upper_frames(self, R_torso: np.ndarray, o_torso: np.ndarray, x: np.ndarray):
+        """The four limbs' upper segments: x (4, N, 6) particles (3 angles, |y|, z,
+        length) below the torso at R_torso (3, 3), o_torso (3,) -> R (4, N, 3, 3),
+        o (4, N, 3) shoulder/hip, end (4, N, 3) elbow/knee, world."""
         mdl = self.model
-        R_base = R_torso @ mdl.R0
-        side = 1.0 if limb in (0, 2) else -1.0
-        o = _limb_origins(o_torso, R_base, side, np.ascontiguousarray(x[:, 3:5]))
-        R = _chain_rotations(R_base, mdl.upper_consts, SIGNS[limb, :3],
-                             np.ascontiguousarray(x[:, 0:3]))
-        end = _segment_ends(o, R, np.ascontiguousarray(x[:, 5]))
-        return R, o, end
+        return _upper_frames_limbs(R_torso @ mdl.R0, o_torso, _SIDES, mdl.upper_consts,
+                                   _SIGNS_UP, x)
 
-    def lower_frames(self, limb: int, R_upper: np.ndarray, o_lower: np.ndarray, x: np.ndarray):
-        """(N, 2) lower-segment particles -> R, o, end; R_upper (3, 3), o_lower (3,)."""
+    def lower_frames(self, R_upper: np.ndarray, o_lower: np.ndarray, x: np.ndarray):
+        """The four limbs' lower segments: x (4, N, 2) particles below the upper segments
+        R_upper (4, 3, 3), o_lower (4, 3) -> R (4, N, 3, 3), o (4, N, 3), end (4, N, 3)."""
         mdl = self.model
-        R_base = R_upper @ mdl.lower_base
-        R = _chain_rotations(R_base, mdl.lower_consts, SIGNS[limb, 3:],
-                             np.ascontiguousarray(x))
-        n = x.shape[0]
-        o = np.broadcast_to(o_lower, (n, 3)).copy()
-        end = _segment_ends(o, R, np.full(n, mdl.lower_length[limb]))
-        return R, o, end
+        return _lower_frames_limbs(R_upper, mdl.lower_base, mdl.lower_consts, _SIGNS_LO,
+                                   o_lower, mdl.lower_length, x)
 
     # -- projection ---------------------------------------------------------------------
     def project(self, pts: np.ndarray):
@@ -79,127 +102,99 @@ class PartGeometry:
         c = self.cam
         return _project(np.ascontiguousarray(pts), c.R, c.t, c.K)
 
-    def capsule(self, o: np.ndarray, end: np.ndarray, radius: float) -> Primitives:
-        """A limb cylinder of ``radius`` m between o and end (N, 3) as a 2-D capsule."""
-        c = self.cam
-        a, b, ra, rb = _project_capsule(np.ascontiguousarray(o), np.ascontiguousarray(end),
-                                        float(radius), c.R, c.t, c.K)
-        return Primitives(a, b, ra, rb, True)
+    # -- shapes (the predicted silhouette) ---------------------------------------------------
+    def capsules(self, o: np.ndarray, end: np.ndarray, radius: float) -> Shapes:
+        """Cylinders of ``radius`` m between o and end (N, 3), one slot."""
+        out = Shapes.empty([True], o.shape[0])
+        S._capsules_into(np.ascontiguousarray(o), np.ascontiguousarray(end), float(radius),
+                         *self._cam, out.a, out.b, out.ra, out.rb, 0)
+        return out
 
-    def appendage(self, limb: int, R: np.ndarray, end: np.ndarray) -> Primitives:
-        """The hand (arms) or foot (legs) beyond a lower segment's distal end, as a capsule;
-        R (N, 3, 3) the lower segment's frames, end (N, 3) its distal ends (world m)."""
-        sh = self.model.subject.shape
-        if limb < 2:
-            a = end
-            b = end - sh.hand_length * R[:, :, 2]
-            return self.capsule(a, b, sh.hand_radius)
-        drop = R[:, :, 2] * (self.model.m.ankle_height * 0.5)
-        a = end - drop - 0.03 * R[:, :, 0]
-        b = end - drop + (sh.foot_length - 0.06) * R[:, :, 0]
-        return self.capsule(a, b, sh.foot_radius)
+    def torso_shapes(self, R: np.ndarray, o: np.ndarray) -> Shapes:
+        """The torso part's silhouette, 3 slots: cuboid (over the pelvis), head, neck;
+        R (N, 3, 3), o (N, 3) the torso hypotheses."""
+        out = Shapes.empty(S.ROUND_BODY[:3], o.shape[0])
+        S._torso_into(R, np.ascontiguousarray(o), self.dims, *self._cam, self.cam_center,
+                      out.a, out.b, out.ra, out.rb, 0)
+        return out
 
-    def torso_quad(self, R: np.ndarray, o: np.ndarray, neck: np.ndarray) -> Primitives:
-        """The torso cuboid as a flat-ended quad from pelvis to neck, its half-width the
-        cuboid's extent across the axis as seen from the camera."""
-        depth_half, width_half, _ = self.model.torso_half
-        axis = R[:, :, 2]
-        centre = 0.5 * (o + neck)
-        view = centre - self.cam_center
-        e = np.cross(axis, view)
-        e /= np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-9)
-        ext = width_half * np.abs(np.einsum("ni,ni->n", e, R[:, :, 1])) + depth_half * np.abs(
-            np.einsum("ni,ni->n", e, R[:, :, 0]))
-        # the outline's edges lie on the near half of the cuboid: take their depth there
-        v = view / np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
-        near = 0.5 * (width_half * np.abs(np.einsum("ni,ni->n", v, R[:, :, 1]))
-                      + depth_half * np.abs(np.einsum("ni,ni->n", v, R[:, :, 0])))
-        base = o - axis * self.model.m.hip_drop  # the cuboid covers the pelvis too
-        a, za = self.project(base)
-        b, zb = self.project(neck)
-        ra = self.fx * ext / np.maximum(za - near, 1e-3)
-        rb = self.fx * ext / np.maximum(zb - near, 1e-3)
-        behind = (za < 0.05) | (zb < 0.05)
-        ra[behind] = -1.0
-        return Primitives(a, b, ra, rb, False)
+    def limb_shapes(self, limb: int, R_lo, o_up, o_lo, end_lo, with_upper=True) -> Shapes:
+        """A limb's silhouette: upper capsule (if ``with_upper``), lower capsule, and the
+        hand or foot; R_lo (N, 3, 3) lower-segment frames, o_up, o_lo, end_lo (N, 3) the
+        proximal joint, the elbow/knee and the wrist/ankle (world m)."""
+        n = o_lo.shape[0]
+        out = Shapes.empty([True] * (3 if with_upper else 2), n)
+        c = np.ascontiguousarray
+        S._limb_into(limb, c(R_lo), c(o_up), c(o_lo), c(end_lo), self.dims, *self._cam,
+                     out.a, out.b, out.ra, out.rb, 0, with_upper)
+        return out
 
-    def neck_capsule(self, R: np.ndarray, o: np.ndarray) -> Primitives:
-        m = self.model.m
-        a = o + R[:, :, 2] * m.torso_length
-        b = o + R[:, :, 2] * (m.torso_length + m.neck_length - 0.5 * m.head_radius)
-        return self.capsule(a, b, self.model.subject.shape.neck_radius)
+    def segment_shapes(self, seg_R: np.ndarray, seg_o: np.ndarray, seg_end: np.ndarray):
+        """The 15 slots (order of :func:`shape_index`) of N bodies given their segment
+        frames (seg_R (N, 9, 3, 3), seg_o and seg_end (N, 9, 3), world, as from
+        :meth:`BodyModel.segments`)."""
+        out = Shapes.empty(S.ROUND_BODY, seg_o.shape[0])
+        c = np.ascontiguousarray
+        S._body_into(c(seg_R), c(seg_o), c(seg_end), self.dims, *self._cam, self.cam_center,
+                     out.a, out.b, out.ra, out.rb)
+        return out
 
-    def torso_shapes(self, R: np.ndarray, o: np.ndarray, neck: np.ndarray) -> list:
-        """The torso part's silhouette: cuboid (over the pelvis), head disc, neck."""
-        return [self.torso_quad(R, o, neck), self.head_disc(R, o), self.neck_capsule(R, o)]
+    def body_shapes(self, states: np.ndarray) -> Shapes:
+        """:meth:`segment_shapes` of N (N, 38) states."""
+        return self.segment_shapes(*self.model.segments(states))
 
-    def head_disc(self, R: np.ndarray, o: np.ndarray) -> Primitives:
-        centre = o + R[:, :, 2] * self.head_offset
-        c, z = self.project(centre)
-        r = self.fx * self.model.m.head_radius / np.maximum(z, 1e-3)
-        r[z < 0.05] = -1.0
-        return Primitives(c, c.copy(), r, r.copy(), True)
+    def pose_shapes(self, pose: Pose) -> Shapes:
+        """:meth:`segment_shapes` of one pose."""
+        return self.segment_shapes(pose.seg_R[None], pose.seg_o[None], pose.seg_end[None])
 
-    def carried_limb(self, limb: int, R_T: np.ndarray, o_T: np.ndarray, pose: Pose):
-        """A limb carried rigidly by N torso hypotheses at its pose in ``pose`` (the
-        previous estimate): the default method's look-ahead.
-
-        Args:
-            R_T: (N, 3, 3) torso frames, world. o_T: (N, 3) pelvis positions, world m.
-        Returns:
-            upper (R, o, end) and lower (R, o, end), each (N, 3, 3), (N, 3), (N, 3).
-        """
-        iu, il = _UP[limb], _LO[limb]
+    def carried_body(self, R_T: np.ndarray, o_T: np.ndarray, pose: Pose):
+        """Segment frames of N torso hypotheses (R_T (N, 3, 3), o_T (N, 3)) that carry
+        the limbs rigidly at their pose in ``pose`` (the default method's look-ahead):
+        seg_R (N, 9, 3, 3), seg_o, seg_end (N, 9, 3), world."""
         Rt0, o0 = pose.seg_R[0], pose.seg_o[0]
-        Ru = _rotate_all(R_T, Rt0.T @ pose.seg_R[iu])
-        ou = _place_all(R_T, o_T, Rt0.T @ (pose.seg_o[iu] - o0))
-        eu = _place_all(R_T, o_T, Rt0.T @ (pose.seg_end[iu] - o0))
-        lower = self.carried_lower(limb, Ru, eu, pose.seg_R[iu], pose.seg_R[il])
-        return (Ru, ou, eu), lower
+        rel_R = np.einsum("ji,sjk->sik", Rt0, pose.seg_R)
+        rel_o = (pose.seg_o - o0) @ Rt0
+        rel_end = (pose.seg_end - o0) @ Rt0
+        n = o_T.shape[0]
+        seg = np.empty((n, 9, 3, 3)), np.empty((n, 9, 3)), np.empty((n, 9, 3))
+        S._carry(R_T, np.ascontiguousarray(o_T), rel_R, rel_o, rel_end, *seg)
+        return seg
 
-    def carried_lower(self, limb: int, R_up: np.ndarray, o_lo: np.ndarray,
-                      R_up0: np.ndarray, R_lo0: np.ndarray):
-        """A lower segment carried by N upper-segment hypotheses (R_up (N, 3, 3), its
-        distal ends o_lo (N, 3)) at the relative rotation R_up0^T R_lo0 (both (3, 3))."""
-        Rl = _rotate_all(R_up, R_up0.T @ R_lo0)
-        el = _place_all(Rl, o_lo, np.array([0.0, 0.0, -self.model.lower_length[limb]]))
-        return Rl, o_lo, el
+    def carried_lower(self, R_up: np.ndarray, o_lo: np.ndarray, pose: Pose):
+        """The four lower segments carried by hypotheses of their upper segments (R_up
+        (4, N, 3, 3), distal ends o_lo (4, N, 3)) at their joint angles in ``pose``:
+        R (4, N, 3, 3) and wrist/ankle (4, N, 3), world."""
+        M = np.einsum("lji,ljk->lik", pose.seg_R[list(_UP)], pose.seg_R[list(_LO)])
+        return _carry_lower(R_up, o_lo, M, self.model.lower_length)
 
-    def limb_shapes(self, limb: int, upper, lower) -> list[Primitives]:
-        """Silhouette of a limb: upper and lower capsules and the hand or foot."""
-        r = self.model.radius
-        return [self.capsule(upper[1], upper[2], r[_UP[limb] - 1]),
-                self.capsule(lower[1], lower[2], r[_LO[limb] - 1]),
-                self.appendage(limb, lower[0], lower[2])]
+    def limbs_shapes(self, R_lo, o_up, o_lo, end_lo, with_upper=True) -> Shapes:
+        """:meth:`limb_shapes` of the four limbs (inputs (4, N, ...)) in one Shapes of
+        4 N hypotheses, limb by limb (hypothesis l * N + i is limb l's i-th)."""
+        out = Shapes.empty([True] * (3 if with_upper else 2), 4 * o_lo.shape[1])
+        S._limbs_into(R_lo, o_up, o_lo, end_lo, self.dims, *self._cam, out.a, out.b, out.ra,
+                      out.rb, with_upper)
+        return out
 
-    def pose_primitives(self, poses: list[Pose]) -> list[Primitives]:
-        """The shapes of N poses, for coverage: see :meth:`segment_primitives`."""
-        return self.segment_primitives(np.stack([p.seg_R for p in poses]),
-                                       np.stack([p.seg_o for p in poses]),
-                                       np.stack([p.seg_end for p in poses]))
-
-    def segment_primitives(self, R: np.ndarray, o: np.ndarray, end: np.ndarray):
-        """The shapes of N postures given their segment frames (R (N, 9, 3, 3), o and end
-        (N, 9, 3), world, as from :meth:`BodyModel.segments`): torso, head, neck, then per
-        limb its upper segment, lower segment and hand/foot (15 in all, the order of
-        :func:`shape_index`), each with N hypotheses."""
-        prims = self.torso_shapes(R[:, 0], o[:, 0], end[:, 0])
-        for limb in range(4):
-            iu, il = _UP[limb], _LO[limb]
-            prims += self.limb_shapes(limb, (R[:, iu], o[:, iu], end[:, iu]),
-                                      (R[:, il], o[:, il], end[:, il]))
-        return prims
-
-    def body_primitives(self, states: np.ndarray) -> list[Primitives]:
-        """:meth:`segment_primitives` of N (N, 38) states."""
-        return self.segment_primitives(*self.model.segments(states))
+    def limbs_upper_capsules(self, o: np.ndarray, end: np.ndarray) -> Shapes:
+        """The four upper segments' cylinders (o, end (4, N, 3)), one slot of 4 N."""
+        n = o.shape[1]
+        out = Shapes.empty([True], 4 * n)
+        for li in range(4):
+            k = slice(li * n, (li + 1) * n)
+            S._capsules_into(o[li], end[li], float(self.model.radius[_UP[li] - 1]),
+                             *self._cam, out.a[:, k], out.b[:, k], out.ra[:, k],
+                             out.rb[:, k], 0)
+        return out
 
 
 def shape_index(limb: int, which: str) -> int:
-    """Index in :meth:`PartGeometry.body_primitives` of a limb's "upper", "lower" or
+    """Slot in :meth:`PartGeometry.segment_shapes` of a limb's "upper", "lower" or
     "extra" (hand/foot) shape; 0, 1 and 2 are the torso, the head and the neck."""
     return 3 + 3 * limb + ("upper", "lower", "extra").index(which)
 
 
 _UP = (1, 2, 5, 6)
 _LO = (3, 4, 7, 8)
+_SIDES = np.array([1.0, -1.0, 1.0, -1.0])
+_SIGNS_UP = np.ascontiguousarray(SIGNS[:, :3])
+_SIGNS_LO = np.ascontiguousarray(SIGNS[:, 3:])

@@ -110,7 +110,7 @@ def refine_subject(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScore
 def _body_score(geom: PartGeometry, states: np.ndarray, scorer: SilhouetteScorer,
                 w=(1.0, 1.0)):
     """Both-ways silhouette agreement of whole-body hypotheses (higher is better)."""
-    out = scorer.score(geom.body_primitives(states), scorer.fg)
+    out = scorer.score(geom.body_shapes(states), scorer.fg)
     precision = 1.0 - out[:, 0] / out[:, 1]
     recall = out[:, 2] / max(int(scorer.fg.sum()), 1)
     return -(w[0] * (1 - precision) ** 2 + w[1] * (1 - recall) ** 2)

@@ -53,31 +53,49 @@ def _systematic_resample(logw, u0):
     return idx
 
 
+@njit(**JIT)
+def _systematic_resample_groups(logw, u0):
+    """``_systematic_resample`` of G filters side by side: logw (G, N), u0 (G,) ->
+    (G, N) int64 indices into each filter's own particles."""
+    g, n = logw.shape
+    idx = np.empty((g, n), np.int64)
+    for k in range(g):
+        idx[k] = _systematic_resample(logw[k], u0[k])
+    return idx
+
+
 def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray,
               rng: np.random.Generator) -> np.ndarray:
     """Step 1: sample the transition p(x_t | x_t-1): Gaussian random walk kept in limits.
 
     Args:
-        particles: (N, d) float64, the part's state (radians / metres).
+        particles: (N, d) float64, the part's state (radians / metres), or (G, N, d) for
+            G filters side by side.
         sigma: (d,) step standard deviations, same units.
-        lo, hi: (d,) limits.
+        lo, hi: (d,) limits, or (G, d) per filter.
     Returns:
-        (N, d) new particles.
+        new particles, the shape of ``particles``.
     """
     x = particles + rng.standard_normal(particles.shape) * sigma
-    _reflect_into(x, lo, hi)
+    if x.ndim == 2:
+        _reflect_into(x, lo, hi)
+    else:
+        for k in range(x.shape[0]):
+            _reflect_into(x[k], lo[k], hi[k])
     return x
 
 
-def estimate(particles: np.ndarray, logw: np.ndarray, how: str) -> tuple[np.ndarray, int]:
+def estimate(particles: np.ndarray, logw: np.ndarray, how: str):
     """Step 3: the estimate (eq 18: the particle of largest weight) or the weighted mean.
 
-    Returns the (d,) estimate and the index of the best particle.
+    Args:
+        particles: (N, d), or (G, N, d) for G filters. logw: (N,) or (G, N) log-weights.
+    Returns:
+        the (d,) or (G, d) estimate and the index (or (G,) indices) of the best particle.
     """
-    best = int(np.argmax(logw))
+    best = np.argmax(logw, axis=-1)
     if how == "map":
-        return particles[best].copy(), best
-    w = np.exp(logw - logw.max())
-    w /= w.sum()
-    return w @ particles, best
-
+        return np.take_along_axis(particles, best[..., None, None], axis=-2)[..., 0, :], best
+    w = np.exp(logw - logw.max(axis=-1, keepdims=True))
+    w /= w.sum(axis=-1, keepdims=True)
+    return np.einsum("...n,...nd->...d", w, particles), best

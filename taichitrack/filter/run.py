@@ -57,18 +57,19 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         raise InputError(session.path, "no accelerometer frames overlap the video "
                                        "(use --no-accel)")
     tracker = Tracker(model, geom, settings, dt)
+    row_step = settings.row_step(session.camera.height)
     states = np.zeros((n, 38))
     conf = np.zeros((n, 9))
     bar = tqdm(total=n, desc="track", unit="frame", disable=not progress, leave=False)
+    centres = observer.cell_centres if observer is not None else None
     t0 = time.perf_counter()
     for i, _t, frame in session.iter_video_frames(0, n):
         t1 = time.perf_counter()
         timings["decode"] += t1 - t0
-        sil = centres = None
+        sil = None
         if observer is not None:
             sil = SilhouetteScorer(*observer.scorer_inputs(observer.mask(frame)),
-                                   observer.cell, settings.row_step)
-            centres = observer.cell_centres
+                                   observer.cell, row_step)
         t2 = time.perf_counter()
         timings["silhouette"] += t2 - t1
         fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i])

@@ -36,7 +36,7 @@ class TrackSettings:
     stance: bool | None = None      # the lower foot does not slide; None = the method's own
     sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
-    row_step: int = 2               # eq 16 counts every row_step-th image row
+    silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
     init_iterations: int = 8
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
@@ -52,14 +52,18 @@ class TrackSettings:
             raise ValueError(f"particles must be at least 2, got {self.particles}")
         if not (self.use_accel or self.use_video):
             raise ValueError("--no-accel and --no-video together leave nothing to track with")
-        if self.row_step < 1:
-            raise ValueError(f"row_step must be at least 1, got {self.row_step}")
+        if self.silhouette_rows < 1:
+            raise ValueError(f"silhouette_rows must be at least 1, got {self.silhouette_rows}")
         if self.estimate not in ("", "map", "mean"):
             raise ValueError(f"estimate must be 'map' or 'mean', got {self.estimate!r}")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float) and not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"{f.name} must be a non-negative number, got {v!r}")
+
+    def row_step(self, height: int) -> int:
+        """Image rows between those eq 16 counts, for images ``height`` px tall."""
+        return max(1, round(height / self.silhouette_rows))
 
     @property
     def estimator(self) -> str:

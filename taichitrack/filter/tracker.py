@@ -14,8 +14,15 @@ import numpy as np
 
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
 from ..likelihoods.accel import _accel_loglik
-from .geometry import PartGeometry, Primitives, shape_index
-from .particles import _systematic_resample, estimate, propagate
+from ..likelihoods.shapes import BODY_SLOTS
+from ..likelihoods.silhouette import _claimable_cells
+from .geometry import PartGeometry, Shapes, shape_index
+from .particles import (
+    _systematic_resample,
+    _systematic_resample_groups,
+    estimate,
+    propagate,
+)
 from .settings import TrackSettings
 
 _DEG = np.pi / 180
@@ -54,6 +61,8 @@ class Tracker:
         self.rng = np.random.default_rng(settings.seed)
         n = settings.particles
         self.n = n
+        #: (4 N,) int64 the limb of each of the four limbs' side-by-side hypotheses
+        self.limb_of = np.repeat(np.arange(4, dtype=np.int64), n)
         k = np.sqrt(dt / 0.1)
         s = settings
         self.sig_torso = np.array([s.noise_torso_pos_m] * 3
@@ -65,11 +74,11 @@ class Tracker:
         self.lim_torso = (np.array([-inf, -inf, -inf, -inf, tl[0, 0], tl[1, 0]]),
                           np.array([inf, inf, inf, inf, tl[0, 1], tl[1, 1]]))
         pb = model.param_bounds()
-        self.lim_upper = [(np.r_[model.limits[li, :3, 0], pb[3 * li:3 * li + 3, 0]],
-                           np.r_[model.limits[li, :3, 1], pb[3 * li:3 * li + 3, 1]])
-                          for li in range(4)]
-        self.lim_lower = [(model.limits[li, 3:, 0].copy(), model.limits[li, 3:, 1].copy())
-                          for li in range(4)]
+        pb = pb.reshape(4, 3, 2)
+        self.lim_upper = (np.concatenate([model.limits[:, :3, 0], pb[:, :, 0]], axis=1),
+                          np.concatenate([model.limits[:, :3, 1], pb[:, :, 1]], axis=1))
+        self.lim_lower = (np.ascontiguousarray(model.limits[:, 3:, 0]),
+                          np.ascontiguousarray(model.limits[:, 3:, 1]))
         self.inv_2var_a = 1.0 / (2 * s.sigma_accel**2)
         self.inv_2var_s = 1.0 / (2 * s.sigma_silhouette**2)
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
@@ -89,36 +98,34 @@ class Tracker:
         self.anchor = [None, None]  # where each standing foot's ankle landed
         # the subject parameters' prior: where initialisation found them, sd param_prior
         # relative on |y| and the length, absolute (as a fraction of 0.5 m) on the height
-        self.params0 = [x[26 + 3 * li:29 + 3 * li].copy() for li in range(4)]
-        self.params_scale = [np.array([p[0], 0.5, p[2]]) for p in self.params0]
+        self.params0 = x[26:38].reshape(4, 3).copy()
+        self.params_scale = self.params0 * [1.0, 0.0, 1.0] + [0.0, 0.5, 0.0]
         n, rng = self.n, self.rng
         self.p_torso = x[0:6] + rng.standard_normal((n, 6)) * self.sig_torso * spread
-        self.p_upper, self.p_lower = [], []
-        for li in range(4):
-            a0, p0 = 6 + 5 * li, 26 + 3 * li
-            xu = np.r_[x[a0:a0 + 3], x[p0:p0 + 3]]
-            pu = xu + rng.standard_normal((n, 6)) * self.sig_upper * spread
-            pl = x[a0 + 3:a0 + 5] + rng.standard_normal((n, 2)) * self.sig_lower * spread
-            pu[:, 3:] = xu[3:]  # subject parameters start from the initial estimate
-            for arr, (lo, hi) in ((pu, self.lim_upper[li]), (pl, self.lim_lower[li])):
-                np.clip(arr, lo, hi, out=arr)
-            self.p_upper.append(pu)
-            self.p_lower.append(pl)
+        angles = x[6:26].reshape(4, 5)
+        xu = np.concatenate([angles[:, :3], self.params0], axis=1)  # (4, 6)
+        pu = xu[:, None] + rng.standard_normal((4, n, 6)) * self.sig_upper * spread
+        pl = angles[:, None, 3:] + rng.standard_normal((4, n, 2)) * self.sig_lower * spread
+        pu[:, :, 3:] = xu[:, None, 3:]  # subject parameters start from the initial estimate
+        self.p_upper = np.clip(pu, self.lim_upper[0][:, None], self.lim_upper[1][:, None])
+        self.p_lower = np.clip(pl, self.lim_lower[0][:, None], self.lim_lower[1][:, None])
         self.pose = self.model.forward(self.state)
         self.hist = np.stack([self.pose.sensor_p, self.pose.sensor_p])
 
     # -- likelihood pieces ----------------------------------------------------------------
-    def _silhouette(self, prims: list[Primitives], obs: FrameInput, claim) -> np.ndarray:
-        """Eq 16 (predicted pixels outside the silhouette) and, given the claimable cells,
+    def _silhouette(self, shapes: Shapes, obs: FrameInput, claims=None,
+                    claim_of=None) -> np.ndarray:
+        """Eq 16 (predicted pixels outside the silhouette) and, given the claimable cells
+        (one (Hc, Wc) set, or (G, Hc, Wc) with claim_of (N,) the set of each hypothesis),
         the coverage term (claimable silhouette cells the hypothesis leaves unexplained)."""
-        out = obs.sil.score(prims, claim)
+        out = obs.sil.score(shapes, claims, claim_of)
         frac = out[:, 0] / out[:, 1]
         ll = -(frac * frac) * self.inv_2var_s
-        if claim is not None:
-            n_claim = int(claim.sum())
-            if n_claim >= 4:
-                miss = 1.0 - out[:, 2] / n_claim
-                ll -= (miss * miss) * self.inv_2var_c
+        if claims is not None:
+            sets = claims.reshape((-1,) + claims.shape[-2:])
+            n_claim = sets.sum(axis=(1, 2))[claim_of if claim_of is not None else 0]
+            miss = 1.0 - out[:, 2] / np.maximum(n_claim, 1)
+            ll -= np.where(n_claim >= 4, miss * miss, 0.0) * self.inv_2var_c
         return ll
 
     def _acc(self, part: int, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
@@ -139,16 +146,34 @@ class Tracker:
         d2 += (ankles[:, 2] - self.model.m.ankle_height) ** 2
         return -d2 * self.inv_2var_st
 
-    @staticmethod
-    def _claimable(obs: FrameInput, context: _Context, skip: tuple, center=None,
-                   radius=None) -> np.ndarray:
-        """(Hc, Wc) uint8 silhouette cells not explained by the other parts' current or
-        previous estimates, optionally within ``radius`` px of ``center``."""
-        claim = context.claimable(skip)
-        if center is not None:
-            d2 = ((obs.cell_centres - center) ** 2).sum(axis=2)
-            claim[d2 > radius * radius] = 0
-        return claim
+    def _claims(self, obs: FrameInput, context: _Context, slots, centres=None, radii=None):
+        """(G, Hc, Wc) uint8: per group, the silhouette cells that no shape of the current
+        estimate outside the group's own slots slots[g] = (first, stop) explains,
+        optionally within radii[g] px of centres[g] (px)."""
+        out = np.empty((len(slots),) + obs.sil.fg.shape, np.uint8)
+        for k, (lo, hi) in enumerate(slots):
+            cx, cy, r2 = ((0.0, 0.0, -1.0) if centres is None else
+                          (centres[k, 0], centres[k, 1], radii[k] ** 2))
+            _claimable_cells(obs.sil.fg, context.cells, context.count, lo, hi,
+                             obs.cell_centres, float(cx), float(cy), float(r2), out[k])
+        return out
+
+    def _accel_limbs(self, parts, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
+        """(4, N) accelerometer log-likelihood of the limbs' segments ``parts`` (4,) with
+        frames R (4, N, 3, 3) and origins o (4, N, 3)."""
+        ll = np.zeros(R.shape[:2])
+        if self.s.use_accel:
+            for li, part in enumerate(parts):
+                if obs.valid[part]:
+                    ll[li] = self._acc(part, R[li], o[li], obs, dynamics)
+        return ll
+
+    def _regions(self, origins: np.ndarray, lengths: np.ndarray, radii: np.ndarray):
+        """Pixel discs around the proximal joints origins (4, 3) (world m) that segments
+        of ``lengths`` and ``radii`` (4,) m can reach: centres (4, 2) px, radii (4,) px."""
+        uv, z = self.geom.project(origins)
+        px = self.geom.fx * (lengths + 2 * radii) / np.maximum(z, 0.1)
+        return uv, 1.1 * px + 4.0
 
     # -- one frame --------------------------------------------------------------------------
     def step(self, obs: FrameInput, dynamics: bool | None = None):
@@ -159,137 +184,119 @@ class Tracker:
         cover = video and s.use_coverage
         look = s.use_lookahead
         conf = np.zeros(9)
-        prev = self.state
-        est = prev.copy()
-        prev_pose = self.pose  # forward kinematics of prev, computed once
-        context = _Context(obs.sil, g.pose_primitives([prev_pose])) if cover else None
-        # stance: the lower ankle (both when level) stays where it landed: its anchor is
-        # set when it becomes a stance foot and kept until it lifts (no drift while planted)
-        ank = prev_pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
-        stance = {}
-        for k in range(2):
-            if s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02:
-                if self.anchor[k] is None:
-                    self.anchor[k] = ank[k].copy()
-                stance[2 + k] = self.anchor[k]
-            else:
-                self.anchor[k] = None
+        est = self.state.copy()
+        prev_pose = self.pose  # forward kinematics of the previous estimate
+        context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
+        stance = self._stance_feet(prev_pose)
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
-        R, o, neck = g.torso_frames(X)
+        R, o, _neck = g.torso_frames(X)
         ll = np.zeros(n)
         if s.use_accel and obs.valid[0]:
             ll += self._acc(0, R, o, obs, dyn)
         if video:
-            prims = g.torso_shapes(R, o, neck)
             if look:  # the limbs ride along at their previous joint angles
-                for li in range(4):
-                    up, lo = g.carried_limb(li, R, o, prev_pose)
-                    prims += g.limb_shapes(li, up, lo)
-                    if li in stance:
-                        ll += self._stance(lo[2], stance[li])
-            claim = None
+                seg_R, seg_o, seg_end = g.carried_body(R, o, prev_pose)
+                shapes = g.segment_shapes(seg_R, seg_o, seg_end)
+                for li in stance:
+                    ll += self._stance(seg_end[:, LOWER_PART[li]], stance[li])
+            else:
+                shapes = g.torso_shapes(R, o)
+            claims = None
             if cover:
-                skip = tuple(range(len(context.cells))) if look else (0, 1, 2)
-                claim = self._claimable(obs, context, skip)
-            ll += self._silhouette(prims, obs, claim)
+                claims = self._claims(obs, context, [(0, BODY_SLOTS if look else 3)])
+            ll += self._silhouette(shapes, obs, claims)
         xt, b = estimate(X, ll, s.estimator)
         est[0:6] = xt
         conf[0] = np.exp(ll[b])
         self.p_torso = X[_systematic_resample(ll, rng.random())]
-        Rt, ot, nt = g.torso_frames(xt[None])
+        Rt, ot, _nt = g.torso_frames(xt[None])
         if cover:
-            for k, p in enumerate(g.torso_shapes(Rt, ot, nt)):
-                context.set(k, p)
+            context.set(0, g.torso_shapes(Rt, ot))
         clock = self._tick("torso", clock)
-        # -- upper segments ------------------------------------------------------------
-        upper_est = []
-        for li in range(4):
-            part = UPPER_PART[li]
-            X = propagate(self.p_upper[li], self.sig_upper, *self.lim_upper[li], rng)
-            R, o, end = g.upper_frames(li, Rt[0], ot[0], X)
-            ll = np.zeros(n)
-            if s.use_accel and obs.valid[part]:
-                ll += self._acc(part, R, o, obs, dyn)
-            lower = None
-            if look:  # the lower segment rides along at its previous elbow/knee angles
-                lp = LOWER_PART[li]
-                lower = g.carried_lower(li, R, end, prev_pose.seg_R[part], prev_pose.seg_R[lp])
-                if s.use_accel and obs.valid[lp]:
-                    ll += self._acc(lp, lower[0], lower[1], obs, False)
-                if li in stance:
-                    ll += self._stance(lower[2], stance[li])
-            if video:
-                if look:
-                    prims = g.limb_shapes(li, (R, o, end), lower)
-                    skip = tuple(shape_index(li, w) for w in ("upper", "lower", "extra"))
-                    reach = X[0, 5] + self.model.lower_length[li] + 0.15
-                else:
-                    prims = [g.capsule(o, end, self.model.radius[part - 1])]
-                    skip = (shape_index(li, "upper"),)
-                    reach = X[0, 5]
-                claim = None
-                if cover:
-                    c, rad = self._region(o[0], reach, self.model.radius[part - 1])
-                    claim = self._claimable(obs, context, skip, c, rad)
-                ll += self._silhouette(prims, obs, claim)
-            if s.param_prior > 0:  # measurement uncertainty around the initial estimate
-                dz = (X[:, 3:] - self.params0[li]) / (s.param_prior * self.params_scale[li])
-                ll -= 0.5 * (dz * dz).sum(axis=1)
-            xu, b = estimate(X, ll, s.estimator)
-            a0, p0 = 6 + 5 * li, 26 + 3 * li
-            est[a0:a0 + 3], est[p0:p0 + 3] = xu[:3], xu[3:]
-            conf[part] = np.exp(ll[b])
-            self.p_upper[li] = X[_systematic_resample(ll, rng.random())]
-            Ru, ou, eu = g.upper_frames(li, Rt[0], ot[0], xu[None])
-            upper_est.append((Ru[0], eu[0]))
+        # -- upper segments: the four limbs' filters side by side ----------------------
+        U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng)  # (4, n, 6)
+        R, o, end = g.upper_frames(Rt[0], ot[0], U)
+        ll = self._accel_limbs(UPPER_PART, R, o, obs, dyn)
+        if look:  # the lower segments ride along at their previous elbow/knee angles
+            Rl, el = g.carried_lower(R, end, prev_pose)
+            ll += self._accel_limbs(LOWER_PART, Rl, end, obs, False)
+            for li in stance:
+                ll[li] += self._stance(el[li], stance[li])
+        if video:
+            radius = self.model.radius[np.array(UPPER_PART) - 1]
+            if look:
+                shapes = g.limbs_shapes(Rl, o, end, el)
+                reach = U[:, 0, 5] + self.model.lower_length + 0.15
+            else:
+                shapes = g.limbs_upper_capsules(o, end)
+                reach = U[:, 0, 5]
+            claims = None
             if cover:
-                context.set(shape_index(li, "upper"),
-                            g.capsule(ou, eu, self.model.radius[part - 1]))
+                first = [shape_index(li, "upper") for li in range(4)]
+                c, rad = self._regions(o[:, 0], reach, radius)
+                claims = self._claims(obs, context, [(f, f + shapes.ra.shape[0])
+                                                     for f in first], c, rad)
+            ll += self._silhouette(shapes, obs, claims, self.limb_of).reshape(4, n)
+        if s.param_prior > 0:  # measurement uncertainty around the initial estimate
+            dz = (U[:, :, 3:] - self.params0[:, None]) / (s.param_prior
+                                                          * self.params_scale[:, None])
+            ll -= 0.5 * (dz * dz).sum(axis=2)
+        xu, b = estimate(U, ll, s.estimator)
+        ang = est[6:26].reshape(4, 5)
+        ang[:, :3] = xu[:, :3]
+        est[26:38] = xu[:, 3:].reshape(-1)
+        conf[list(UPPER_PART)] = np.exp(ll[_LIMBS, b])
+        self.p_upper = U[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
+        Ru, ou, eu = (v[:, 0] for v in g.upper_frames(Rt[0], ot[0], xu[:, None]))
+        if cover:
+            context.set_slots([shape_index(li, "upper") for li in range(4)],
+                              g.limbs_upper_capsules(ou[:, None], eu[:, None]).flat())
         clock = self._tick("upper arms and thighs", clock)
-        # -- lower segments ------------------------------------------------------------
-        for li in range(4):
-            part = LOWER_PART[li]
-            Ru, eu = upper_est[li]
-            X = propagate(self.p_lower[li], self.sig_lower, *self.lim_lower[li], rng)
-            R, o, end = g.lower_frames(li, Ru, eu, X)
-            ll = np.zeros(n)
-            if s.use_accel and obs.valid[part]:
-                ll += self._acc(part, R, o, obs, dyn)
-            if video:
-                prims = [g.capsule(o, end, self.model.radius[part - 1]),
-                         g.appendage(li, R, end)]
-                claim = None
-                if cover:
-                    c, rad = self._region(eu, self.model.lower_length[li] + 0.15,
-                                          self.model.radius[part - 1])
-                    skip = (shape_index(li, "lower"), shape_index(li, "extra"))
-                    claim = self._claimable(obs, context, skip, c, rad)
-                ll += self._silhouette(prims, obs, claim)
-            if li in stance:
-                ll += self._stance(end, stance[li])
-            xl, b = estimate(X, ll, s.estimator)
-            a0 = 6 + 5 * li
-            est[a0 + 3:a0 + 5] = xl
-            conf[part] = np.exp(ll[b])
-            self.p_lower[li] = X[_systematic_resample(ll, rng.random())]
-            if cover:  # later parts' claimable cells see this estimate
-                Rl, ol, el = g.lower_frames(li, Ru, eu, xl[None])
-                context.set(shape_index(li, "lower"),
-                            g.capsule(ol, el, self.model.radius[part - 1]))
-                context.set(shape_index(li, "extra"), g.appendage(li, Rl, el))
+        # -- lower segments: the four limbs' filters side by side ----------------------
+        V = propagate(self.p_lower, self.sig_lower, *self.lim_lower, rng)  # (4, n, 2)
+        R, o, end = g.lower_frames(Ru, eu, V)
+        ll = self._accel_limbs(LOWER_PART, R, o, obs, dyn)
+        if video:
+            shapes = g.limbs_shapes(R, o, o, end, with_upper=False)
+            claims = None
+            if cover:
+                radius = self.model.radius[np.array(LOWER_PART) - 1]
+                c, rad = self._regions(eu, self.model.lower_length + 0.15, radius)
+                claims = self._claims(obs, context, [(shape_index(li, "lower"),
+                                                      shape_index(li, "extra") + 1)
+                                                     for li in range(4)], c, rad)
+            ll += self._silhouette(shapes, obs, claims, self.limb_of).reshape(4, n)
+        for li in stance:
+            ll[li] += self._stance(end[li], stance[li])
+        xl, b = estimate(V, ll, s.estimator)
+        ang[:, 3:] = xl
+        conf[list(LOWER_PART)] = np.exp(ll[_LIMBS, b])
+        self.p_lower = V[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
         self._tick("forearms and shanks", clock)
         self.state = est
         self.pose = self.model.forward(est)
         self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
 
-    def _region(self, origin_w: np.ndarray, length: float, radius: float):
-        """Pixel disc around a proximal joint that its segment can reach."""
-        uv, z = self.geom.project(origin_w[None])
-        px = self.geom.fx * (length + 2 * radius) / max(float(z[0]), 0.1)
-        return uv[0], 1.1 * px + 4.0
+    def _stance_feet(self, pose) -> dict:
+        """{leg: anchor (3,) m}: the lower ankle (both when level) stays where it landed;
+        its anchor is set when it becomes a stance foot and kept until it lifts (no drift
+        while planted). Legs are limbs 2 and 3."""
+        ank = pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
+        stance = {}
+        for k in range(2):
+            if self.s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02:
+                if self.anchor[k] is None:
+                    self.anchor[k] = ank[k].copy()
+                stance[2 + k] = self.anchor[k]
+            else:
+                self.anchor[k] = None
+        return stance
+
+
+_LIMBS = np.arange(4)
 
 
 class _Context:
@@ -297,22 +304,24 @@ class _Context:
     part as this frame's estimates come in) and the silhouette cells each one covers.
 
     Args:
-        scorer: the frame's SilhouetteScorer. prims: 15 Primitives of one hypothesis each,
-            in the order of :func:`shape_index`.
+        scorer: the frame's SilhouetteScorer. shapes: the 15 slots (order of
+            :func:`shape_index`) of one hypothesis.
     """
 
-    def __init__(self, scorer, prims: list[Primitives]):
+    def __init__(self, scorer, shapes: Shapes):
         self.scorer = scorer
-        self.cells = np.stack([scorer.covered([p]) for p in prims]).astype(np.int16)
+        self.cells = scorer.cells(shapes).astype(np.int16)
         self.count = self.cells.sum(axis=0)
 
-    def set(self, k: int, prim: Primitives):
-        """Replace shape k by ``prim`` (one hypothesis)."""
-        new = self.scorer.covered([prim]).astype(np.int16)
-        self.count += new - self.cells[k]
-        self.cells[k] = new
+    def set_slots(self, slots: list[int], shapes: Shapes):
+        """Replace slots ``slots`` by the slots of ``shapes`` (one hypothesis), in order."""
+        new = self.scorer.cells(shapes).astype(np.int16)
+        self.count += (new - self.cells[slots]).sum(axis=0)
+        self.cells[slots] = new
 
-    def claimable(self, skip: tuple) -> np.ndarray:
-        """(Hc, Wc) uint8: silhouette cells that no shape outside ``skip`` covers."""
-        own = self.cells[list(skip)].sum(axis=0)
-        return (self.scorer.fg & (self.count == own)).astype(np.uint8)
+    def set(self, first: int, shapes: Shapes):
+        """Replace the slots from ``first`` on by ``shapes`` (one hypothesis)."""
+        new = self.scorer.cells(shapes).astype(np.int16)
+        k = slice(first, first + new.shape[0])
+        self.count += (new - self.cells[k]).sum(axis=0)
+        self.cells[k] = new

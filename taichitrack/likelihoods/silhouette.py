@@ -83,17 +83,18 @@ def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
 
 
 @njit(**JIT)
-def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_shift, stamp,
-                base, out):
+def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
+                cell_shift, stamp, base, out):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
     and, with round ends, the discs of radius ra at a and rb at b; on each image row it
     covers the hull of its pieces' sections. Counts, per particle, the pixels it covers
     outside the observed mask and all pixels it covers (eq 16: |(s XOR s_M) AND s_M| and
-    |s_M|) on the rows y = 0 mod row_step, and the coverage of the observed silhouette: the
-    claimable cells of a coarse grid whose centre lies inside any of its primitives (each
-    cell counted once per particle: the union). Pixel (ix, iy) has its centre at (ix, iy).
+    |s_M|) on the rows y = c // 2 (mod row_step), and the coverage of the observed
+    silhouette: the claimable cells of a coarse grid whose centre lies inside any of its
+    primitives (each cell counted once per particle: the union). Pixel (ix, iy) has its
+    centre at (ix, iy).
 
     Args:
         a, b: (P, N, 2) projected ends of P primitives of N particles, pixels.
@@ -103,8 +104,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_s
         prefix: (H, W + 1) int32 row prefix sums of the observed mask (ideal image):
             prefix[y, x] = foreground pixels of row y left of column x.
         row_step: int, rows counted (1 = every row).
-        claim: (Hc, Wc) uint8, 1 = an observed foreground cell this part may explain.
-        cover: bool, count the coverage (False: claim and stamp are not touched).
+        claims: (G, Hc, Wc) uint8, 1 = an observed foreground cell the part may explain;
+            particle i uses claims[claim_of[i]] (claim_of: (N,) int64).
+        cover: bool, count the coverage (False: claims and stamp are not touched).
         cell_shift: log2 of the cell size in pixels (cells of c = 2**cell_shift px, cell
             (cy, cx) centred on pixel (cx * c + c // 2, cy * c + c // 2)).
         stamp: (Hc, Wc) int64 scratch, updated in place; callers pass a ``base`` larger
@@ -114,14 +116,18 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_s
     P, n = ra.shape
     H = prefix.shape[0]
     W = prefix.shape[1] - 1
-    Hc, Wc = claim.shape
+    Hc = claims.shape[1]
     cs = 1 << cell_shift
     half = cs // 2
+    # rows y = (cs // 2) mod row_step: when row_step divides cs, the rows of the cell
+    # centres are among them, and one span per such row serves both terms
+    shared = cover and cs % row_step == 0
     qx = np.empty(4)
     qy = np.empty(4)
     ylo, yhi, ex, ey, sl = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
     for i in range(n):
         tag = base + i
+        claim = claims[claim_of[i]]
         for p in range(P):
             r0 = ra[p, i]
             if r0 < 0.0:
@@ -150,8 +156,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_s
                 ymax = max(ymax, ay + r0, by + r1)
             cnt = 0.0
             bad = 0.0
+            hit = 0.0
+            off = half % row_step
             y = int(np.ceil(ymin))
-            y += (row_step - y % row_step) % row_step
+            y += (off - y) % row_step
             ylast = int(np.floor(ymax))
             while y <= ylast:
                 lo, hi = _span(float(y), ylo, yhi, ex, ey, sl, rnd, ax, ay, r0, bx, by, r1)
@@ -167,6 +175,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_s
                         c1 = min(x1, W - 1)
                         inside = prefix[y, c1 + 1] - prefix[y, c0] if c1 >= c0 else 0
                         bad += k - inside
+                        if shared and (y - half) % cs == 0:  # a row of cell centres too
+                            hit += _claim_row((y - half) // cs, lo, hi, claim, stamp, tag,
+                                              cs, half)
                 y += row_step
             if cnt == 0.0:  # smaller than one pixel row: test the pixel at its centre
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
@@ -178,28 +189,36 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_s
                     bad = 1.0
             out[i, 0] += bad
             out[i, 1] += cnt
-            if not cover:
-                continue
-            hit = 0.0
-            cy0 = max(int(np.ceil((ymin - half) / cs)), 0)
-            cy1 = min(int(np.floor((ymax - half) / cs)), Hc - 1)
-            for cy in range(cy0, cy1 + 1):
-                lo, hi = _span(float(cy * cs + half), ylo, yhi, ex, ey, sl, rnd, ax, ay, r0,
-                           bx, by, r1)
-                if hi < lo:
-                    continue
-                cx0 = max(int(np.ceil((lo - half) / cs)), 0)
-                cx1 = min(int(np.floor((hi - half) / cs)), Wc - 1)
-                for cx in range(cx0, cx1 + 1):
-                    if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
-                        stamp[cy, cx] = tag
-                        hit += 1.0
+            if cover and not shared:
+                cy0 = max(int(np.ceil((ymin - half) / cs)), 0)
+                cy1 = min(int(np.floor((ymax - half) / cs)), Hc - 1)
+                for cy in range(cy0, cy1 + 1):
+                    lo, hi = _span(float(cy * cs + half), ylo, yhi, ex, ey, sl, rnd, ax, ay,
+                                   r0, bx, by, r1)
+                    hit += _claim_row(cy, lo, hi, claim, stamp, tag, cs, half)
             out[i, 2] += hit
 
 
+@njit(**JIT)
+def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
+    """Claimable cells of cell row cy whose centre x lies in [lo, hi] and that ``tag`` has
+    not stamped yet: stamps them and returns how many."""
+    Hc, Wc = claim.shape
+    if cy < 0 or cy >= Hc or hi < lo:
+        return 0.0
+    cx0 = max(int(np.ceil((lo - half) / cs)), 0)
+    cx1 = min(int(np.floor((hi - half) / cs)), Wc - 1)
+    hit = 0.0
+    for cx in range(cx0, cx1 + 1):
+        if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
+            stamp[cy, cx] = tag
+            hit += 1.0
+    return hit
+
+
 @njit(parallel=True, **JIT)
-def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claim, cover, cell_shift,
-                        stamps, base, out):
+def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
+                        cell_shift, stamps, base, out):
     """``_span_score`` over T contiguous slices of the particles, one per thread, each with
     its own stamp array: stamps (T, Hc, Wc) int64. Every particle's result is that of the
     serial kernel, whatever T and the scheduling."""
@@ -209,7 +228,58 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claim, cover
         i0 = n * c // T
         i1 = n * (c + 1) // T
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
-                    row_step, claim, cover, cell_shift, stamps[c], base + i0, out[i0:i1])
+                    row_step, claims, claim_of[i0:i1], cover, cell_shift, stamps[c], base + i0,
+                    out[i0:i1])
+
+
+@njit(**JIT)
+def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, stamp, base, cells):
+    """The cells each of P slots of hypothesis 0 covers, one slot at a time.
+
+    Args: a, b, ra, rb, round_ends, prefix, cell_shift, stamp as ``_span_score`` (stamp
+    tags base .. base + P - 1 are used); cells: (P, Hc, Wc) uint8 output, 1 = covered.
+    """
+    P = ra.shape[0]
+    ones = np.ones((1,) + cells.shape[1:], np.uint8)
+    zero = np.zeros(1, np.int64)
+    out = np.zeros((1, 3))
+    for p in range(P):
+        _span_score(a[p:p + 1, 0:1], b[p:p + 1, 0:1], ra[p:p + 1, 0:1], rb[p:p + 1, 0:1],
+                    round_ends[p:p + 1], prefix, 1, ones, zero, True, cell_shift, stamp,
+                    base + p, out)
+        for y in range(cells.shape[1]):
+            for x in range(cells.shape[2]):
+                cells[p, y, x] = 1 if stamp[y, x] == base + p else 0
+
+
+@njit(**JIT)
+def _claimable_cells(fg, cells, count, lo, hi, centres, cx, cy, r2, out):
+    """The cells a part may explain: observed foreground that no shape outside the part's
+    own slots covers, optionally near where the part can reach.
+
+    Args:
+        fg: (Hc, Wc) uint8 observed foreground cells. cells: (P, Hc, Wc) int16 the cells
+            each slot of the current estimate covers; count: (Hc, Wc) their sum over P.
+        lo, hi: the part's own slots lo..hi-1. centres: (Hc, Wc, 2) cell centres, px.
+        cx, cy, r2: keep only cells within sqrt(r2) px of (cx, cy); r2 < 0: everywhere.
+        out: (Hc, Wc) uint8 output, 1 = claimable.
+    """
+    Hc, Wc = fg.shape
+    for y in range(Hc):
+        for x in range(Wc):
+            v = 0
+            if fg[y, x] != 0:
+                own = 0
+                for k in range(lo, hi):
+                    own += cells[k, y, x]
+                if count[y, x] == own:
+                    v = 1
+                    if r2 >= 0.0:
+                        dx = centres[y, x, 0] - cx
+                        dy = centres[y, x, 1] - cy
+                        if dx * dx + dy * dy > r2:
+                            v = 0
+            out[y, x] = v
 
 
 class SilhouetteScorer:
@@ -236,35 +306,41 @@ class SilhouetteScorer:
         self.stamps = np.zeros((get_num_threads(),) + fg_cells.shape, np.int64)
         self.stamp = self.stamps[0]
         self.base = 1
-        self._ones = np.ones(fg_cells.shape, np.uint8)
+        self._ones = np.ones((1,) + fg_cells.shape, np.uint8)
 
-    def covered(self, prims) -> np.ndarray:
-        """(Hc, Wc) bool cells reached by one hypothesis' primitives (each N = 1)."""
-        tag = self.base
-        self._run(prims, self._ones, True, tag, np.zeros((1, 3)))
-        self.base += 1
-        return self.stamp == tag
-
-    def score(self, prims, claim: np.ndarray | None) -> np.ndarray:
-        """(N, 3): pixels outside, pixels, claimable cells covered, over ``prims``."""
-        n = prims[0].a.shape[0]
-        out = np.zeros((n, 3))
-        self._run(prims, self._ones if claim is None else claim, claim is not None,
-                  self.base, out)
-        self.base += n
+    def cells(self, shapes) -> np.ndarray:
+        """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers."""
+        out = np.empty((shapes.ra.shape[0],) + self.fg.shape, np.uint8)
+        _slot_cells(shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
+                    self.shift, self.stamp, self.base, out)
+        self.base += shapes.ra.shape[0]
         return out
 
-    def _run(self, prims, claim, cover, base, out):
-        a = np.stack([p.a for p in prims])
-        b = np.stack([p.b for p in prims])
-        ra = np.stack([p.ra for p in prims])
-        rb = np.stack([p.rb for p in prims])
-        rnd = np.array([p.round_ends for p in prims])
-        args = (a, b, ra, rb, rnd, self.prefix, self.row_step, claim, cover, self.shift)
-        if a.shape[1] >= _THREADED_FROM and self.stamps.shape[0] > 1:
-            _span_score_threads(*args, self.stamps, base, out)
+    def score(self, shapes, claims: np.ndarray | None = None,
+              claim_of: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3): pixels outside, pixels, claimable cells covered, over every slot of
+        ``shapes`` (filter.geometry.Shapes).
+
+        claims: (Hc, Wc) uint8 cells every hypothesis may claim, or (G, Hc, Wc) with
+        claim_of (N,) int64 the group of each hypothesis; None: no coverage."""
+        n = shapes.ra.shape[1]
+        out = np.zeros((n, 3))
+        cover = claims is not None
+        if not cover:
+            claims = self._ones
+        claims = claims.reshape((-1,) + self.fg.shape)
+        if claim_of is None and claims.shape[0] == 1:
+            claim_of = np.zeros(n, np.int64)
+        elif claim_of is None or claim_of.shape != (n,):
+            raise ValueError(f"Expected claim_of of shape ({n},) with {claims.shape[0]} claims")
+        args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
+                self.row_step, claims, claim_of, cover, self.shift)
+        if n >= _THREADED_FROM and self.stamps.shape[0] > 1:
+            _span_score_threads(*args, self.stamps, self.base, out)
         else:
-            _span_score(*args, self.stamp, base, out)
+            _span_score(*args, self.stamp, self.base, out)
+        self.base += n
+        return out
 
 
 #: hypotheses per call from which the scoring is split across threads (below, the threads'
@@ -272,39 +348,17 @@ class SilhouetteScorer:
 _THREADED_FROM = 64
 
 
-def _row_prefix(mask: np.ndarray) -> np.ndarray:
-    """(H, W) uint8 mask -> (H, W + 1) int32 prefix sums along each row."""
-    out = np.zeros((mask.shape[0], mask.shape[1] + 1), np.int32)
-    np.cumsum(mask != 0, axis=1, out=out[:, 1:])
-    return out
-
-
 @njit(**JIT)
-def _project_capsule(p0, p1, radius, R_cw, t_cw, K):
-    """A cylinder of ``radius`` m between world points p0 and p1 (N, 3) as the 2-D
-    primitive of ``_capsule_sample``: ends a, b (N, 2) px and half-widths ra, rb (N,) px
-    (fx * radius / depth); ra = -1 where an end is within 5 cm of the camera plane."""
-    n = p0.shape[0]
-    a = np.empty((n, 2))
-    b = np.empty((n, 2))
-    ra = np.empty(n)
-    rb = np.empty(n)
-    for i in range(n):
-        za = 0.0
-        zb = 0.0
-        for e in range(2):
-            P = p0 if e == 0 else p1
-            x = R_cw[0, 0] * P[i, 0] + R_cw[0, 1] * P[i, 1] + R_cw[0, 2] * P[i, 2] + t_cw[0]
-            y = R_cw[1, 0] * P[i, 0] + R_cw[1, 1] * P[i, 1] + R_cw[1, 2] * P[i, 2] + t_cw[1]
-            z = R_cw[2, 0] * P[i, 0] + R_cw[2, 1] * P[i, 1] + R_cw[2, 2] * P[i, 2] + t_cw[2]
-            d = max(z, 1e-3)
-            u = K[0, 0] * x / d + K[0, 1] * y / d + K[0, 2]
-            v = K[1, 1] * y / d + K[1, 2]
-            r = K[0, 0] * radius / d
-            if e == 0:
-                a[i, 0], a[i, 1], ra[i], za = u, v, r, z
-            else:
-                b[i, 0], b[i, 1], rb[i], zb = u, v, r, z
-        if za < 0.05 or zb < 0.05:
-            ra[i] = -1.0
-    return a, b, ra, rb
+def _row_prefix(mask):
+    """(H, W) uint8 mask -> (H, W + 1) int32 prefix sums of its nonzero pixels along each
+    row: out[y, x] = count of mask[y, :x] != 0."""
+    h, w = mask.shape
+    out = np.empty((h, w + 1), np.int32)
+    for y in range(h):
+        c = 0
+        out[y, 0] = 0
+        for x in range(w):
+            if mask[y, x] != 0:
+                c += 1
+            out[y, x + 1] = c
+    return out

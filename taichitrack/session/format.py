@@ -48,6 +48,8 @@ LIBVER = ("v110", "v110")
 CHUNK_CACHE_BYTES = 16 * 1024 * 1024
 #: Rows per chunk of the accelerometer datasets (about 34 s at 30 Hz).
 ACCEL_CHUNK = 1024
+#: bytes per chunk of a frame row: reading a frame decompresses only the chunks it fills
+FRAME_CHUNK = 16384
 
 #: Datasets every session has: path -> (shape, dtype). A string in a shape is a length
 #: that must agree wherever the same letter appears (N video frames, M background frames,

@@ -166,7 +166,7 @@ class Session:
                 raise self._bad(f"bad /{group}/nbytes (frame sizes must lie in "
                                 f"1..{g['data'].shape[1]})")
             t = self._finite(f"{group}/t_s")
-            self._frames[group] = (enc, w, h, nbytes, t)
+            self._frames[group] = (enc, w, h, nbytes, t, g["data"])
         t = self._frames[fmt.VIDEO][4]
         if t.size > 1 and np.any(np.diff(t) <= 0):
             i = int(np.argmax(np.diff(t) <= 0)) + 1
@@ -209,13 +209,13 @@ class Session:
         return self._camera.width, self._camera.height
 
     def _frame(self, group: str, i: int) -> np.ndarray:
-        enc, w, h, nbytes, _ = self._frames[group]
+        enc, w, h, nbytes, _, data = self._frames[group]
         n = nbytes.size
         if not -n <= i < n:
             raise IndexError(f"Expected a frame index in 0..{n - 1}, got {i}")
         i %= n
         try:
-            buf = self._file[group]["data"][i, :nbytes[i]]
+            buf = data[i, :nbytes[i]]
         except (OSError, RuntimeError) as exc:
             raise self._bad(f"/{group} frame {i} cannot be read ({exc})") from None
         try:

@@ -104,15 +104,15 @@ class SessionWriter:
 
         fmt.set_text_attr(f.create_group(fmt.SUBJECT), "toml", subject.to_toml())
 
-        self._row = np.zeros(fmt.max_frame_bytes(self.width, self.height), np.uint8)
+        self._row_bytes = fmt.max_frame_bytes(self.width, self.height)
         for group in (fmt.VIDEO, fmt.BACKGROUND):
             g = f.create_group(group)
             fmt.set_text_attr(g, "encoding", self.encoding)
             g.attrs["width"] = np.int64(self.width)
             g.attrs["height"] = np.int64(self.height)
-            nb = self._row.size
+            nb = self._row_bytes
             g.create_dataset("data", shape=(0, nb), maxshape=(None, nb), dtype=np.uint8,
-                             chunks=(1, nb), compression="lzf")
+                             chunks=(1, min(nb, fmt.FRAME_CHUNK)), compression="lzf")
             g.create_dataset("nbytes", shape=(0,), maxshape=(None,), dtype=np.int32,
                              chunks=(fmt.ACCEL_CHUNK,))
             g.create_dataset("t_s", shape=(0,), maxshape=(None,), dtype=np.float64,
@@ -152,16 +152,14 @@ class SessionWriter:
 
     def _append_frame(self, group: str, img: np.ndarray, t_s: float) -> None:
         buf = fmt.encode_frame(img, self.encoding, self.quality)
-        if buf.size > self._row.size:  # pragma: no cover - max_frame_bytes leaves room
-            raise ValueError(f"Expected an encoded frame of at most {self._row.size} bytes, "
+        if buf.size > self._row_bytes:  # pragma: no cover - max_frame_bytes leaves room
+            raise ValueError(f"Expected an encoded frame of at most {self._row_bytes} bytes, "
                              f"got {buf.size}")
         g = self._f[group]
         n = g["t_s"].shape[0]
-        self._row[:] = 0
-        self._row[:buf.size] = buf
         for name in ("data", "nbytes", "t_s"):
             g[name].resize(n + 1, axis=0)
-        g["data"][n] = self._row
+        g["data"][n, :buf.size] = buf  # the chunks past the frame stay unwritten (zeros)
         g["nbytes"][n] = buf.size
         g["t_s"][n] = t_s
 

@@ -1,0 +1,147 @@
+"""The predicted silhouette's primitives (likelihoods.shapes) and the per-slot coverage
+cells against their NumPy twins (tests/naive.py), and the batched kinematics they use."""
+
+import naive
+import numpy as np
+import pytest
+
+from taichitrack.body.camera import look_at_camera
+from taichitrack.body.model import BodyModel
+from taichitrack.body.subject import Subject
+from taichitrack.filter.geometry import PartGeometry
+from taichitrack.likelihoods.silhouette import SilhouetteScorer, _row_prefix
+
+CAM = look_at_camera((3.3, 0.0, 1.15), (0.0, 0.0, 0.95))
+MODEL = BodyModel(Subject())
+GEOM = PartGeometry(MODEL, CAM)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(7)
+
+
+def _states(rng, n):
+    """Random postures inside the joint limits around the origin, facing the camera."""
+    x = np.tile(MODEL.reference_state(), (n, 1))
+    x[:, 0:2] += rng.normal(0, 0.3, (n, 2))
+    x[:, 3] += rng.normal(0, 0.8, n)
+    x[:, 4:6] += rng.normal(0, 0.2, (n, 2))
+    lim = MODEL.limits.reshape(20, 2)
+    x[:, 6:26] = rng.uniform(lim[:, 0], lim[:, 1], (n, 20))
+    return x
+
+
+def _oracle(seg):
+    want = naive.body_shapes(*seg, GEOM.dims, CAM.R, CAM.t, CAM.K, CAM.center_world)
+    return [np.stack([w[k] for w in want]) for k in range(4)]
+
+
+def test_segments_batch_matches_one_at_a_time(rng):
+    x = _states(rng, 20)
+    seg_R, seg_o, seg_end = MODEL.segments(x)
+    for i in range(20):
+        p = MODEL.forward(x[i])
+        np.testing.assert_allclose(seg_R[i], p.seg_R, atol=1e-12)
+        np.testing.assert_allclose(seg_o[i], p.seg_o, atol=1e-12)
+        np.testing.assert_allclose(seg_end[i], p.seg_end, atol=1e-12)
+    np.testing.assert_allclose(MODEL.joints(x)[3], MODEL.forward(x[3]).joints, atol=1e-12)
+
+
+def test_body_shapes(rng):
+    x = _states(rng, 60)
+    x[7, 0:3] = CAM.center_world + [0.02, 0.0, -0.9]  # the pelvis at the camera: behind
+    seg = MODEL.segments(x)
+    got = GEOM.segment_shapes(*seg)
+    for g, w in zip((got.a, got.b, got.ra, got.rb), _oracle(seg)):
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
+    assert got.round_ends.tolist() == [False] + [True] * 14
+    assert (got.ra[:, 7] == -1).any()
+
+
+def test_limb_and_torso_shapes_are_the_body_slots(rng):
+    seg_R, seg_o, seg_end = MODEL.segments(_states(rng, 30))
+    body = GEOM.segment_shapes(seg_R, seg_o, seg_end)
+    torso = GEOM.torso_shapes(seg_R[:, 0], seg_o[:, 0])
+    np.testing.assert_array_equal(torso.a, body.a[0:3])
+    np.testing.assert_array_equal(torso.ra, body.ra[0:3])
+    for limb, (up, lo) in enumerate(((1, 3), (2, 4), (5, 7), (6, 8))):
+        k = 3 + 3 * limb
+        full = GEOM.limb_shapes(limb, seg_R[:, lo], seg_o[:, up], seg_o[:, lo], seg_end[:, lo])
+        np.testing.assert_array_equal(full.b, body.b[k:k + 3])
+        part = GEOM.limb_shapes(limb, seg_R[:, lo], seg_o[:, up], seg_o[:, lo],
+                                seg_end[:, lo], with_upper=False)
+        np.testing.assert_array_equal(part.rb, body.rb[k + 1:k + 3])
+        one = GEOM.capsules(seg_o[:, up], seg_o[:, lo], MODEL.radius[up - 1])
+        np.testing.assert_array_equal(one.a, body.a[k:k + 1])
+
+
+def test_capsules_behind_the_camera(rng):
+    p0 = rng.normal(size=(40, 3)) * 0.3 + [0, 0, 1]
+    p1 = p0 + rng.normal(size=(40, 3)) * 0.3
+    p1[5] = CAM.center_world + CAM.R[2] * 0.02  # an end at the camera plane
+    got = GEOM.capsules(p0, p1, 0.05)
+    want = naive.capsule(p0, p1, 0.05, CAM.R, CAM.t, CAM.K)
+    for g, w in zip((got.a[0], got.b[0], got.ra[0], got.rb[0]), want):
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
+    assert got.ra[0, 5] == -1.0
+
+
+def test_carried_body_is_the_rigid_motion_of_the_pose(rng):
+    x = _states(rng, 1)[0]
+    pose = MODEL.forward(x)
+    tor = _states(rng, 25)[:, :6]
+    R_T = naive.torso_rotations(tor[:, 3:6])
+    got = GEOM.carried_body(R_T, tor[:, :3], pose)
+    # the same body, its torso moved: the kinematics of the moved state
+    moved = np.tile(x, (25, 1))
+    moved[:, :6] = tor
+    want = MODEL.segments(moved)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, atol=1e-12)
+    Rt0, o0 = pose.seg_R[0], pose.seg_o[0]
+    oracle = naive.carry(R_T, tor[:, :3], np.einsum("ji,sjk->sik", Rt0, pose.seg_R),
+                         (pose.seg_o - o0) @ Rt0, (pose.seg_end - o0) @ Rt0)
+    for g, w in zip(got, oracle):
+        np.testing.assert_allclose(g, w, atol=1e-12)
+
+
+def test_slot_cells_are_each_slots_coverage(rng):
+    mask = (rng.random((240, 320)) > 0.5).astype(np.uint8)
+    fg = np.ones((60, 80), np.uint8)
+    scorer = SilhouetteScorer(mask, fg, 4, 2)
+    shapes = GEOM.body_shapes(_states(rng, 1))
+    cells = scorer.cells(shapes)
+    assert cells.shape == (15, 60, 80) and cells.dtype == np.uint8
+    for p in range(15):
+        stamp = np.zeros((60, 80), np.int64)
+        naive.span_score(shapes.a[p:p + 1], shapes.b[p:p + 1], shapes.ra[p:p + 1],
+                         shapes.rb[p:p + 1], shapes.round_ends[p:p + 1], mask, 1, fg[None],
+                         [0], True, 2, stamp, 1, np.zeros((1, 3)))
+        np.testing.assert_array_equal(cells[p], stamp == 1)
+        assert cells[p].sum() > 0
+    # scoring every slot at once counts the union of these cells
+    out = scorer.score(shapes, fg)
+    assert out[0, 2] == (cells.max(axis=0) > 0).sum()
+    assert _row_prefix(mask)[5, -1] == mask[5].sum()
+
+
+def test_four_limbs_shapes_side_by_side(rng):
+    seg_R, seg_o, seg_end = MODEL.segments(_states(rng, 20))
+    up, lo = [1, 2, 5, 6], [3, 4, 7, 8]
+    args = [np.ascontiguousarray(np.moveaxis(v, 1, 0)[idx])  # (4, N, ...) limb by limb
+            for v, idx in ((seg_R, lo), (seg_o, up), (seg_o, lo), (seg_end, lo))]
+    for with_upper in (True, False):
+        got = GEOM.limbs_shapes(*args, with_upper=with_upper)
+        for limb in range(4):
+            want = GEOM.limb_shapes(limb, *(a[limb] for a in args), with_upper=with_upper)
+            k = slice(20 * limb, 20 * limb + 20)
+            np.testing.assert_array_equal(got.a[:, k], want.a)
+            np.testing.assert_array_equal(got.rb[:, k], want.rb)
+    caps = GEOM.limbs_upper_capsules(args[1], args[2])
+    for limb in range(4):
+        want = GEOM.capsules(args[1][limb], args[2][limb], MODEL.radius[up[limb] - 1])
+        np.testing.assert_array_equal(caps.b[:, 20 * limb:20 * limb + 20], want.b)
+    flat = caps.flat()
+    assert flat.ra.shape == (80, 1)
+    np.testing.assert_array_equal(flat.a[21, 0], caps.a[0, 21])
