@@ -259,3 +259,36 @@ def carry_lower(R_up, o_lo, M, lengths):
 def row_prefix(mask):
     return np.concatenate([np.zeros((mask.shape[0], 1), np.int32),
                            np.cumsum(mask != 0, axis=1, dtype=np.int32)], axis=1)
+
+
+def _rotz(t):
+    c, s = np.cos(t), np.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def segments(model, states):
+    """Segment frames of N states, one state and one rotation at a time (the closed form
+    of the model's chains: R_base Rz(s q1) M1 Rz(s q2) M2 ...)."""
+    from taichitrack.body.model import SIGNS
+
+    n = len(states)
+    seg_R, seg_o, seg_end = np.zeros((n, 9, 3, 3)), np.zeros((n, 9, 3)), np.zeros((n, 9, 3))
+    for i, x in enumerate(states):
+        Rt = torso_rotations(x[None, 3:6])[0]
+        seg_R[i, 0], seg_o[i, 0] = Rt, x[:3]
+        seg_end[i, 0] = x[:3] + Rt @ [0, 0, model.m.torso_length]
+        for limb, (iu, il) in enumerate(((1, 3), (2, 4), (5, 7), (6, 8))):
+            q, par = x[6 + 5 * limb:11 + 5 * limb], x[26 + 3 * limb:29 + 3 * limb]
+            Ru = Rt @ model.R0
+            for k in range(3):
+                Ru = Ru @ _rotz(SIGNS[limb, k] * q[k]) @ model.upper_consts[k]
+            Rl = Ru @ model.lower_base
+            for k in range(2):
+                Rl = Rl @ _rotz(SIGNS[limb, 3 + k] * q[3 + k]) @ model.lower_consts[k]
+            side = 1.0 if limb in (0, 2) else -1.0
+            ou = x[:3] + Rt @ model.R0 @ [-par[1], side * par[0], 0.0]
+            eu = ou - par[2] * Ru[:, 2]
+            seg_R[i, iu], seg_o[i, iu], seg_end[i, iu] = Ru, ou, eu
+            seg_R[i, il], seg_o[i, il] = Rl, eu
+            seg_end[i, il] = eu - model.lower_length[limb] * Rl[:, 2]
+    return seg_R, seg_o, seg_end

@@ -50,6 +50,16 @@ def test_chain_rotations(rng):
                                atol=1e-12)
 
 
+def test_segments(rng):
+    m = BodyModel(Subject())
+    x = np.tile(m.reference_state(), (25, 1))
+    x[:, :6] += rng.normal(0, 0.5, (25, 6))
+    x[:, 6:26] = rng.uniform(-2, 2, (25, 20))
+    x[:, 26:] *= rng.uniform(0.8, 1.2, (25, 12))
+    for g, w in zip(m.segments(x), naive.segments(m, x)):
+        np.testing.assert_allclose(g, w, atol=1e-12)
+
+
 def test_origins_and_ends(rng):
     params = rng.uniform(0, 0.5, (30, 3))
     Rb = _rot(rng, 1)[0]
@@ -94,6 +104,26 @@ def test_accel_loglik(rng, dynamics):
     sv = np.array([29.4, 0.0, -29.4])
     args = (R, o, mp, mR, p1, p2, 100.0, f, sat, sv, 0.7, dynamics)
     np.testing.assert_allclose(_accel_loglik(*args), naive.accel_loglik(*args), rtol=1e-10)
+
+
+def test_accel_loglik_limbs_are_each_sensor_alone(rng):
+    from taichitrack.likelihoods.accel import _accel_loglik_limbs
+
+    R = _rot(rng, 120).reshape(4, 30, 3, 3)
+    o = rng.normal(size=(4, 30, 3))
+    parts = np.array([3, 4, 7, 8])
+    mp, mR = rng.normal(size=(9, 3)) * 0.1, _rot(rng, 9)
+    hist = rng.normal(size=(2, 9, 3))
+    f, sv = rng.normal(size=(9, 3)) * 9, np.full((9, 3), 29.4)
+    sat = rng.integers(-1, 2, (9, 3)).astype(np.int8)
+    valid = np.ones(9, bool)
+    valid[7] = False
+    got = _accel_loglik_limbs(R, o, parts, mp, mR, hist, 100.0, f, sat, sv, valid, 0.7, True)
+    for k, s in enumerate(parts):
+        want = 0.0 if s == 7 else naive.accel_loglik(R[k], o[k], mp[s], mR[s], hist[0, s],
+                                                     hist[1, s], 100.0, f[s], sat[s], sv[s],
+                                                     0.7, True)
+        np.testing.assert_allclose(got[k], want, rtol=1e-10)
 
 
 def test_project(rng):

@@ -9,6 +9,7 @@ from taichitrack.body.camera import look_at_camera
 from taichitrack.body.model import BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.geometry import PartGeometry
+from taichitrack.likelihoods import shapes as S
 from taichitrack.likelihoods.silhouette import SilhouetteScorer, _row_prefix
 
 CAM = look_at_camera((3.3, 0.0, 1.15), (0.0, 0.0, 0.95))
@@ -49,7 +50,7 @@ def test_segments_batch_matches_one_at_a_time(rng):
 
 
 def test_body_shapes(rng):
-    x = _states(rng, 60)
+    x = _states(rng, 130)  # enough for the threaded kernel
     x[7, 0:3] = CAM.center_world + [0.02, 0.0, -0.9]  # the pelvis at the camera: behind
     seg = MODEL.segments(x)
     got = GEOM.segment_shapes(*seg)
@@ -57,6 +58,12 @@ def test_body_shapes(rng):
         np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
     assert got.round_ends.tolist() == [False] + [True] * 14
     assert (got.ra[:, 7] == -1).any()
+    for threads in (1, 3):
+        out = [np.zeros_like(v) for v in (got.a, got.b, got.ra, got.rb)]
+        S._body_into_threads(*seg, GEOM.dims, CAM.R, CAM.t, CAM.K, CAM.center_world, *out,
+                             threads)
+        for g, w in zip(out, (got.a, got.b, got.ra, got.rb)):
+            np.testing.assert_array_equal(g, w)
 
 
 def test_limb_and_torso_shapes_are_the_body_slots(rng):

@@ -217,3 +217,54 @@ def _carry_lower(R_up, o_lo, M, lengths):
             for r in range(3):
                 end[k, i, r] = o_lo[k, i, r] - lengths[k] * R[k, i, r, 2]
     return R, end
+
+
+@njit(**JIT)
+def _mul3(A, B, out):
+    """out = A @ B for (3, 3) arrays (out must not alias A or B)."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
+
+
+@njit(**JIT)
+def _segments(x, R0, upper_consts, lower_base, lower_consts, signs, lower_length,
+              torso_length, seg_R, seg_o, seg_end):
+    """Forward kinematics of N states to every segment's frame (closed form of eqs 1-8).
+
+    Args:
+        x: (N, 38) states (layout of body.state), metres and radians.
+        R0: (3, 3) CPC R_0; upper_consts (3, 3, 3), lower_base (3, 3), lower_consts
+            (2, 3, 3): the model's constant factors; signs: (4, 5) sign parameters.
+        lower_length: (4,) forearm/shank lengths, m; torso_length: pelvis to neck, m.
+        seg_R: (N, 9, 3, 3), seg_o, seg_end: (N, 9, 3) outputs, world, PARTS order.
+    """
+    n = x.shape[0]
+    Rt = _torso_rotations(np.ascontiguousarray(x[:, 3:6]))
+    eye = np.eye(3)
+    Rb = np.empty((3, 3))
+    for i in range(n):
+        seg_R[i, 0] = Rt[i]
+        for r in range(3):
+            seg_o[i, 0, r] = x[i, r]
+            seg_end[i, 0, r] = x[i, r] + Rt[i, r, 2] * torso_length
+    for limb in range(4):
+        a0, p0 = 6 + 5 * limb, 26 + 3 * limb
+        iu = (1, 2, 5, 6)[limb]
+        il = (3, 4, 7, 8)[limb]
+        side = 1.0 if limb % 2 == 0 else -1.0
+        up = _chain_rotations(eye, upper_consts, signs[limb, :3],
+                              np.ascontiguousarray(x[:, a0:a0 + 3]))
+        lo = _chain_rotations(lower_base, lower_consts, signs[limb, 3:],
+                              np.ascontiguousarray(x[:, a0 + 3:a0 + 5]))
+        for i in range(n):
+            _mul3(Rt[i], R0, Rb)
+            _mul3(Rb, up[i], seg_R[i, iu])
+            _mul3(seg_R[i, iu], lo[i], seg_R[i, il])
+            for r in range(3):
+                o = x[i, r] - Rb[r, 0] * x[i, p0 + 1] + Rb[r, 1] * side * x[i, p0]
+                e = o - seg_R[i, iu, r, 2] * x[i, p0 + 2]
+                seg_o[i, iu, r] = o
+                seg_end[i, iu, r] = e
+                seg_o[i, il, r] = e
+                seg_end[i, il, r] = e - seg_R[i, il, r, 2] * lower_length[limb]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import cpc
-from .kernels import _chain_rotations, _torso_rotations
+from .kernels import _segments
 from .state import STATE_DIM, limb_angles, limb_params
 from .subject import Subject
 
@@ -146,26 +146,8 @@ class BodyModel:
         seg_R = np.empty((n, 9, 3, 3))
         seg_o = np.empty((n, 9, 3))
         seg_end = np.empty((n, 9, 3))
-        Rt = _torso_rotations(np.ascontiguousarray(x[:, 3:6]))
-        seg_R[:, 0], seg_o[:, 0] = Rt, x[:, 0:3]
-        seg_end[:, 0] = x[:, 0:3] + Rt[:, :, 2] * self.m.torso_length
-        Rb = Rt @ self.R0
-        eye = np.eye(3)
-        for limb in range(4):
-            q = x[:, limb_angles(limb)]
-            par = x[:, limb_params(limb)]
-            iu, il = _UPPER_PART[limb], _LOWER_PART[limb]
-            Ru = Rb @ _chain_rotations(eye, self.upper_consts, SIGNS[limb, :3],
-                                       np.ascontiguousarray(q[:, :3]))
-            side = 1.0 if limb in (0, 2) else -1.0
-            ou = x[:, 0:3] - Rb[:, :, 0] * par[:, 1:2] + Rb[:, :, 1] * (side * par[:, 0:1])
-            eu = ou - Ru[:, :, 2] * par[:, 2:3]
-            Rl = Ru @ (self.lower_base @ _chain_rotations(eye, self.lower_consts,
-                                                           SIGNS[limb, 3:],
-                                                           np.ascontiguousarray(q[:, 3:])))
-            seg_R[:, iu], seg_o[:, iu], seg_end[:, iu] = Ru, ou, eu
-            seg_R[:, il], seg_o[:, il] = Rl, eu
-            seg_end[:, il] = eu - Rl[:, :, 2] * self.lower_length[limb]
+        _segments(x, self.R0, self.upper_consts, self.lower_base, self.lower_consts, SIGNS,
+                  self.lower_length, float(self.m.torso_length), seg_R, seg_o, seg_end)
         return seg_R, seg_o, seg_end
 
     def forward(self, state: np.ndarray) -> Pose:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import get_num_threads
 
 from ..body.camera import Camera
 from ..body.kernels import (
@@ -133,10 +134,15 @@ class PartGeometry:
         """The 15 slots (order of :func:`shape_index`) of N bodies given their segment
         frames (seg_R (N, 9, 3, 3), seg_o and seg_end (N, 9, 3), world, as from
         :meth:`BodyModel.segments`)."""
-        out = Shapes.empty(S.ROUND_BODY, seg_o.shape[0])
+        n = seg_o.shape[0]
+        out = Shapes.empty(S.ROUND_BODY, n)
         c = np.ascontiguousarray
-        S._body_into(c(seg_R), c(seg_o), c(seg_end), self.dims, *self._cam, self.cam_center,
-                     out.a, out.b, out.ra, out.rb)
+        args = (c(seg_R), c(seg_o), c(seg_end), self.dims, *self._cam, self.cam_center,
+                out.a, out.b, out.ra, out.rb)
+        if n >= 64 and get_num_threads() > 1:
+            S._body_into_threads(*args, get_num_threads())
+        else:
+            S._body_into(*args)
         return out
 
     def body_shapes(self, states: np.ndarray) -> Shapes:

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
-from ..likelihoods.accel import _accel_loglik
+from ..likelihoods.accel import _accel_loglik, _accel_loglik_limbs
 from ..likelihoods.shapes import BODY_SLOTS
 from ..likelihoods.silhouette import _claimable_cells
 from .geometry import PartGeometry, Shapes, shape_index
@@ -161,12 +161,12 @@ class Tracker:
     def _accel_limbs(self, parts, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
         """(4, N) accelerometer log-likelihood of the limbs' segments ``parts`` (4,) with
         frames R (4, N, 3, 3) and origins o (4, N, 3)."""
-        ll = np.zeros(R.shape[:2])
-        if self.s.use_accel:
-            for li, part in enumerate(parts):
-                if obs.valid[part]:
-                    ll[li] = self._acc(part, R[li], o[li], obs, dynamics)
-        return ll
+        if not self.s.use_accel:
+            return np.zeros(R.shape[:2])
+        m = self.model
+        return _accel_loglik_limbs(R, o, parts, m.mount_p, m.mount_R, self.hist, self.inv_dt2,
+                                   obs.f, obs.sat, obs.sat_value, obs.valid, self.inv_2var_a,
+                                   dynamics)
 
     def _regions(self, origins: np.ndarray, lengths: np.ndarray, radii: np.ndarray):
         """Pixel discs around the proximal joints origins (4, 3) (world m) that segments
@@ -218,10 +218,10 @@ class Tracker:
         # -- upper segments: the four limbs' filters side by side ----------------------
         U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng)  # (4, n, 6)
         R, o, end = g.upper_frames(Rt[0], ot[0], U)
-        ll = self._accel_limbs(UPPER_PART, R, o, obs, dyn)
+        ll = self._accel_limbs(_UPPER, R, o, obs, dyn)
         if look:  # the lower segments ride along at their previous elbow/knee angles
             Rl, el = g.carried_lower(R, end, prev_pose)
-            ll += self._accel_limbs(LOWER_PART, Rl, end, obs, False)
+            ll += self._accel_limbs(_LOWER, Rl, end, obs, False)
             for li in stance:
                 ll[li] += self._stance(el[li], stance[li])
         if video:
@@ -257,7 +257,7 @@ class Tracker:
         # -- lower segments: the four limbs' filters side by side ----------------------
         V = propagate(self.p_lower, self.sig_lower, *self.lim_lower, rng)  # (4, n, 2)
         R, o, end = g.lower_frames(Ru, eu, V)
-        ll = self._accel_limbs(LOWER_PART, R, o, obs, dyn)
+        ll = self._accel_limbs(_LOWER, R, o, obs, dyn)
         if video:
             shapes = g.limbs_shapes(R, o, o, end, with_upper=False)
             claims = None
@@ -297,6 +297,8 @@ class Tracker:
 
 
 _LIMBS = np.arange(4)
+_UPPER = np.array(UPPER_PART, np.int64)
+_LOWER = np.array(LOWER_PART, np.int64)
 
 
 class _Context:

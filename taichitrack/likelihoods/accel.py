@@ -78,3 +78,29 @@ def _accel_loglik(seg_R, seg_o, mount_p, mount_R, p_prev1, p_prev2, inv_dt2, f_m
             err += d * d
         out[i] = -err * inv_2var
     return out
+
+
+@njit(**JIT)
+def _accel_loglik_limbs(seg_R, seg_o, parts, mount_p, mount_R, hist, inv_dt2, f_meas, sat,
+                        sat_value, valid, inv_2var, dynamics):
+    """``_accel_loglik`` of L segments' filters side by side.
+
+    Args:
+        seg_R: (L, N, 3, 3), seg_o: (L, N, 3) the hypotheses of segments ``parts`` (L,)
+            int64 (PARTS indices).
+        mount_p: (9, 3), mount_R: (9, 3, 3) every sensor's mounting; hist: (2, 9, 3) the
+            sensors' estimated positions at the two previous frames, m, world.
+        f_meas, sat_value: (9, 3) m/s^2; sat: (9, 3) int8; valid: (9,) bool, a reading.
+        inv_dt2, inv_2var, dynamics: as ``_accel_loglik``.
+    Returns:
+        (L, N) log-likelihood; 0 where the segment's sensor has no reading.
+    """
+    L, n = seg_o.shape[0], seg_o.shape[1]
+    out = np.zeros((L, n))
+    for k in range(L):
+        s = parts[k]
+        if valid[s]:
+            out[k] = _accel_loglik(seg_R[k], seg_o[k], mount_p[s], mount_R[s], hist[0, s],
+                                   hist[1, s], inv_dt2, f_meas[s], sat[s], sat_value[s],
+                                   inv_2var, dynamics)
+    return out

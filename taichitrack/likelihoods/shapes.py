@@ -13,7 +13,7 @@ in the world frame. The camera is R_cw (3, 3), t_cw (3,) world -> camera and K (
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..jit import JIT
 
@@ -141,12 +141,12 @@ def _limb_into(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb
                           dims[FOOT_RADIUS], R_cw, t_cw, K, a, b, ra, rb, p + 1, i)
 
 
-@njit(**JIT)
+@njit(parallel=True, **JIT)
 def _limbs_into(R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb, with_upper):
-    """``_limb_into`` of the four limbs (inputs (4, N, ...)) side by side: limb l's
-    hypothesis i in slot column l * N + i."""
+    """``_limb_into`` of the four limbs (inputs (4, N, ...)) side by side, one limb per
+    thread: limb l's hypothesis i in slot column l * N + i."""
     n = o_lo.shape[1]
-    for limb in range(4):
+    for limb in prange(4):
         _limb_into(limb, R_lo[limb], o_up[limb], o_lo[limb], end_lo[limb], dims, R_cw, t_cw,
                    K, a, b, ra, rb, 0, with_upper, limb * n)
 
@@ -160,6 +160,18 @@ def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
         iu, il = _UP[limb], _LO[limb]
         _limb_into(limb, seg_R[:, il], seg_o[:, iu], seg_o[:, il], seg_end[:, il], dims,
                    R_cw, t_cw, K, a, b, ra, rb, 3 + 3 * limb, True)
+
+
+@njit(parallel=True, **JIT)
+def _body_into_threads(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb,
+                       threads):
+    """``_body_into`` over ``threads`` contiguous slices of the hypotheses in parallel."""
+    n = seg_o.shape[0]
+    for c in prange(threads):
+        i0 = n * c // threads
+        i1 = n * (c + 1) // threads
+        _body_into(seg_R[i0:i1], seg_o[i0:i1], seg_end[i0:i1], dims, R_cw, t_cw, K, cam_c,
+                   a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1])
 
 
 @njit(**JIT)

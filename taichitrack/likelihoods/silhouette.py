@@ -149,6 +149,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             qx[2], qy[2] = bx - nx * r1, by - ny * r1
             qx[3], qy[3] = ax - nx * r0, ay - ny * r0
             _edges(qx, qy, ylo, yhi, ex, ey, sl)
+            if rnd:  # the end edges are diameters of the end discs: inside them
+                ylo[1], yhi[1], ylo[3], yhi[3] = 1.0, -1.0, 1.0, -1.0
             ymin = min(qy[0], qy[1], qy[2], qy[3])
             ymax = max(qy[0], qy[1], qy[2], qy[3])
             if rnd:
