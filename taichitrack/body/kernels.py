@@ -50,7 +50,9 @@ def _chain_rotations(R_base, consts, signs, q):
     A = np.empty((3, 3))
     B = np.empty((3, 3))
     for i in range(n):
-        A[:, :] = R_base
+        for r in range(3):
+            for cc in range(3):
+                A[r, cc] = R_base[r, cc]
         for j in range(k):
             th = signs[j] * q[i, j]
             c, s = np.cos(th), np.sin(th)
@@ -64,7 +66,9 @@ def _chain_rotations(R_base, consts, signs, q):
                 for cc in range(3):
                     A[r, cc] = (B[r, 0] * consts[j, 0, cc] + B[r, 1] * consts[j, 1, cc]
                                 + B[r, 2] * consts[j, 2, cc])
-        out[i] = A
+        for r in range(3):
+            for cc in range(3):
+                out[i, r, cc] = A[r, cc]
     return out
 
 
@@ -167,7 +171,8 @@ def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
     n = q.shape[0]
     o = np.empty((n, 3))
     for i in range(n):
-        o[i] = o_lower
+        for r in range(3):
+            o[i, r] = o_lower[r]
     return R, o, _segment_ends(o, R, np.full(n, length))
 
 
@@ -180,7 +185,8 @@ def _upper_frames_limbs(R_base, o_base, sides, consts, signs, x):
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
     for k in range(L):
-        R[k], o[k], end[k] = _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k])
+        Rk, ok, ek = _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k])
+        _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
     return R, o, end
 
 
@@ -193,9 +199,21 @@ def _lower_frames_limbs(R_upper, lower_base, consts, signs, o_lower, lengths, q)
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
     for k in range(L):
-        R[k], o[k], end[k] = _lower_frames(R_upper[k], lower_base, consts, signs[k],
-                                           o_lower[k], lengths[k], q[k])
+        Rk, ok, ek = _lower_frames(R_upper[k], lower_base, consts, signs[k], o_lower[k],
+                                   lengths[k], q[k])
+        _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
     return R, o, end
+
+
+@njit(**JIT)
+def _copy_frames(R, o, end, R_out, o_out, end_out):
+    """Copy frames R (N, 3, 3), o and end (N, 3) into the same-shaped outputs."""
+    for i in range(o.shape[0]):
+        for r in range(3):
+            o_out[i, r] = o[i, r]
+            end_out[i, r] = end[i, r]
+            for c in range(3):
+                R_out[i, r, c] = R[i, r, c]
 
 
 @njit(**JIT)
@@ -212,8 +230,8 @@ def _carry_lower(R_up, o_lo, M, lengths):
     R = np.empty((L, n, 3, 3))
     end = np.empty((L, n, 3))
     for k in range(L):
-        R[k] = _rotate_all(R_up[k], M[k])
         for i in range(n):
+            _mul3(R_up[k, i], M[k], R[k, i])
             for r in range(3):
                 end[k, i, r] = o_lo[k, i, r] - lengths[k] * R[k, i, r, 2]
     return R, end
@@ -244,14 +262,15 @@ def _segments(x, R0, upper_consts, lower_base, lower_consts, signs, lower_length
     eye = np.eye(3)
     Rb = np.empty((3, 3))
     for i in range(n):
-        seg_R[i, 0] = Rt[i]
         for r in range(3):
+            for c in range(3):
+                seg_R[i, 0, r, c] = Rt[i, r, c]
             seg_o[i, 0, r] = x[i, r]
             seg_end[i, 0, r] = x[i, r] + Rt[i, r, 2] * torso_length
     for limb in range(4):
         a0, p0 = 6 + 5 * limb, 26 + 3 * limb
-        iu = (1, 2, 5, 6)[limb]
-        il = (3, 4, 7, 8)[limb]
+        iu = 1 + limb + 2 * (limb // 2)  # PARTS: 1, 2, 5, 6
+        il = iu + 2  # 3, 4, 7, 8
         side = 1.0 if limb % 2 == 0 else -1.0
         up = _chain_rotations(eye, upper_consts, signs[limb, :3],
                               np.ascontiguousarray(x[:, a0:a0 + 3]))

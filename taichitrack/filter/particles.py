@@ -60,7 +60,9 @@ def _systematic_resample_groups(logw, u0):
     g, n = logw.shape
     idx = np.empty((g, n), np.int64)
     for k in range(g):
-        idx[k] = _systematic_resample(logw[k], u0[k])
+        ik = _systematic_resample(logw[k], u0[k])
+        for i in range(n):
+            idx[k, i] = ik[i]
     return idx
 
 

@@ -100,7 +100,9 @@ def _accel_loglik_limbs(seg_R, seg_o, parts, mount_p, mount_R, hist, inv_dt2, f_
     for k in range(L):
         s = parts[k]
         if valid[s]:
-            out[k] = _accel_loglik(seg_R[k], seg_o[k], mount_p[s], mount_R[s], hist[0, s],
-                                   hist[1, s], inv_dt2, f_meas[s], sat[s], sat_value[s],
-                                   inv_2var, dynamics)
+            ll = _accel_loglik(seg_R[k], seg_o[k], mount_p[s], mount_R[s], hist[0, s],
+                               hist[1, s], inv_dt2, f_meas[s], sat[s], sat_value[s],
+                               inv_2var, dynamics)
+            for i in range(n):
+                out[k, i] = ll[i]
     return out
