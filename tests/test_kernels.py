@@ -118,7 +118,8 @@ def test_accel_loglik_limbs_are_each_sensor_alone(rng):
     sat = rng.integers(-1, 2, (9, 3)).astype(np.int8)
     valid = np.ones(9, bool)
     valid[7] = False
-    got = _accel_loglik_limbs(R, o, parts, mp, mR, hist, 100.0, f, sat, sv, valid, 0.7, True)
+    got = _accel_loglik_limbs(R, o, parts, mp, mR, hist, 100.0, f, sat, sv, valid,
+                              np.full(9, 0.7), True)
     for k, s in enumerate(parts):
         want = 0.0 if s == 7 else naive.accel_loglik(R[k], o[k], mp[s], mR[s], hist[0, s],
                                                      hist[1, s], 100.0, f[s], sat[s], sv[s],

@@ -28,6 +28,7 @@ class TrackSettings:
     use_video: bool = True
     estimate: str = ""              # "map" | "mean"; "" = the method's own
     sigma_accel: float = 0.4        # m/s^2
+    accel_robust: float | None = None  # sigma grows by this x | |f| - g |; None: the method's
     sigma_silhouette: float = 0.15  # fraction of predicted pixels outside the silhouette
     sigma_coverage: float = 0.4     # fraction of claimable pixels left unexplained
     coverage: bool | None = None    # None = the method's own
@@ -88,6 +89,14 @@ class TrackSettings:
     @property
     def use_stance(self) -> bool:
         return self.method == "default" if self.stance is None else bool(self.stance)
+
+    @property
+    def robust_accel(self) -> float:
+        """How fast sigma_accel grows with a reading's departure from |g| (gravity-only
+        accelerometer term): 0.5 for the default method, 0 for the paper's."""
+        if self.accel_robust is not None:
+            return float(self.accel_robust)
+        return 0.5 if self.method == "default" else 0.0
 
     @property
     def use_dynamics(self) -> bool:

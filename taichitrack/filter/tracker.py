@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
-from ..likelihoods.accel import _accel_loglik, _accel_loglik_limbs
+from ..likelihoods.accel import G, _accel_loglik, _accel_loglik_limbs
 from ..likelihoods.shapes import BODY_SLOTS
 from ..likelihoods.silhouette import _claimable_cells
 from .geometry import PartGeometry, Shapes, shape_index
@@ -79,7 +79,7 @@ class Tracker:
                           np.concatenate([model.limits[:, :3, 1], pb[:, :, 1]], axis=1))
         self.lim_lower = (np.ascontiguousarray(model.limits[:, 3:, 0]),
                           np.ascontiguousarray(model.limits[:, 3:, 1]))
-        self.inv_2var_a = 1.0 / (2 * s.sigma_accel**2)
+        self.inv_2var_a = np.full(9, 1.0 / (2 * s.sigma_accel**2))  # per sensor, this frame
         self.inv_2var_s = 1.0 / (2 * s.sigma_silhouette**2)
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
         self.inv_dt2 = 1.0 / dt**2
@@ -132,7 +132,19 @@ class Tracker:
         m = self.model
         return _accel_loglik(R, o, m.mount_p[part], m.mount_R[part], self.hist[0, part],
                              self.hist[1, part], self.inv_dt2, obs.f[part], obs.sat[part],
-                             obs.sat_value[part], self.inv_2var_a, dynamics)
+                             obs.sat_value[part], self.inv_2var_a[part], dynamics)
+
+    def _accel_weights(self, obs: FrameInput, dynamics: bool) -> np.ndarray:
+        """(9,) 1 / (2 sigma^2) of each sensor this frame. Gravity alone (no eq 14) cannot
+        explain a reading whose magnitude differs from g: the body's own acceleration is
+        in it, so the reading's direction says less about the segment's orientation;
+        sigma^2 = sigma_accel^2 + (robust_accel * | |f| - g |)^2 (TrackSettings)."""
+        var = np.full(9, self.s.sigma_accel**2)
+        k = self.s.robust_accel
+        if not dynamics and k > 0:
+            dev = np.abs(np.linalg.norm(obs.f, axis=1) - G)
+            var += (k * dev) ** 2
+        return 0.5 / var
 
     def _tick(self, stage: str, since: float) -> float:
         now = time.perf_counter()
@@ -185,6 +197,7 @@ class Tracker:
         look = s.use_lookahead
         conf = np.zeros(9)
         est = self.state.copy()
+        self.inv_2var_a = self._accel_weights(obs, dyn)
         prev_pose = self.pose  # forward kinematics of the previous estimate
         context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
         stance = self._stance_feet(prev_pose)
@@ -216,7 +229,7 @@ class Tracker:
             context.set(0, g.torso_shapes(Rt, ot))
         clock = self._tick("torso", clock)
         # -- upper segments: the four limbs' filters side by side ----------------------
-        U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng)  # (4, n, 6)
+        U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng)
         R, o, end = g.upper_frames(Rt[0], ot[0], U)
         ll = self._accel_limbs(_UPPER, R, o, obs, dyn)
         if look:  # the lower segments ride along at their previous elbow/knee angles
@@ -255,7 +268,7 @@ class Tracker:
                               g.limbs_upper_capsules(ou[:, None], eu[:, None]).flat())
         clock = self._tick("upper arms and thighs", clock)
         # -- lower segments: the four limbs' filters side by side ----------------------
-        V = propagate(self.p_lower, self.sig_lower, *self.lim_lower, rng)  # (4, n, 2)
+        V = propagate(self.p_lower, self.sig_lower, *self.lim_lower, rng)
         R, o, end = g.lower_frames(Ru, eu, V)
         ll = self._accel_limbs(_LOWER, R, o, obs, dyn)
         if video:

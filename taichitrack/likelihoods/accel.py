@@ -91,7 +91,8 @@ def _accel_loglik_limbs(seg_R, seg_o, parts, mount_p, mount_R, hist, inv_dt2, f_
         mount_p: (9, 3), mount_R: (9, 3, 3) every sensor's mounting; hist: (2, 9, 3) the
             sensors' estimated positions at the two previous frames, m, world.
         f_meas, sat_value: (9, 3) m/s^2; sat: (9, 3) int8; valid: (9,) bool, a reading.
-        inv_dt2, inv_2var, dynamics: as ``_accel_loglik``.
+        inv_2var: (9,) 1 / (2 sigma_a^2) per sensor, s^4/m^2.
+        inv_dt2, dynamics: as ``_accel_loglik``.
     Returns:
         (L, N) log-likelihood; 0 where the segment's sensor has no reading.
     """
@@ -102,7 +103,7 @@ def _accel_loglik_limbs(seg_R, seg_o, parts, mount_p, mount_R, hist, inv_dt2, f_
         if valid[s]:
             ll = _accel_loglik(seg_R[k], seg_o[k], mount_p[s], mount_R[s], hist[0, s],
                                hist[1, s], inv_dt2, f_meas[s], sat[s], sat_value[s],
-                               inv_2var, dynamics)
+                               inv_2var[s], dynamics)
             for i in range(n):
                 out[k, i] = ll[i]
     return out
