@@ -47,10 +47,6 @@ class Shapes:
                       self.ra.T.reshape(n * p, 1).copy(), self.rb.T.reshape(n * p, 1).copy(),
                       np.tile(self.round_ends, n))
 
-    def slots(self, sl) -> Shapes:
-        """The shapes in slots ``sl`` (a slice), every hypothesis."""
-        return Shapes(self.a[sl], self.b[sl], self.ra[sl], self.rb[sl], self.round_ends[sl])
-
 
 class PartGeometry:
     """Kinematics and projection of every body part for a subject and a camera."""

@@ -1,9 +1,10 @@
 """The top-down tracker (paper section III-C): one particle filter per body part.
 
-Order per video frame: torso; upper arms and thighs; forearms and shanks. Each filter
-samples its part's transition (random walk inside the joint limits), weights by eq 12 (its
-silhouette and its accelerometer), picks its estimate (eq 18 or the weighted mean) and
-resamples; children are then tracked in the frame of their parent's estimate.
+Order per video frame: torso; upper arms and thighs; forearms and shanks (the four limbs'
+filters of a stage side by side, one batch through each kernel). Each filter samples its
+part's transition (random walk inside the joint limits), weights by eq 12 (its silhouette
+and its accelerometer), picks its estimate (eq 18 or the weighted mean) and resamples;
+children are then tracked in the frame of their parent's estimate.
 """
 
 from __future__ import annotations
@@ -151,11 +152,11 @@ class Tracker:
         self.timing[stage] = self.timing.get(stage, 0.0) + now - since
         return now
 
-    def _stance(self, ankles: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        """Motion prior: the stance ankle (N, 3) m stays on the floor and does not slide
-        from ``previous`` (3,) m."""
-        d2 = ((ankles[:, :2] - previous[:2]) ** 2).sum(axis=1)
-        d2 += (ankles[:, 2] - self.model.m.ankle_height) ** 2
+    def _stance(self, ankles: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+        """Motion prior: each stance ankle (k, N, 3) m stays on the floor and does not
+        slide from its anchor (k, 3) m. Returns (k, N)."""
+        d2 = ((ankles[..., :2] - anchors[:, None, :2]) ** 2).sum(axis=-1)
+        d2 += (ankles[..., 2] - self.model.m.ankle_height) ** 2
         return -d2 * self.inv_2var_st
 
     def _claims(self, obs: FrameInput, context: _Context, slots, centres=None, radii=None):
@@ -201,6 +202,8 @@ class Tracker:
         prev_pose = self.pose  # forward kinematics of the previous estimate
         context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
         stance = self._stance_feet(prev_pose)
+        legs = list(stance)
+        anchors = np.array([stance[li] for li in legs]).reshape(-1, 3)
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
@@ -212,8 +215,9 @@ class Tracker:
             if look:  # the limbs ride along at their previous joint angles
                 seg_R, seg_o, seg_end = g.carried_body(R, o, prev_pose)
                 shapes = g.segment_shapes(seg_R, seg_o, seg_end)
-                for li in stance:
-                    ll += self._stance(seg_end[:, LOWER_PART[li]], stance[li])
+                if legs:
+                    ankles = seg_end[:, [LOWER_PART[li] for li in legs]].transpose(1, 0, 2)
+                    ll += self._stance(ankles, anchors).sum(axis=0)
             else:
                 shapes = g.torso_shapes(R, o)
             claims = None
@@ -235,8 +239,8 @@ class Tracker:
         if look:  # the lower segments ride along at their previous elbow/knee angles
             Rl, el = g.carried_lower(R, end, prev_pose)
             ll += self._accel_limbs(_LOWER, Rl, end, obs, False)
-            for li in stance:
-                ll[li] += self._stance(el[li], stance[li])
+            if legs:
+                ll[legs] += self._stance(el[legs], anchors)
         if video:
             radius = self.model.radius[np.array(UPPER_PART) - 1]
             if look:
@@ -281,8 +285,8 @@ class Tracker:
                                                       shape_index(li, "extra") + 1)
                                                      for li in range(4)], c, rad)
             ll += self._silhouette(shapes, obs, claims, self.limb_of).reshape(4, n)
-        for li in stance:
-            ll[li] += self._stance(end[li], stance[li])
+        if legs:
+            ll[legs] += self._stance(end[legs], anchors)
         xl, b = estimate(V, ll, s.estimator)
         ang[:, 3:] = xl
         conf[list(LOWER_PART)] = np.exp(ll[_LIMBS, b])

@@ -177,9 +177,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                         c1 = min(x1, W - 1)
                         inside = prefix[y, c1 + 1] - prefix[y, c0] if c1 >= c0 else 0
                         bad += k - inside
-                        if shared and (y - half) % cs == 0:  # a row of cell centres too
-                            hit += _claim_row((y - half) // cs, lo, hi, claim, stamp, tag,
-                                              cs, half)
+                        if shared and ((y - half) & (cs - 1)) == 0:  # cell centres too
+                            hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
+                                              tag, cs, half)
                 y += row_step
             if cnt == 0.0:  # smaller than one pixel row: test the pixel at its centre
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
@@ -208,8 +208,9 @@ def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     Hc, Wc = claim.shape
     if cy < 0 or cy >= Hc or hi < lo:
         return 0.0
-    cx0 = max(int(np.ceil((lo - half) / cs)), 0)
-    cx1 = min(int(np.floor((hi - half) / cs)), Wc - 1)
+    inv = 1.0 / cs  # a power of 2: exact
+    cx0 = max(int(np.ceil((lo - half) * inv)), 0)
+    cx1 = min(int(np.floor((hi - half) * inv)), Wc - 1)
     hit = 0.0
     for cx in range(cx0, cx1 + 1):
         if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
