@@ -126,7 +126,7 @@ def span_score(a, b, ra, rb, round_ends, mask, row_step, claims, claim_of, cover
                 lo, hi = _section(y, *args)
                 xs = np.arange(np.ceil(lo), np.floor(hi) + 1) if lo <= hi else np.zeros(0)
                 inside = (xs >= 0) & (xs < W) & (0 <= y < H)
-                fg = mask[int(y), xs[inside].astype(int)].sum() if 0 <= y < H else 0
+                fg = (mask[int(y), xs[inside].astype(int)] != 0).sum() if 0 <= y < H else 0
                 cnt += xs.size
                 bad += xs.size - fg
             if cnt == 0:

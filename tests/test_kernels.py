@@ -21,7 +21,6 @@ from taichitrack.likelihoods.silhouette import (
     _project,
     _row_prefix,
     _span_score,
-    _span_score_threads,
 )
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
@@ -144,9 +143,11 @@ def test_row_prefix(rng):
     np.testing.assert_array_equal(_row_prefix(mask), naive.row_prefix(mask))
 
 
-def test_span_score(rng):
-    mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
-    claims = (rng.random((3, 15, 20)) > 0.3).astype(np.uint8)
+@pytest.mark.parametrize("height", [60, 62])  # 62: a last row of cells cut by the border
+def test_span_score(rng, height):
+    mask = (rng.random((height, 80)) > 0.4).astype(np.uint8) * 255
+    hc = -(-height // 4)
+    claims = (rng.random((3, hc, 20)) > 0.3).astype(np.uint8)
     P, n = 3, 40
     claim_of = rng.integers(0, 3, n)
     a = rng.uniform(-10, 90, (P, n, 2))
@@ -158,9 +159,10 @@ def test_span_score(rng):
     ra[1, 2] = rb[1, 2] = 0.3
     ra[1, 3] = -1.0  # behind the camera
     rnd = np.array([True, False, True])
-    for row_step, cover in ((1, True), (2, True), (3, False), (4, True)):  # 4: the cells
+    # row steps 1, 2, 4 share the cells' rows; 3 does not (a pass of its own)
+    for row_step, cover in ((1, True), (2, True), (3, False), (3, True), (4, True)):
         got, want = np.zeros((n, 3)), np.zeros((n, 3))
-        st1 = np.zeros((15, 20), np.int64)
+        st1 = np.zeros((hc, 20), np.int64)
         st2 = st1.copy()
         _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
                     2, st1, 1, got)
@@ -168,26 +170,6 @@ def test_span_score(rng):
                          want)
         np.testing.assert_allclose(got, want)
         np.testing.assert_array_equal(st1 > 0, st2 > 0)
-
-
-def test_span_score_threads_match_the_serial_kernel(rng):
-    mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
-    claims = (rng.random((4, 15, 20)) > 0.3).astype(np.uint8)
-    P, n = 4, 301
-    claim_of = np.repeat(np.arange(4), 76)[:n]
-    a = rng.uniform(-10, 90, (P, n, 2))
-    b = a + rng.normal(size=(P, n, 2)) * 15
-    ra = rng.uniform(0.2, 8, (P, n))
-    rb = rng.uniform(0.2, 8, (P, n))
-    rnd = np.array([True, False, True, True])
-    want = np.zeros((n, 3))
-    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
-                np.zeros((15, 20), np.int64), 1, want)
-    for threads in (1, 2, 3, 7):
-        got = np.zeros((n, 3))
-        _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
-                            np.zeros((threads, 15, 20), np.int64), 1, got)
-        np.testing.assert_array_equal(got, want)
 
 
 def test_span_score_counts_pixels_and_cells():
@@ -274,17 +256,6 @@ def test_reflect_into(rng):
     _reflect_into(x, lo, hi)
     np.testing.assert_allclose(x, want)
     assert np.all((x[:, 0] >= -1) & (x[:, 0] <= 1) & (x[:, 2] >= 0) & (x[:, 2] <= 2))
-
-
-def test_rotate_and_place_all(rng):
-    from taichitrack.body.kernels import _place_all, _rotate_all
-
-    R = _rot(rng, 30)
-    M = _rot(rng, 1)[0]
-    o = rng.normal(size=(30, 3))
-    v = rng.normal(size=3)
-    np.testing.assert_allclose(_rotate_all(R, M), R @ M, atol=1e-12)
-    np.testing.assert_allclose(_place_all(R, o, v), o + R @ v, atol=1e-12)
 
 
 def test_four_limbs_at_once_are_each_limb_alone(rng):

@@ -148,7 +148,8 @@ def test_layout_matches_schema(session_path):
         assert fmt.get_text_attr(f, "format") == "taichitrack-session"
         assert f.attrs["format_version"] == 1
         data = f["video/data"]
-        assert data.chunks == (1, data.shape[1]) and data.compression == "lzf"
+        assert data.chunks == (1, min(data.shape[1], fmt.FRAME_CHUNK))
+        assert data.compression == "lzf" and data.fillvalue == 0
         assert data.maxshape == (None, data.shape[1])
         assert data.shape[1] >= 3 * W * H + 1024
         assert f["video/nbytes"].dtype == np.int32
@@ -166,6 +167,37 @@ def test_jpeg_and_default_calibration(tmp_path, data):
         assert info["calibration"] == "default" and info["accel_frames"] == 0
         assert info["encoding"] == "jpeg" and s.ground_truth is None
         assert s.duration_s == 0.0 and info["video_fps"] is None
+
+
+def test_a_frame_larger_than_a_chunk_reads_back_exactly(tmp_path):
+    """A lossless 320x240 noise frame spans many 16 kB chunks; the chunks past the frame
+    are never written, and the frame reads back bit for bit."""
+    from taichitrack.body.camera import look_at_camera
+
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    small = np.full((240, 320, 3), 90, np.uint8)
+    path = tmp_path / "big.h5"
+    cam = look_at_camera((3.3, 0.0, 1.15), (0.0, 0.0, 0.95))
+    with SessionWriter(path, "import", cam, Subject(), 320, 240, encoding="png") as w:
+        w.add_video_frame(img, 0.0)
+        w.add_video_frame(small, 0.1)
+    with h5py.File(path, "r") as f:
+        data, nbytes = f["video/data"], f["video/nbytes"][()]
+        assert data.chunks == (1, fmt.FRAME_CHUNK) and nbytes[0] > 10 * fmt.FRAME_CHUNK
+        stored = data.id.get_num_chunks()
+        assert stored == sum(-(-int(b) // fmt.FRAME_CHUNK) for b in nbytes)
+        assert not data[1, nbytes[1]:].any()  # unwritten: the fill value
+    with Session.open(path) as s:
+        np.testing.assert_array_equal(s.video_frame(0), img)
+        np.testing.assert_array_equal(s.video_frame(1), small)
+
+
+def test_a_closed_session_says_so(session_path):
+    s = Session.open(session_path)
+    s.close()
+    with pytest.raises(ValueError, match="open session"):
+        s.video_frame(0)
 
 
 def test_iter_video_frames_is_lazy(session_path, monkeypatch):

@@ -27,14 +27,14 @@ def test_a_reading_that_is_not_gravity_alone_counts_less():
     f[3] *= 2.0  # a forearm accelerating at 1 g on top of gravity
     f[5] = [0.3 * G, 0.0, 0.0]  # a thigh in free fall, nearly
     t = _tracker(sigma_accel=0.4, accel_robust=0.5)
-    w = t._accel_weights(_obs(f), dynamics=False)
+    w = t._gravity_weights(_obs(f))
     np.testing.assert_allclose(w[[0, 1, 2, 4, 6, 7, 8]], 0.5 / 0.4**2)
     np.testing.assert_allclose(w[3], 0.5 / (0.4**2 + (0.5 * G) ** 2))
     np.testing.assert_allclose(w[5], 0.5 / (0.4**2 + (0.5 * 0.7 * G) ** 2))
     # with eq 14 (the body's acceleration modelled), or switched off: sigma_accel alone
-    np.testing.assert_allclose(t._accel_weights(_obs(f), dynamics=True), 0.5 / 0.4**2)
+    np.testing.assert_allclose(t.inv_2var_a, 0.5 / 0.4**2)
     off = _tracker(sigma_accel=0.4, accel_robust=0.0)
-    np.testing.assert_allclose(off._accel_weights(_obs(f), dynamics=False), 0.5 / 0.4**2)
+    np.testing.assert_allclose(off._gravity_weights(_obs(f)), 0.5 / 0.4**2)
 
 
 def test_the_papers_method_trusts_every_reading():

@@ -112,29 +112,6 @@ def _segment_ends(origins, rotations, lengths):
 
 
 @njit(**JIT)
-def _rotate_all(R, M):
-    """R_i @ M for every i. R: (N, 3, 3), M: (3, 3). Returns (N, 3, 3)."""
-    n = R.shape[0]
-    out = np.empty((n, 3, 3))
-    for i in range(n):
-        for r in range(3):
-            for c in range(3):
-                out[i, r, c] = R[i, r, 0] * M[0, c] + R[i, r, 1] * M[1, c] + R[i, r, 2] * M[2, c]
-    return out
-
-
-@njit(**JIT)
-def _place_all(R, o, v):
-    """o_i + R_i @ v for every i. R: (N, 3, 3), o: (N, 3), v: (3,). Returns (N, 3)."""
-    n = R.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        for r in range(3):
-            out[i, r] = o[i, r] + R[i, r, 0] * v[0] + R[i, r, 1] * v[1] + R[i, r, 2] * v[2]
-    return out
-
-
-@njit(**JIT)
 def _upper_frames(R_base, o_base, side, consts, signs, x):
     """Frames of N upper-segment (upper arm / thigh) hypotheses of one limb.
 

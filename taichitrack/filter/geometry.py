@@ -15,9 +15,9 @@ from ..body.kernels import (
     _torso_rotations,
     _upper_frames_limbs,
 )
-from ..body.model import SIGNS, BodyModel, Pose
+from ..body.model import LOWER_PART, SIGNS, UPPER_PART, BodyModel, Pose
 from ..likelihoods import shapes as S
-from ..likelihoods.silhouette import _project
+from ..likelihoods.silhouette import _THREADED_FROM, _project
 
 
 @dataclass
@@ -72,11 +72,8 @@ class PartGeometry:
 
     # -- kinematics ---------------------------------------------------------------------
     def torso_frames(self, x: np.ndarray):
-        """(N, 6) torso particles -> R (N, 3, 3), o (N, 3), neck (N, 3)."""
-        R = _torso_rotations(np.ascontiguousarray(x[:, 3:6]))
-        o = np.ascontiguousarray(x[:, 0:3])
-        neck = o + R[:, :, 2] * self.model.m.torso_length
-        return R, o, neck
+        """(N, 6) torso particles -> frames R (N, 3, 3), pelvis o (N, 3), world."""
+        return _torso_rotations(np.ascontiguousarray(x[:, 3:6])), np.ascontiguousarray(x[:, 0:3])
 
     def upper_frames(self, R_torso: np.ndarray, o_torso: np.ndarray, x: np.ndarray):
         """The four limbs' upper segments: x (4, N, 6) particles (3 angles, |y|, z,
@@ -135,7 +132,7 @@ class PartGeometry:
         c = np.ascontiguousarray
         args = (c(seg_R), c(seg_o), c(seg_end), self.dims, *self._cam, self.cam_center,
                 out.a, out.b, out.ra, out.rb)
-        if n >= 64 and get_num_threads() > 1:
+        if n >= _THREADED_FROM and get_num_threads() > 1:
             S._body_into_threads(*args, get_num_threads())
         else:
             S._body_into(*args)
@@ -195,8 +192,8 @@ def shape_index(limb: int, which: str) -> int:
     return 3 + 3 * limb + ("upper", "lower", "extra").index(which)
 
 
-_UP = (1, 2, 5, 6)
-_LO = (3, 4, 7, 8)
+_UP = UPPER_PART
+_LO = LOWER_PART
 _SIDES = np.array([1.0, -1.0, 1.0, -1.0])
 _SIGNS_UP = np.ascontiguousarray(SIGNS[:, :3])
 _SIGNS_LO = np.ascontiguousarray(SIGNS[:, 3:])

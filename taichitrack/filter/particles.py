@@ -74,7 +74,7 @@ def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.n
         particles: (N, d) float64, the part's state (radians / metres), or (G, N, d) for
             G filters side by side.
         sigma: (d,) step standard deviations, same units.
-        lo, hi: (d,) limits, or (G, d) per filter.
+        lo, hi: (d,) limits; (G, d), one row per filter, with (G, N, d) particles.
     Returns:
         new particles, the shape of ``particles``.
     """

@@ -80,7 +80,9 @@ class Tracker:
                           np.concatenate([model.limits[:, :3, 1], pb[:, :, 1]], axis=1))
         self.lim_lower = (np.ascontiguousarray(model.limits[:, 3:, 0]),
                           np.ascontiguousarray(model.limits[:, 3:, 1]))
-        self.inv_2var_a = np.full(9, 1.0 / (2 * s.sigma_accel**2))  # per sensor, this frame
+        #: (9,) 1 / (2 sigma_a^2) per sensor: with eq 14, and gravity alone (this frame)
+        self.inv_2var_a = np.full(9, 1.0 / (2 * s.sigma_accel**2))
+        self.inv_2var_g = self.inv_2var_a.copy()
         self.inv_2var_s = 1.0 / (2 * s.sigma_silhouette**2)
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
         self.inv_dt2 = 1.0 / dt**2
@@ -133,16 +135,18 @@ class Tracker:
         m = self.model
         return _accel_loglik(R, o, m.mount_p[part], m.mount_R[part], self.hist[0, part],
                              self.hist[1, part], self.inv_dt2, obs.f[part], obs.sat[part],
-                             obs.sat_value[part], self.inv_2var_a[part], dynamics)
+                             obs.sat_value[part],
+                             (self.inv_2var_a if dynamics else self.inv_2var_g)[part], dynamics)
 
-    def _accel_weights(self, obs: FrameInput, dynamics: bool) -> np.ndarray:
-        """(9,) 1 / (2 sigma^2) of each sensor this frame. Gravity alone (no eq 14) cannot
-        explain a reading whose magnitude differs from g: the body's own acceleration is
-        in it, so the reading's direction says less about the segment's orientation;
-        sigma^2 = sigma_accel^2 + (robust_accel * | |f| - g |)^2 (TrackSettings)."""
+    def _gravity_weights(self, obs: FrameInput) -> np.ndarray:
+        """(9,) 1 / (2 sigma^2) of each sensor this frame for the gravity-only term (eq 15).
+        Gravity alone cannot explain a reading whose magnitude differs from g: the body's
+        own acceleration is in it, so the reading's direction says less about the
+        segment's tilt; sigma^2 = sigma_accel^2 + (robust_accel * | |f| - g |)^2
+        (TrackSettings). With eq 14 the body's acceleration is modelled: sigma_accel."""
         var = np.full(9, self.s.sigma_accel**2)
         k = self.s.robust_accel
-        if not dynamics and k > 0:
+        if k > 0:
             dev = np.abs(np.linalg.norm(obs.f, axis=1) - G)
             var += (k * dev) ** 2
         return 0.5 / var
@@ -178,7 +182,8 @@ class Tracker:
             return np.zeros(R.shape[:2])
         m = self.model
         return _accel_loglik_limbs(R, o, parts, m.mount_p, m.mount_R, self.hist, self.inv_dt2,
-                                   obs.f, obs.sat, obs.sat_value, obs.valid, self.inv_2var_a,
+                                   obs.f, obs.sat, obs.sat_value, obs.valid,
+                                   self.inv_2var_a if dynamics else self.inv_2var_g,
                                    dynamics)
 
     def _regions(self, origins: np.ndarray, lengths: np.ndarray, radii: np.ndarray):
@@ -198,7 +203,7 @@ class Tracker:
         look = s.use_lookahead
         conf = np.zeros(9)
         est = self.state.copy()
-        self.inv_2var_a = self._accel_weights(obs, dyn)
+        self.inv_2var_g = self._gravity_weights(obs)
         prev_pose = self.pose  # forward kinematics of the previous estimate
         context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
         stance = self._stance_feet(prev_pose)
@@ -207,7 +212,7 @@ class Tracker:
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
-        R, o, _neck = g.torso_frames(X)
+        R, o = g.torso_frames(X)
         ll = np.zeros(n)
         if s.use_accel and obs.valid[0]:
             ll += self._acc(0, R, o, obs, dyn)
@@ -228,7 +233,7 @@ class Tracker:
         est[0:6] = xt
         conf[0] = np.exp(ll[b])
         self.p_torso = X[_systematic_resample(ll, rng.random())]
-        Rt, ot, _nt = g.torso_frames(xt[None])
+        Rt, ot = g.torso_frames(xt[None])
         if cover:
             context.set(0, g.torso_shapes(Rt, ot))
         clock = self._tick("torso", clock)

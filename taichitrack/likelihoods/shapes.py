@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..body.model import LOWER_PART, UPPER_PART
 from ..jit import JIT
 
 # -- indices into ``dims`` ---------------------------------------------------------------
@@ -27,8 +28,8 @@ N_DIMS = 20
 #: slots of the whole body: torso quad, head, neck, then per limb upper, lower, extra
 BODY_SLOTS = 15
 ROUND_BODY = np.array([False] + [True] * 14)
-_UP = (1, 2, 5, 6)
-_LO = (3, 4, 7, 8)
+_UP = UPPER_PART  # each limb's upper and lower segment in PARTS
+_LO = LOWER_PART
 
 
 @njit(**JIT)
@@ -176,9 +177,9 @@ def _body_into_threads(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, 
 
 @njit(**JIT)
 def _carry(R_T, o_T, rel_R, rel_o, rel_end, seg_R, seg_o, seg_end):
-    """Limb segments carried rigidly by N torso hypotheses: for s = 1..8,
-    seg_R[:, s] = R_T rel_R[s], seg_o[:, s] = o_T + R_T rel_o[s], seg_end likewise, with
-    the torso itself in slot 0 (its end, the neck, = o_T + R_T rel_end[0]).
+    """Segments carried rigidly by N torso hypotheses: for every s of the 9,
+    seg_R[:, s] = R_T rel_R[s], seg_o[:, s] = o_T + R_T rel_o[s], seg_end likewise (with
+    rel_R[0] = I and rel_o[0] = 0, slot 0 is the torso hypothesis itself).
 
     Args:
         R_T: (N, 3, 3) torso frames; o_T: (N, 3) pelvis positions (world m).

@@ -106,7 +106,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         row_step: int, rows counted (1 = every row).
         claims: (G, Hc, Wc) uint8, 1 = an observed foreground cell the part may explain;
             particle i uses claims[claim_of[i]] (claim_of: (N,) int64).
-        cover: bool, count the coverage (False: claims and stamp are not touched).
+        cover: bool, count the coverage (False: claims[0] stands for every particle's set
+            and neither it nor stamp is read or written).
         cell_shift: log2 of the cell size in pixels (cells of c = 2**cell_shift px, cell
             (cy, cx) centred on pixel (cx * c + c // 2, cy * c + c // 2)).
         stamp: (Hc, Wc) int64 scratch, updated in place; callers pass a ``base`` larger
@@ -127,7 +128,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
     ylo, yhi, ex, ey, sl = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
     for i in range(n):
         tag = base + i
-        claim = claims[claim_of[i]]
+        claim = claims[claim_of[i] if cover else 0]
         for p in range(P):
             r0 = ra[p, i]
             if r0 < 0.0:
@@ -177,9 +178,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                         c1 = min(x1, W - 1)
                         inside = prefix[y, c1 + 1] - prefix[y, c0] if c1 >= c0 else 0
                         bad += k - inside
-                        if shared and ((y - half) & (cs - 1)) == 0:  # cell centres too
-                            hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
-                                              tag, cs, half)
+                    if shared and ((y - half) & (cs - 1)) == 0:  # cell centres too
+                        hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
+                                          tag, cs, half)
                 y += row_step
             if cnt == 0.0:  # smaller than one pixel row: test the pixel at its centre
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
@@ -299,7 +300,6 @@ class SilhouetteScorer:
         self.mask = mask
         self.prefix = _row_prefix(mask)
         self.fg = fg_cells
-        self.cell = cell
         self.shift = int(np.log2(cell))
         if 1 << self.shift != cell:
             raise ValueError(f"Expected a power-of-2 cell size, got {cell}")
@@ -330,7 +330,7 @@ class SilhouetteScorer:
         out = np.zeros((n, 3))
         cover = claims is not None
         if not cover:
-            claims = self._ones
+            claims, claim_of = self._ones, None
         claims = claims.reshape((-1,) + self.fg.shape)
         if claim_of is None and claims.shape[0] == 1:
             claim_of = np.zeros(n, np.int64)

@@ -44,7 +44,7 @@ NOMINAL_RATE_HZ = 30.0
 
 #: HDF5 file-format bounds: readable by HDF5 >= 1.10 and able to go into SWMR mode.
 LIBVER = ("v110", "v110")
-#: Raw-data chunk cache of an open session, bytes (a video chunk is one whole frame row).
+#: Raw-data chunk cache of an open session, bytes (video chunks: FRAME_CHUNK bytes of a row).
 CHUNK_CACHE_BYTES = 16 * 1024 * 1024
 #: Rows per chunk of the accelerometer datasets (about 34 s at 30 Hz).
 ACCEL_CHUNK = 1024

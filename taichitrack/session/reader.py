@@ -209,6 +209,7 @@ class Session:
         return self._camera.width, self._camera.height
 
     def _frame(self, group: str, i: int) -> np.ndarray:
+        self._file  # noqa: B018 - raises if the session was closed
         enc, w, h, nbytes, _, data = self._frames[group]
         n = nbytes.size
         if not -n <= i < n:

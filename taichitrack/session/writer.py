@@ -112,7 +112,8 @@ class SessionWriter:
             g.attrs["height"] = np.int64(self.height)
             nb = self._row_bytes
             g.create_dataset("data", shape=(0, nb), maxshape=(None, nb), dtype=np.uint8,
-                             chunks=(1, min(nb, fmt.FRAME_CHUNK)), compression="lzf")
+                             chunks=(1, min(nb, fmt.FRAME_CHUNK)), compression="lzf",
+                             fillvalue=0)
             g.create_dataset("nbytes", shape=(0,), maxshape=(None,), dtype=np.int32,
                              chunks=(fmt.ACCEL_CHUNK,))
             g.create_dataset("t_s", shape=(0,), maxshape=(None,), dtype=np.float64,
