@@ -1,6 +1,5 @@
 """The tracker's per-frame weighting of the accelerometers."""
 
-import cv2
 import numpy as np
 
 from taichitrack.body.camera import look_at_camera
@@ -42,33 +41,3 @@ def test_the_papers_method_trusts_every_reading():
     assert TrackSettings().robust_accel == 0.5
     assert TrackSettings(method="paper").robust_accel == 0.0
     assert TrackSettings(method="paper", accel_robust=1.0).robust_accel == 1.0
-    assert TrackSettings().recovery == 2.5 and TrackSettings(method="paper").recovery == 0.0
-
-
-def test_the_recovery_search_finds_a_body_that_moved_away():
-    """The estimate is 0.2 m to the side of and 20 degrees off the body in the image: the
-    wide search around it finds the body's place within half a grid step (the heading, which
-    one camera sees poorly, is left no worse)."""
-    from taichitrack.filter.tracker import _Context
-    from taichitrack.likelihoods.observation import SilhouetteObserver
-    from taichitrack.likelihoods.silhouette import SilhouetteScorer
-    from taichitrack.simulate.render import Renderer
-
-    t = _tracker()
-    cam = t.geom.cam
-    truth = t.model.reference_state(0.0, 0.2, np.radians(20.0))
-    truth[6 + 1] = truth[6 + 5 + 1] = np.radians(40.0)  # both arms raised forward
-    ideal = cv2.remap(Renderer(t.model, cam).model_mask(truth, include_extras=True),
-                      *cam.undistort_maps(), cv2.INTER_NEAREST)
-    observer = SilhouetteObserver(cam, background=None)  # the silhouette is given
-    sil = SilhouetteScorer(*observer.scorer_inputs(ideal), observer.cell, 2)
-    obs = FrameInput(sil, observer.cell_centres, np.tile([0.0, 0.0, G], (9, 1)),
-                     np.zeros((9, 3), np.int8), np.zeros((9, 3)), np.ones(9, bool))
-    start = truth.copy()
-    start[1] -= 0.2
-    start[3] -= np.radians(20.0)
-    t.start(start)
-    found = t._search_torso(obs, t.model.forward(truth),
-                            _Context(sil, t.geom.pose_shapes(t.model.forward(start))))
-    assert abs(found[1] - truth[1]) <= 0.05 and abs(found[0] - truth[0]) <= 0.05, found[:4]
-    assert abs(np.degrees(found[3] - truth[3])) <= 20.0 + 1e-9, found[:4]

@@ -44,8 +44,6 @@ class TrackSettings:
     noise_upper_deg: float = 5.0
     noise_lower_deg: float = 7.0
     noise_param_m: float = 0.0015
-    recovery_nats: float | None = None  # torso log-weight below -this: a wide search
-    recovery_share: float = 0.2         # reseeds this share of it; None: the method's own
     param_prior: float = 0.05       # sd of the subject parameters around the subject file
 
     def __post_init__(self):
@@ -99,15 +97,6 @@ class TrackSettings:
         if self.accel_robust is not None:
             return float(self.accel_robust)
         return 0.5 if self.method == "default" else 0.0
-
-    @property
-    def recovery(self) -> float:
-        """Recovery threshold: when the torso filter's best log-weight fell below minus
-        this at the last frame, a wide search reseeds a share of its hypotheses (2.5 for
-        the default method; 0, never, for the paper's)."""
-        if self.recovery_nats is not None:
-            return float(self.recovery_nats)
-        return 2.5 if self.method == "default" else 0.0
 
     @property
     def use_dynamics(self) -> bool:

@@ -114,7 +114,6 @@ class Tracker:
         self.p_lower = np.clip(pl, self.lim_lower[0][:, None], self.lim_lower[1][:, None])
         self.pose = self.model.forward(self.state)
         self.hist = np.stack([self.pose.sensor_p, self.pose.sensor_p])
-        self.torso_ll = 0.0  # the torso filter's best log-weight at the last frame
 
     # -- likelihood pieces ----------------------------------------------------------------
     def _silhouette(self, shapes: Shapes, obs: FrameInput, claims=None,
@@ -207,20 +206,12 @@ class Tracker:
         self.inv_2var_g = self._gravity_weights(obs)
         prev_pose = self.pose  # forward kinematics of the previous estimate
         context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
-        lost = (s.recovery > 0 and video and look and cover and dynamics is None
-                and self.torso_ll < -s.recovery)
-        if lost:  # the feet's anchors may be what holds the body in the wrong place
-            self.anchor = [None, None]
-        stance = {} if lost else self._stance_feet(prev_pose)
+        stance = self._stance_feet(prev_pose)
         legs = list(stance)
         anchors = np.array([stance[li] for li in legs]).reshape(-1, 3)
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
-        if lost:  # recovery: a share of the torso hypotheses from a wide search
-            k = int(round(s.recovery_share * n))
-            X[:k] = self._search_torso(obs, prev_pose, context)
-            X[:k] += rng.standard_normal((k, 6)) * self.sig_torso
         R, o = g.torso_frames(X)
         ll = np.zeros(n)
         if s.use_accel and obs.valid[0]:
@@ -241,7 +232,6 @@ class Tracker:
         xt, b = estimate(X, ll, s.estimator)
         est[0:6] = xt
         conf[0] = np.exp(ll[b])
-        self.torso_ll = float(ll[b])
         self.p_torso = X[_systematic_resample(ll, rng.random())]
         Rt, ot = g.torso_frames(xt[None])
         if cover:
@@ -311,28 +301,6 @@ class Tracker:
         self.pose = self.model.forward(est)
         self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
-
-    def _search_torso(self, obs: FrameInput, pose, context: _Context) -> np.ndarray:
-        """(6,) the torso state near the estimate that, with the limbs carried at their
-        angles in ``pose``, best explains the whole silhouette: a grid across the line of
-        sight (+-0.4 m), along it (+-0.2 m) and in heading (+-30 degrees), under a prior
-        on the move (sd 0.15 m across, 0.05 m along, 15 degrees)."""
-        x0 = self.state[0:6]
-        view = x0[0:2] - self.geom.cam_center[0:2]
-        along = view / max(np.linalg.norm(view), 1e-9)
-        across = np.array([-along[1], along[0]])
-        da, dl, dw = (v.ravel() for v in np.meshgrid(np.arange(-0.4, 0.41, 0.1),
-                                                     np.arange(-0.2, 0.21, 0.05),
-                                                     np.radians(np.arange(-30.0, 30.1, 10.0)),
-                                                     indexing="ij"))
-        X = np.tile(x0, (da.size, 1))
-        X[:, 0:2] += da[:, None] * across + dl[:, None] * along
-        X[:, 3] += dw
-        R, o = self.geom.torso_frames(X)
-        shapes = self.geom.segment_shapes(*self.geom.carried_body(R, o, pose))
-        ll = self._silhouette(shapes, obs, self._claims(obs, context, [(0, BODY_SLOTS)]))
-        ll -= 0.5 * ((da / 0.15) ** 2 + (dl / 0.05) ** 2 + (dw / np.radians(15.0)) ** 2)
-        return X[int(np.argmax(ll))]
 
     def _stance_feet(self, pose) -> dict:
         """{leg: anchor (3,) m}: the lower ankle (both when level) stays where it landed;
