@@ -67,18 +67,19 @@ def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
             lo = min(lo, x)
             hi = max(hi, x)
     if rnd:
-        d = y - ay
-        h2 = r0 * r0 - d * d
-        if h2 >= 0.0:
-            h = np.sqrt(h2)
-            lo = min(lo, ax - h)
-            hi = max(hi, ax + h)
-        d = y - by
-        h2 = r1 * r1 - d * d
-        if h2 >= 0.0:
-            h = np.sqrt(h2)
-            lo = min(lo, bx - h)
-            hi = max(hi, bx + h)
+        lo, hi = _with_disc(y, ax, ay, r0, lo, hi)
+        lo, hi = _with_disc(y, bx, by, r1, lo, hi)
+    return lo, hi
+
+
+@njit(**JIT)
+def _with_disc(y, cx, cy, r, lo, hi):
+    """[lo, hi] widened by the section of the disc (centre cx, cy; radius r px) at row y."""
+    d = y - cy
+    h2 = r * r - d * d
+    if h2 >= 0.0:
+        h = np.sqrt(h2)
+        return min(lo, cx - h), max(hi, cx + h)
     return lo, hi
 
 
