@@ -44,8 +44,12 @@ NOMINAL_RATE_HZ = 30.0
 
 #: HDF5 file-format bounds: readable by HDF5 >= 1.10 and able to go into SWMR mode.
 LIBVER = ("v110", "v110")
-#: Raw-data chunk cache of an open session, bytes (video chunks: FRAME_CHUNK bytes of a row).
+#: Raw-data chunk cache of a session being written, bytes: a growing accelerometer chunk
+#: is written row by row and must stay cached.
 CHUNK_CACHE_BYTES = 16 * 1024 * 1024
+#: ... and of a session being read: frames are read once each, in order, and the rest is
+#: read whole, so a cache would only fill up (16 MiB over a few hundred frames).
+READ_CACHE_BYTES = 1024 * 1024
 #: Rows per chunk of the accelerometer datasets (about 34 s at 30 Hz).
 ACCEL_CHUNK = 1024
 #: bytes per chunk of a frame row: reading a frame decompresses only the chunks it fills

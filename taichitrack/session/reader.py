@@ -44,7 +44,7 @@ class Session:
         if not is_h5:
             raise InputError(self.path, "not an HDF5 file (a session file is HDF5)")
         try:
-            self._f = h5py.File(self.path, "r", rdcc_nbytes=fmt.CHUNK_CACHE_BYTES)
+            self._f = h5py.File(self.path, "r", rdcc_nbytes=fmt.READ_CACHE_BYTES)
         except OSError as exc:
             raise InputError(self.path, f"truncated or corrupt HDF5 file ({exc})") from None
         try:
