@@ -12,7 +12,19 @@ class TaichitrackError(Exception):
     exit_code = 1
 
 
-class InputError(TaichitrackError):
+class _FileError(TaichitrackError):
+    """An error about one file: ``"<path>: <problem>"``."""
+
+    def __init__(self, path, problem: str):
+        self.path = str(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}")
+
+    def __reduce__(self):  # picklable: raised in a worker process, re-raised in the parent
+        return type(self), (self.path, self.problem)
+
+
+class InputError(_FileError):
     """A file given to taichitrack is missing, unreadable or malformed.
 
     The message always names the file and the problem: ``"<path>: <problem>"``.
@@ -20,18 +32,8 @@ class InputError(TaichitrackError):
 
     exit_code = 2
 
-    def __init__(self, path, problem: str):
-        self.path = str(path)
-        self.problem = problem
-        super().__init__(f"{self.path}: {problem}")
 
-
-class OutputError(TaichitrackError):
+class OutputError(_FileError):
     """An output cannot be written (exists and must not be overwritten, bad folder...)."""
 
     exit_code = 3
-
-    def __init__(self, path, problem: str):
-        self.path = str(path)
-        self.problem = problem
-        super().__init__(f"{self.path}: {problem}")

@@ -407,3 +407,13 @@ def test_signals_are_deferred_not_lost():
             inside.append("finished")
     assert inside == ["finished"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_file_errors_survive_pickling():
+    """Raised in a worker process, they reach the parent with their path and problem."""
+    import pickle
+
+    for cls in (InputError, OutputError):
+        e = pickle.loads(pickle.dumps(cls("/x/s.h5", "file not found")))
+        assert type(e) is cls and e.path == "/x/s.h5" and e.problem == "file not found"
+        assert str(e) == "/x/s.h5: file not found"
