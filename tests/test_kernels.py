@@ -21,6 +21,7 @@ from taichitrack.likelihoods.silhouette import (
     _project,
     _row_prefix,
     _span_score,
+    _span_score_threads,
 )
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
@@ -170,6 +171,26 @@ def test_span_score(rng, height):
                          want)
         np.testing.assert_allclose(got, want)
         np.testing.assert_array_equal(st1 > 0, st2 > 0)
+
+
+def test_span_score_threads_match_the_serial_kernel(rng):
+    mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
+    claims = (rng.random((4, 15, 20)) > 0.3).astype(np.uint8)
+    P, n = 4, 301
+    claim_of = np.repeat(np.arange(4), 76)[:n]
+    a = rng.uniform(-10, 90, (P, n, 2))
+    b = a + rng.normal(size=(P, n, 2)) * 15
+    ra = rng.uniform(0.2, 8, (P, n))
+    rb = rng.uniform(0.2, 8, (P, n))
+    rnd = np.array([True, False, True, True])
+    want = np.zeros((n, 3))
+    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
+                np.zeros((15, 20), np.int64), 1, want)
+    for threads in (1, 2, 3, 7):
+        got = np.zeros((n, 3))
+        _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
+                            np.zeros((threads, 15, 20), np.int64), 1, got)
+        np.testing.assert_array_equal(got, want)
 
 
 def test_span_score_counts_pixels_and_cells():
