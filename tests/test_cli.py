@@ -164,6 +164,16 @@ def test_unknown_command():
     usage_error(invoke("trak", "x.h5"), "No such command")
 
 
+#: bad-file kinds that make one value of a dataset non-finite: dataset, index, value
+_NOT_FINITE = {
+    "nan-video-t": ("video/t_s", 3, np.nan),
+    "nan-offset": ("accel/calibration/offset", (2, 1), np.nan),
+    "inf-accel-t": ("accel/t_s", 5, np.inf),
+    "nan-ground-truth": ("ground_truth/state", (5, 10), np.nan),
+    "nan-tracking": ("tracking/state", (5, 10), np.nan),
+}
+
+
 # -- bad input: every command, the same checks -------------------------------------------
 def make_bad(kind: str, tracked: Path, session: Path, folder: Path) -> tuple[Path, str]:
     """A bad session file in ``folder`` and the words its error must contain."""
@@ -199,21 +209,10 @@ def make_bad(kind: str, tracked: Path, session: Path, folder: Path) -> tuple[Pat
             del f["video/t_s"]
             f["video/t_s"] = t[:-1]
             return path, "inconsistent lengths"
-        if kind == "nan-video-t":
-            f["video/t_s"][3] = np.nan
-            return path, "NaN or infinite values in /video/t_s"
-        if kind == "nan-offset":
-            f["accel/calibration/offset"][2, 1] = np.nan
-            return path, "NaN or infinite values in /accel/calibration/offset"
-        if kind == "inf-accel-t":
-            f["accel/t_s"][5] = np.inf
-            return path, "NaN or infinite values in /accel/t_s"
-        if kind == "nan-ground-truth":
-            f["ground_truth/state"][5, 10] = np.nan
-            return path, "NaN or infinite values in /ground_truth/state"
-        if kind == "nan-tracking":
-            f["tracking/state"][5, 10] = np.nan
-            return path, "NaN or infinite values in /tracking/state"
+        if kind in _NOT_FINITE:  # one value of a dataset made NaN or infinite
+            name, index, value = _NOT_FINITE[kind]
+            f[name][index] = value
+            return path, f"NaN or infinite values in /{name}"
         if kind == "no-ground-truth":
             del f["ground_truth"]
             return path, "no ground truth"
