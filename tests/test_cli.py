@@ -164,6 +164,7 @@ def test_unknown_command():
     usage_error(invoke("trak", "x.h5"), "No such command")
 
 
+# -- bad input: every command, the same checks -------------------------------------------
 #: bad-file kinds that make one value of a dataset non-finite: dataset, index, value
 _NOT_FINITE = {
     "nan-video-t": ("video/t_s", 3, np.nan),
@@ -174,7 +175,6 @@ _NOT_FINITE = {
 }
 
 
-# -- bad input: every command, the same checks -------------------------------------------
 def make_bad(kind: str, tracked: Path, session: Path, folder: Path) -> tuple[Path, str]:
     """A bad session file in ``folder`` and the words its error must contain."""
     path = folder / f"{kind}.h5"
