@@ -66,32 +66,24 @@ def test_body_shapes(rng):
             np.testing.assert_array_equal(g, w)
 
 
-def test_limb_and_torso_shapes_are_the_body_slots(rng):
+def test_torso_shapes_are_the_body_slots(rng):
     seg_R, seg_o, seg_end = MODEL.segments(_states(rng, 30))
     body = GEOM.segment_shapes(seg_R, seg_o, seg_end)
     torso = GEOM.torso_shapes(seg_R[:, 0], seg_o[:, 0])
     np.testing.assert_array_equal(torso.a, body.a[0:3])
     np.testing.assert_array_equal(torso.ra, body.ra[0:3])
-    for limb, (up, lo) in enumerate(((1, 3), (2, 4), (5, 7), (6, 8))):
-        k = 3 + 3 * limb
-        full = GEOM.limb_shapes(limb, seg_R[:, lo], seg_o[:, up], seg_o[:, lo], seg_end[:, lo])
-        np.testing.assert_array_equal(full.b, body.b[k:k + 3])
-        part = GEOM.limb_shapes(limb, seg_R[:, lo], seg_o[:, up], seg_o[:, lo],
-                                seg_end[:, lo], with_upper=False)
-        np.testing.assert_array_equal(part.rb, body.rb[k + 1:k + 3])
-        one = GEOM.capsules(seg_o[:, up], seg_o[:, lo], MODEL.radius[up - 1])
-        np.testing.assert_array_equal(one.a, body.a[k:k + 1])
 
 
 def test_capsules_behind_the_camera(rng):
     p0 = rng.normal(size=(40, 3)) * 0.3 + [0, 0, 1]
     p1 = p0 + rng.normal(size=(40, 3)) * 0.3
     p1[5] = CAM.center_world + CAM.R[2] * 0.02  # an end at the camera plane
-    got = GEOM.capsules(p0, p1, 0.05)
+    got = [np.zeros((1, 40, 2)), np.zeros((1, 40, 2)), np.zeros((1, 40)), np.zeros((1, 40))]
+    S._capsules_into(p0, p1, 0.05, CAM.R, CAM.t, CAM.K, *got, 0)
     want = naive.capsule(p0, p1, 0.05, CAM.R, CAM.t, CAM.K)
-    for g, w in zip((got.a[0], got.b[0], got.ra[0], got.rb[0]), want):
-        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
-    assert got.ra[0, 5] == -1.0
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g[0], w, rtol=1e-9, atol=1e-9)
+    assert got[2][0, 5] == -1.0
 
 
 def test_carried_body_is_the_rigid_motion_of_the_pose(rng):
@@ -133,22 +125,22 @@ def test_slot_cells_are_each_slots_coverage(rng):
     assert _row_prefix(mask)[5, -1] == mask[5].sum()
 
 
-def test_four_limbs_shapes_side_by_side(rng):
+def test_four_limbs_shapes_side_by_side_are_the_body_slots(rng):
     seg_R, seg_o, seg_end = MODEL.segments(_states(rng, 20))
+    body = GEOM.segment_shapes(seg_R, seg_o, seg_end)
     up, lo = [1, 2, 5, 6], [3, 4, 7, 8]
     args = [np.ascontiguousarray(np.moveaxis(v, 1, 0)[idx])  # (4, N, ...) limb by limb
             for v, idx in ((seg_R, lo), (seg_o, up), (seg_o, lo), (seg_end, lo))]
-    for with_upper in (True, False):
-        got = GEOM.limbs_shapes(*args, with_upper=with_upper)
-        for limb in range(4):
-            want = GEOM.limb_shapes(limb, *(a[limb] for a in args), with_upper=with_upper)
-            k = slice(20 * limb, 20 * limb + 20)
-            np.testing.assert_array_equal(got.a[:, k], want.a)
-            np.testing.assert_array_equal(got.rb[:, k], want.rb)
+    full = GEOM.limbs_shapes(*args)
+    part = GEOM.limbs_shapes(*args, with_upper=False)
     caps = GEOM.limbs_upper_capsules(args[1], args[2])
     for limb in range(4):
-        want = GEOM.capsules(args[1][limb], args[2][limb], MODEL.radius[up[limb] - 1])
-        np.testing.assert_array_equal(caps.b[:, 20 * limb:20 * limb + 20], want.b)
+        k, h = 3 + 3 * limb, slice(20 * limb, 20 * limb + 20)
+        for got, slots in ((full, slice(k, k + 3)), (part, slice(k + 1, k + 3)),
+                           (caps, slice(k, k + 1))):
+            for g, w in zip((got.a, got.b, got.ra, got.rb),
+                            (body.a, body.b, body.ra, body.rb)):
+                np.testing.assert_array_equal(g[:, h], w[slots])
     flat = caps.flat()
     assert flat.ra.shape == (80, 1)
     np.testing.assert_array_equal(flat.a[21, 0], caps.a[0, 21])

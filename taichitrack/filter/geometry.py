@@ -97,30 +97,12 @@ class PartGeometry:
         return _project(np.ascontiguousarray(pts), c.R, c.t, c.K)
 
     # -- shapes (the predicted silhouette) ---------------------------------------------------
-    def capsules(self, o: np.ndarray, end: np.ndarray, radius: float) -> Shapes:
-        """Cylinders of ``radius`` m between o and end (N, 3), one slot."""
-        out = Shapes.empty([True], o.shape[0])
-        S._capsules_into(np.ascontiguousarray(o), np.ascontiguousarray(end), float(radius),
-                         *self._cam, out.a, out.b, out.ra, out.rb, 0)
-        return out
-
     def torso_shapes(self, R: np.ndarray, o: np.ndarray) -> Shapes:
         """The torso part's silhouette, 3 slots: cuboid (over the pelvis), head, neck;
         R (N, 3, 3), o (N, 3) the torso hypotheses."""
         out = Shapes.empty(S.ROUND_BODY[:3], o.shape[0])
         S._torso_into(R, np.ascontiguousarray(o), self.dims, *self._cam, self.cam_center,
                       out.a, out.b, out.ra, out.rb, 0)
-        return out
-
-    def limb_shapes(self, limb: int, R_lo, o_up, o_lo, end_lo, with_upper=True) -> Shapes:
-        """A limb's silhouette: upper capsule (if ``with_upper``), lower capsule, and the
-        hand or foot; R_lo (N, 3, 3) lower-segment frames, o_up, o_lo, end_lo (N, 3) the
-        proximal joint, the elbow/knee and the wrist/ankle (world m)."""
-        n = o_lo.shape[0]
-        out = Shapes.empty([True] * (3 if with_upper else 2), n)
-        c = np.ascontiguousarray
-        S._limb_into(limb, c(R_lo), c(o_up), c(o_lo), c(end_lo), self.dims, *self._cam,
-                     out.a, out.b, out.ra, out.rb, 0, with_upper)
         return out
 
     def segment_shapes(self, seg_R: np.ndarray, seg_o: np.ndarray, seg_end: np.ndarray):
@@ -163,12 +145,14 @@ class PartGeometry:
         """The four lower segments carried by hypotheses of their upper segments (R_up
         (4, N, 3, 3), distal ends o_lo (4, N, 3)) at their joint angles in ``pose``:
         R (4, N, 3, 3) and wrist/ankle (4, N, 3), world."""
-        M = np.einsum("lji,ljk->lik", pose.seg_R[list(_UP)], pose.seg_R[list(_LO)])
+        M = np.einsum("lji,ljk->lik", pose.seg_R[list(UPPER_PART)], pose.seg_R[list(LOWER_PART)])
         return _carry_lower(R_up, o_lo, M, self.model.lower_length)
 
     def limbs_shapes(self, R_lo, o_up, o_lo, end_lo, with_upper=True) -> Shapes:
-        """:meth:`limb_shapes` of the four limbs (inputs (4, N, ...)) in one Shapes of
-        4 N hypotheses, limb by limb (hypothesis l * N + i is limb l's i-th)."""
+        """The four limbs' silhouettes in one Shapes of 4 N hypotheses, limb by limb
+        (hypothesis l * N + i is limb l's i-th): upper capsule (if ``with_upper``), lower
+        capsule, and the hand or foot. R_lo (4, N, 3, 3) lower-segment frames; o_up, o_lo,
+        end_lo (4, N, 3) the proximal joints, elbows/knees and wrists/ankles (world m)."""
         out = Shapes.empty([True] * (3 if with_upper else 2), 4 * o_lo.shape[1])
         S._limbs_into(R_lo, o_up, o_lo, end_lo, self.dims, *self._cam, out.a, out.b, out.ra,
                       out.rb, with_upper)
@@ -180,7 +164,7 @@ class PartGeometry:
         out = Shapes.empty([True], 4 * n)
         for li in range(4):
             k = slice(li * n, (li + 1) * n)
-            S._capsules_into(o[li], end[li], float(self.model.radius[_UP[li] - 1]),
+            S._capsules_into(o[li], end[li], float(self.model.radius[UPPER_PART[li] - 1]),
                              *self._cam, out.a[:, k], out.b[:, k], out.ra[:, k],
                              out.rb[:, k], 0)
         return out
@@ -192,8 +176,6 @@ def shape_index(limb: int, which: str) -> int:
     return 3 + 3 * limb + ("upper", "lower", "extra").index(which)
 
 
-_UP = UPPER_PART
-_LO = LOWER_PART
 _SIDES = np.array([1.0, -1.0, 1.0, -1.0])
 _SIGNS_UP = np.ascontiguousarray(SIGNS[:, :3])
 _SIGNS_LO = np.ascontiguousarray(SIGNS[:, 3:])

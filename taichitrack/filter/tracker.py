@@ -64,6 +64,8 @@ class Tracker:
         self.n = n
         #: (4 N,) int64 the limb of each of the four limbs' side-by-side hypotheses
         self.limb_of = np.repeat(np.arange(4, dtype=np.int64), n)
+        #: (4,) the limbs' upper and lower segments' radii, m
+        self.radius_upper, self.radius_lower = model.radius[_UPPER - 1], model.radius[_LOWER - 1]
         k = np.sqrt(dt / 0.1)
         s = settings
         self.sig_torso = np.array([s.noise_torso_pos_m] * 3
@@ -235,7 +237,7 @@ class Tracker:
         self.p_torso = X[_systematic_resample(ll, rng.random())]
         Rt, ot = g.torso_frames(xt[None])
         if cover:
-            context.set(0, g.torso_shapes(Rt, ot))
+            context.set_slots(slice(0, 3), g.torso_shapes(Rt, ot))
         clock = self._tick("torso", clock)
         # -- upper segments: the four limbs' filters side by side ----------------------
         U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng)
@@ -247,7 +249,6 @@ class Tracker:
             if legs:
                 ll[legs] += self._stance(el[legs], anchors)
         if video:
-            radius = self.model.radius[np.array(UPPER_PART) - 1]
             if look:
                 shapes = g.limbs_shapes(Rl, o, end, el)
                 reach = U[:, 0, 5] + self.model.lower_length + 0.15
@@ -257,7 +258,7 @@ class Tracker:
             claims = None
             if cover:
                 first = [shape_index(li, "upper") for li in range(4)]
-                c, rad = self._regions(o[:, 0], reach, radius)
+                c, rad = self._regions(o[:, 0], reach, self.radius_upper)
                 claims = self._claims(obs, context, [(f, f + shapes.ra.shape[0])
                                                      for f in first], c, rad)
             ll += self._silhouette(shapes, obs, claims, self.limb_of).reshape(4, n)
@@ -269,7 +270,7 @@ class Tracker:
         ang = est[6:26].reshape(4, 5)
         ang[:, :3] = xu[:, :3]
         est[26:38] = xu[:, 3:].reshape(-1)
-        conf[list(UPPER_PART)] = np.exp(ll[_LIMBS, b])
+        conf[_UPPER] = np.exp(ll[_LIMBS, b])
         self.p_upper = U[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
         Ru, ou, eu = (v[:, 0] for v in g.upper_frames(Rt[0], ot[0], xu[:, None]))
         if cover:
@@ -284,8 +285,7 @@ class Tracker:
             shapes = g.limbs_shapes(R, o, o, end, with_upper=False)
             claims = None
             if cover:
-                radius = self.model.radius[np.array(LOWER_PART) - 1]
-                c, rad = self._regions(eu, self.model.lower_length + 0.15, radius)
+                c, rad = self._regions(eu, self.model.lower_length + 0.15, self.radius_lower)
                 claims = self._claims(obs, context, [(shape_index(li, "lower"),
                                                       shape_index(li, "extra") + 1)
                                                      for li in range(4)], c, rad)
@@ -294,7 +294,7 @@ class Tracker:
             ll[legs] += self._stance(end[legs], anchors)
         xl, b = estimate(V, ll, s.estimator)
         ang[:, 3:] = xl
-        conf[list(LOWER_PART)] = np.exp(ll[_LIMBS, b])
+        conf[_LOWER] = np.exp(ll[_LIMBS, b])
         self.p_lower = V[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
         self._tick("forearms and shanks", clock)
         self.state = est
@@ -337,15 +337,9 @@ class _Context:
         self.cells = scorer.cells(shapes).astype(np.int16)
         self.count = self.cells.sum(axis=0)
 
-    def set_slots(self, slots: list[int], shapes: Shapes):
-        """Replace slots ``slots`` by the slots of ``shapes`` (one hypothesis), in order."""
+    def set_slots(self, slots, shapes: Shapes):
+        """Replace slots ``slots`` (a list or slice) by the slots of ``shapes`` (one
+        hypothesis), in order."""
         new = self.scorer.cells(shapes).astype(np.int16)
         self.count += (new - self.cells[slots]).sum(axis=0)
         self.cells[slots] = new
-
-    def set(self, first: int, shapes: Shapes):
-        """Replace the slots from ``first`` on by ``shapes`` (one hypothesis)."""
-        new = self.scorer.cells(shapes).astype(np.int16)
-        k = slice(first, first + new.shape[0])
-        self.count += (new - self.cells[k]).sum(axis=0)
-        self.cells[k] = new

@@ -28,8 +28,6 @@ N_DIMS = 20
 #: slots of the whole body: torso quad, head, neck, then per limb upper, lower, extra
 BODY_SLOTS = 15
 ROUND_BODY = np.array([False] + [True] * 14)
-_UP = UPPER_PART  # each limb's upper and lower segment in PARTS
-_LO = LOWER_PART
 
 
 @njit(**JIT)
@@ -113,8 +111,8 @@ def _limb_into(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb
     -z, from the wrist) or the foot (along the shank's x, below the ankle), both capsules;
     R_lo (N, 3, 3) the lower segment's frames. Hypothesis i goes to slot column i0 + i."""
     n = o_lo.shape[0]
-    r_up = dims[RADIUS + _UP[limb] - 1]
-    r_lo = dims[RADIUS + _LO[limb] - 1]
+    r_up = dims[RADIUS + UPPER_PART[limb] - 1]
+    r_lo = dims[RADIUS + LOWER_PART[limb] - 1]
     for j in range(n):
         i = i0 + j
         p = p0
@@ -158,7 +156,7 @@ def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
     bodies given their segment frames seg_R (N, 9, 3, 3), origins and ends (N, 9, 3)."""
     _torso_into(seg_R[:, 0], seg_o[:, 0], dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, 0)
     for limb in range(4):
-        iu, il = _UP[limb], _LO[limb]
+        iu, il = UPPER_PART[limb], LOWER_PART[limb]
         _limb_into(limb, seg_R[:, il], seg_o[:, iu], seg_o[:, il], seg_end[:, il], dims,
                    R_cw, t_cw, K, a, b, ra, rb, 3 + 3 * limb, True)
 
