@@ -156,16 +156,24 @@ class BodyModel:
         if state.shape != (STATE_DIM,):
             raise ValueError(f"Expected a state of shape ({STATE_DIM},), got {state.shape}")
         seg_R, seg_o, seg_end = (v[0] for v in self.segments(state))
-        head = seg_o[0] + seg_R[0, :, 2] * (self.m.torso_length + self.m.neck_length)
         sensor_p = seg_o + np.einsum("sij,sj->si", seg_R, self.mount_p)
         sensor_R = seg_R @ self.mount_R
-        return Pose(seg_R, seg_o, seg_end, _named(seg_o, seg_end, head), sensor_p, sensor_R)
+        return Pose(seg_R, seg_o, seg_end, self._named(seg_R, seg_o, seg_end), sensor_p,
+                    sensor_R)
 
     def joints(self, states: np.ndarray) -> np.ndarray:
         """(N, 38) states -> (N, 15, 3) named joint positions, metres, world."""
-        seg_R, seg_o, seg_end = self.segments(states)
-        head = seg_o[:, 0] + seg_R[:, 0, :, 2] * (self.m.torso_length + self.m.neck_length)
-        return _named(seg_o, seg_end, head)
+        return self._named(*self.segments(states))
+
+    def _named(self, seg_R: np.ndarray, seg_o: np.ndarray, seg_end: np.ndarray) -> np.ndarray:
+        """(..., 15, 3) named joints (JOINTS order) from segment frames (..., 9, 3, 3) and
+        origins and ends (..., 9, 3), metres; the head centre is above the neck."""
+        o, e = seg_o, seg_end
+        head = o[..., 0, :] + seg_R[..., 0, :, 2] * (self.m.torso_length + self.m.neck_length)
+        return np.stack([o[..., 0, :], e[..., 0, :], head,
+                         o[..., 1, :], o[..., 3, :], e[..., 3, :], o[..., 2, :], o[..., 4, :],
+                         e[..., 4, :], o[..., 5, :], o[..., 7, :], e[..., 7, :], o[..., 6, :],
+                         o[..., 8, :], e[..., 8, :]], axis=-2)
 
     # -- the paper's 4x4 CPC chain (reference implementation) -------------------------------
     def limb_chain_cpc(self, limb: int, state: np.ndarray) -> list[np.ndarray]:
@@ -181,16 +189,6 @@ class BodyModel:
         bs = list(_B) + [(0.0, 0.0, 1.0)]
         V = [cpc.v_matrix(0.0, b, l) for b, l in zip(bs, ls)]
         return cpc.chain(T0, V, SIGNS[limb], q)
-
-
-def _named(seg_o: np.ndarray, seg_end: np.ndarray, head: np.ndarray) -> np.ndarray:
-    """(..., 15, 3) named joints (JOINTS order) from segment origins and ends (..., 9, 3)
-    and the head centre (..., 3), metres."""
-    o, e = seg_o, seg_end
-    return np.stack([o[..., 0, :], e[..., 0, :], head,
-                     o[..., 1, :], o[..., 3, :], e[..., 3, :], o[..., 2, :], o[..., 4, :],
-                     e[..., 4, :], o[..., 5, :], o[..., 7, :], e[..., 7, :], o[..., 6, :],
-                     o[..., 8, :], e[..., 8, :]], axis=-2)
 
 
 #: PARTS index of each limb's upper and lower segment.
