@@ -140,10 +140,7 @@ def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
         R (N, 3, 3), o (N, 3) (all o_lower) and end (N, 3) wrist/ankle, world.
     """
     Rb = np.empty((3, 3))
-    for r in range(3):
-        for c in range(3):
-            Rb[r, c] = (R_upper[r, 0] * lower_base[0, c] + R_upper[r, 1] * lower_base[1, c]
-                        + R_upper[r, 2] * lower_base[2, c])
+    _mul3(R_upper, lower_base, Rb)
     R = _chain_rotations(Rb, consts, signs, q)
     n = q.shape[0]
     o = np.empty((n, 3))
