@@ -219,9 +219,10 @@ def limb_shapes(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, with_upper=
                            dims[S.HAND_RADIUS], R_cw, t_cw, K))
     else:
         drop = R_lo[:, :, 2] * (dims[S.ANKLE_HEIGHT] * 0.5)
+        toe = dims[S.FOOT_LENGTH] - dims[S.FOOT_RADIUS]  # the capsule reaches foot_length
         out.append(capsule(end_lo - drop - 0.03 * R_lo[:, :, 0],
-                           end_lo - drop + (dims[S.FOOT_LENGTH] - 0.06) * R_lo[:, :, 0],
-                           dims[S.FOOT_RADIUS], R_cw, t_cw, K))
+                           end_lo - drop + toe * R_lo[:, :, 0], dims[S.FOOT_RADIUS], R_cw,
+                           t_cw, K))
     return out
 
 
@@ -292,3 +293,46 @@ def segments(model, states):
             seg_R[i, il], seg_o[i, il] = Rl, eu
             seg_end[i, il] = eu - model.lower_length[limb] * Rl[:, 2]
     return seg_R, seg_o, seg_end
+
+
+def sole_bottom(seg_R, seg_end, sole, R, t, K):
+    """Lowest image row of both soles' corners (N,)."""
+    rows = []
+    for s in (7, 8):  # the shanks
+        corners = seg_end[:, s, None, :] + np.einsum("nij,kj->nki", seg_R[:, s], sole)
+        uv, _ = project(corners.reshape(-1, 3), R, t, K)
+        rows.append(uv[:, 1].reshape(-1, len(sole)).max(axis=1))
+    return np.maximum(*rows)
+
+
+def column_edges(mask):
+    """Upper edge per column (first row - 0.5, H + 0.5 if empty) and the last row with
+    a nonzero pixel (-1: none)."""
+    m = mask != 0
+    h = m.shape[0]
+    top = np.where(m.any(axis=0), m.argmax(axis=0), h + 1) - 0.5
+    rows = np.flatnonzero(m.any(axis=1))
+    return top, (rows[-1] if rows.size else -1)
+
+
+def extent_cost(head_u, head_top, head_r, sole_bottom, col_top, height, bottom,
+                bottom_clipped, c2):
+    w = col_top.size
+    out = np.zeros(head_u.size)
+    for i in range(head_u.size):
+        half = 0.5 * head_r[i]
+        cols = np.arange(w)
+        near = np.abs(cols - np.rint(head_u[i])) <= half
+        top = col_top[near].min() if near.any() else height + 0.5
+        d = 0.0
+        if top <= height:
+            d = head_top[i] - top
+            if top <= -0.5:
+                d = max(d, 0.0)
+        out[i] = np.log1p(d * d / c2)
+        if not np.isnan(bottom):
+            d = sole_bottom[i] - bottom
+            if bottom_clipped:
+                d = min(d, 0.0)
+            out[i] += np.log1p(d * d / c2)
+    return out

@@ -16,6 +16,7 @@ from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
+from taichitrack.likelihoods.extent import _edges, _extent_cost
 from taichitrack.likelihoods.silhouette import (
     _claimable_cells,
     _project,
@@ -343,3 +344,32 @@ def test_estimate_and_propagate_side_by_side(rng, how):
     Y = propagate(X, np.ones(3), lo, hi, rng)
     assert Y.shape == X.shape
     assert np.all((Y >= lo[:, None]) & (Y <= hi[:, None]))
+
+
+def test_column_edges(rng):
+    for shape, p in [((40, 30), 0.02), ((12, 9), 0.0), ((20, 25), 0.5)]:
+        mask = (rng.random(shape) < p).astype(np.uint8) * rng.integers(1, 255, shape,
+                                                                          dtype=np.uint8)
+        top = np.empty(shape[1])
+        last = _edges(mask, top)
+        want_top, want_last = naive.column_edges(mask)
+        np.testing.assert_array_equal(top, want_top)
+        assert last == want_last
+
+
+@pytest.mark.parametrize("clipped", [False, True])
+def test_extent_cost(rng, clipped):
+    col_top = rng.uniform(-0.5, 30, 50)
+    col_top[rng.random(50) < 0.2] = 40.5  # empty columns
+    col_top[:3] = -0.5  # the silhouette reaches the top border there
+    n = 200
+    head_u = rng.uniform(-5, 55, n)
+    head_r = rng.uniform(0, 8, n)
+    head_top = rng.uniform(-5, 35, n)
+    sole = rng.uniform(20, 50, n)
+    for bottom in (38.5, np.nan):
+        got = np.empty(n)
+        _extent_cost(head_u, head_top, head_r, sole, col_top, 40.0, bottom, clipped, 16.0, got)
+        want = naive.extent_cost(head_u, head_top, head_r, sole, col_top, 40.0, bottom,
+                                 clipped, 16.0)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)

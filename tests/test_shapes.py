@@ -144,3 +144,23 @@ def test_four_limbs_shapes_side_by_side_are_the_body_slots(rng):
     flat = caps.flat()
     assert flat.ra.shape == (80, 1)
     np.testing.assert_array_equal(flat.a[21, 0], caps.a[0, 21])
+
+
+def test_sole_bottom(rng):
+    seg_R, _, seg_end = MODEL.segments(_states(rng, 40))
+    want = naive.sole_bottom(seg_R, seg_end, GEOM._sole, CAM.R, CAM.t, CAM.K)
+    np.testing.assert_allclose(GEOM.sole_bottom(seg_R, seg_end), want, rtol=1e-12)
+
+
+def test_sole_bottom_is_the_toes_on_the_floor():
+    """Standing in the reference pose facing the camera, the lowest sole points are the
+    front corners: foot_length ahead of the ankles, on the floor."""
+    x = MODEL.reference_state(0.0, 0.0, 0.0)
+    seg_R, _, seg_end = MODEL.segments(x[None])
+    sh = MODEL.subject.shape
+    ankles = seg_end[0, [7, 8]]
+    toes = ankles[:, None] + [[sh.foot_length, sh.foot_radius, 0.0],
+                              [sh.foot_length, -sh.foot_radius, 0.0]]
+    toes[..., 2] = 0.0
+    uv, _ = GEOM.project(toes.reshape(-1, 3))
+    assert GEOM.sole_bottom(seg_R, seg_end)[0] == pytest.approx(uv[:, 1].max(), abs=1e-9)

@@ -69,6 +69,10 @@ class PartGeometry:
         d[S.RADIUS:S.RADIUS + 8] = model.radius
         #: (N_DIMS,) the subject's shape for the kernels (likelihoods.shapes)
         self.dims = d
+        fl, w = sh.foot_length, sh.foot_radius
+        #: (4, 3) the sole's corners in the shank's frame, m
+        self._sole = np.array([[fl, w, 0.0], [fl, -w, 0.0], [-fl / 4, w, 0.0],
+                               [-fl / 4, -w, 0.0]]) - [0.0, 0.0, m.ankle_height]
 
     # -- kinematics ---------------------------------------------------------------------
     def torso_frames(self, x: np.ndarray):
@@ -127,6 +131,16 @@ class PartGeometry:
     def pose_shapes(self, pose: Pose) -> Shapes:
         """:meth:`segment_shapes` of one pose."""
         return self.segment_shapes(pose.seg_R[None], pose.seg_o[None], pose.seg_end[None])
+
+    def sole_bottom(self, seg_R: np.ndarray, seg_end: np.ndarray) -> np.ndarray:
+        """(N,) the lowest image row (px, ideal image) of the two feet's soles of N bodies
+        (segment frames seg_R (N, 9, 3, 3), seg_end (N, 9, 3), world): each sole a
+        rectangle ``ankle_height`` below the ankle in the shank's frame, from
+        foot_length / 4 behind the ankle to foot_length ahead, 2 foot_radius wide."""
+        out = np.empty(seg_end.shape[0])
+        S._sole_bottom(np.ascontiguousarray(seg_R), np.ascontiguousarray(seg_end), self._sole,
+                       *self._cam, out)
+        return out
 
     def carried_body(self, R_T: np.ndarray, o_T: np.ndarray, pose: Pose):
         """Segment frames of N torso hypotheses (R_T (N, 3, 3), o_T (N, 3)) that carry

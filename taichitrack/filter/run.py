@@ -12,6 +12,7 @@ from tqdm import tqdm
 from ..body.model import BodyModel
 from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
+from ..likelihoods.extent import SilhouetteExtent
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from ..likelihoods.silhouette import SilhouetteScorer
 from .geometry import PartGeometry
@@ -66,19 +67,19 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     for i, _t, frame in session.iter_video_frames(0, n):
         t1 = time.perf_counter()
         timings["decode"] += t1 - t0
-        sil = None
+        sil = extent = None
         if observer is not None:
-            sil = SilhouetteScorer(*observer.scorer_inputs(observer.mask(frame)),
-                                   observer.cell, row_step)
+            mask = observer.mask(frame)
+            sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell, row_step)
+            extent = SilhouetteExtent(mask)
         t2 = time.perf_counter()
         timings["silhouette"] += t2 - t1
-        fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i])
+        fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],
+                        extent)
         if i == 0:
             state0 = _start_state(model, geom, sil, settings)
             tracker.start(state0, spread=1.5)
-            for _ in range(settings.init_iterations):  # standing still
-                tracker.step(fi, dynamics=False)
-            tracker.hist[:] = tracker.pose.sensor_p
+            tracker.settle(fi, settings.init_iterations)
             t2b = time.perf_counter()
             timings["init"] += t2b - t2
             t2 = t2b

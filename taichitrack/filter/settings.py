@@ -30,12 +30,16 @@ class TrackSettings:
     sigma_accel: float = 0.4        # m/s^2
     accel_robust: float | None = None  # sigma grows by this x | |f| - g |; None: the method's
     sigma_silhouette: float = 0.15  # fraction of predicted pixels outside the silhouette
-    sigma_coverage: float = 0.4     # fraction of claimable pixels left unexplained
+    sigma_coverage: float = 0.2     # fraction of claimable pixels left unexplained
     coverage: bool | None = None    # None = the method's own
     lookahead: bool | None = None   # None = the method's own (default: on)
     smooth_frames: float | None = None  # batch smoothing sigma in frames; None = method's
-    stance: bool | None = None      # the lower foot does not slide; None = the method's own
-    sigma_stance_m: float = 0.015   # per-frame displacement of the stance ankle
+    stance: bool | None = None      # the lower foot stands on the floor; None = method's own
+    sigma_stance_m: float = 0.015   # the stance ankle's height above its standing height
+    extent: bool | None = None      # head top and soles against the silhouette's edges
+    sigma_extent_px: float = 2.0    # an edge's standard deviation, px
+    robust_extent_px: float = 4.0   # Cauchy scale of the edges' misfit, px
+    torso_drift: float | None = None  # share of the last frame's pelvis motion carried on
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
     silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
     init_iterations: int = 8
@@ -53,6 +57,10 @@ class TrackSettings:
             raise ValueError(f"particles must be at least 2, got {self.particles}")
         if not (self.use_accel or self.use_video):
             raise ValueError("--no-accel and --no-video together leave nothing to track with")
+        if self.torso_drift is not None and not 0 <= self.torso_drift < 1:
+            raise ValueError(f"torso_drift must be in [0, 1), got {self.torso_drift!r}")
+        if self.robust_extent_px <= 0 or self.sigma_extent_px <= 0:
+            raise ValueError("sigma_extent_px and robust_extent_px must be positive")
         if self.silhouette_rows < 1:
             raise ValueError(f"silhouette_rows must be at least 1, got {self.silhouette_rows}")
         if self.estimate not in ("", "map", "mean"):
@@ -89,6 +97,19 @@ class TrackSettings:
     @property
     def use_stance(self) -> bool:
         return self.method == "default" if self.stance is None else bool(self.stance)
+
+    @property
+    def use_extent(self) -> bool:
+        return self.method == "default" if self.extent is None else bool(self.extent)
+
+    @property
+    def drift(self) -> float:
+        """Share of the pelvis's last displacement added to every torso hypothesis before
+        the random walk (a damped constant velocity): 0.7 for the default method, 0 for the
+        paper's."""
+        if self.torso_drift is not None:
+            return float(self.torso_drift)
+        return 0.7 if self.method == "default" else 0.0
 
     @property
     def robust_accel(self) -> float:

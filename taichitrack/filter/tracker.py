@@ -15,6 +15,7 @@ import numpy as np
 
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
 from ..likelihoods.accel import G, _accel_loglik, _accel_loglik_limbs
+from ..likelihoods.extent import extent_loglik
 from ..likelihoods.shapes import BODY_SLOTS
 from ..likelihoods.silhouette import _claimable_cells
 from .geometry import PartGeometry, Shapes, shape_index
@@ -34,14 +35,15 @@ class FrameInput:
 
     sil: a SilhouetteScorer over the frame's silhouette (ideal image), or None without video.
     cell_centres: (Hc, Wc, 2) pixel coordinates of its coverage cells.
+    extent: the silhouette's SilhouetteExtent (likelihoods.extent), or None.
     f, sat, sat_value: (9, 3) accelerometer readings (m/s^2), saturation flags and values.
     valid: (9,) bool accelerometer available.
     """
 
-    __slots__ = ("sil", "cell_centres", "f", "sat", "sat_value", "valid")
+    __slots__ = ("sil", "cell_centres", "f", "sat", "sat_value", "valid", "extent")
 
-    def __init__(self, sil, cell_centres, f, sat, sat_value, valid):
-        self.sil, self.cell_centres = sil, cell_centres
+    def __init__(self, sil, cell_centres, f, sat, sat_value, valid, extent=None):
+        self.sil, self.cell_centres, self.extent = sil, cell_centres, extent
         self.f, self.sat, self.sat_value, self.valid = f, sat, sat_value, valid
 
 
@@ -100,7 +102,8 @@ class Tracker:
         """Initialise every part's particles around the (38,) state ``state0``."""
         x = np.asarray(state0, float)
         self.state = x.copy()
-        self.anchor = [None, None]  # where each standing foot's ankle landed
+        #: (3,) m the pelvis's displacement over the last frame (the torso's drift)
+        self.velocity = np.zeros(3)
         # the subject parameters' prior: where initialisation found them, sd param_prior
         # relative on |y| and the length, absolute (as a fraction of 0.5 m) on the height
         self.params0 = x[26:38].reshape(4, 3).copy()
@@ -158,12 +161,11 @@ class Tracker:
         self.timing[stage] = self.timing.get(stage, 0.0) + now - since
         return now
 
-    def _stance(self, ankles: np.ndarray, anchors: np.ndarray) -> np.ndarray:
-        """Motion prior: each stance ankle (k, N, 3) m stays on the floor and does not
-        slide from its anchor (k, 3) m. Returns (k, N)."""
-        d2 = ((ankles[..., :2] - anchors[:, None, :2]) ** 2).sum(axis=-1)
-        d2 += (ankles[..., 2] - self.model.m.ankle_height) ** 2
-        return -d2 * self.inv_2var_st
+    def _stance(self, ankles: np.ndarray) -> np.ndarray:
+        """Motion prior: each stance ankle (k, N, 3) m stays at its height above the
+        floor. Returns (k, N)."""
+        d = ankles[..., 2] - self.model.m.ankle_height
+        return -(d * d) * self.inv_2var_st
 
     def _claims(self, obs: FrameInput, context: _Context, slots, centres=None, radii=None):
         """(G, Hc, Wc) uint8: per group, the silhouette cells that no shape of the current
@@ -208,11 +210,11 @@ class Tracker:
         self.inv_2var_g = self._gravity_weights(obs)
         prev_pose = self.pose  # forward kinematics of the previous estimate
         context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
-        stance = self._stance_feet(prev_pose)
-        legs = list(stance)
-        anchors = np.array([stance[li] for li in legs]).reshape(-1, 3)
+        legs = self._stance_legs(prev_pose)
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
+        if s.drift > 0:  # the pelvis keeps moving as it did over the last frame
+            self.p_torso[:, :3] += s.drift * self.velocity
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
         R, o = g.torso_frames(X)
         ll = np.zeros(n)
@@ -224,7 +226,12 @@ class Tracker:
                 shapes = g.segment_shapes(seg_R, seg_o, seg_end)
                 if legs:
                     ankles = seg_end[:, [LOWER_PART[li] for li in legs]].transpose(1, 0, 2)
-                    ll += self._stance(ankles, anchors).sum(axis=0)
+                    ll += self._stance(ankles).sum(axis=0)
+                if s.use_extent and obs.extent is not None:
+                    ll += extent_loglik(obs.extent, shapes.a[1, :, 1] - shapes.ra[1],
+                                        shapes.a[1, :, 0], shapes.ra[1],
+                                        g.sole_bottom(seg_R, seg_end), s.sigma_extent_px,
+                                        s.robust_extent_px)
             else:
                 shapes = g.torso_shapes(R, o)
             claims = None
@@ -247,7 +254,7 @@ class Tracker:
             Rl, el = g.carried_lower(R, end, prev_pose)
             ll += self._accel_limbs(_LOWER, Rl, end, obs, False)
             if legs:
-                ll[legs] += self._stance(el[legs], anchors)
+                ll[legs] += self._stance(el[legs])
         if video:
             if look:
                 shapes = g.limbs_shapes(Rl, o, end, el)
@@ -291,31 +298,33 @@ class Tracker:
                                                      for li in range(4)], c, rad)
             ll += self._silhouette(shapes, obs, claims, self.limb_of).reshape(4, n)
         if legs:
-            ll[legs] += self._stance(end[legs], anchors)
+            ll[legs] += self._stance(end[legs])
         xl, b = estimate(V, ll, s.estimator)
         ang[:, 3:] = xl
         conf[_LOWER] = np.exp(ll[_LIMBS, b])
         self.p_lower = V[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
         self._tick("forearms and shanks", clock)
+        self.velocity = est[0:3] - self.state[0:3]
         self.state = est
         self.pose = self.model.forward(est)
         self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
 
-    def _stance_feet(self, pose) -> dict:
-        """{leg: anchor (3,) m}: the lower ankle (both when level) stays where it landed;
-        its anchor is set when it becomes a stance foot and kept until it lifts (no drift
-        while planted). Legs are limbs 2 and 3."""
-        ank = pose.seg_end[[LOWER_PART[2], LOWER_PART[3]]]
-        stance = {}
-        for k in range(2):
-            if self.s.use_stance and ank[k, 2] <= ank[:, 2].min() + 0.02:
-                if self.anchor[k] is None:
-                    self.anchor[k] = ank[k].copy()
-                stance[2 + k] = self.anchor[k]
-            else:
-                self.anchor[k] = None
-        return stance
+    def settle(self, obs: FrameInput, iterations: int):
+        """Refine the start on one frame of a subject standing still: ``iterations`` steps
+        without body motion; the motion history then restarts at the result."""
+        for _ in range(iterations):
+            self.step(obs, dynamics=False)
+            self.velocity[:] = 0.0
+        self.hist[:] = self.pose.sensor_p
+
+    def _stance_legs(self, pose) -> list:
+        """The legs (limbs 2, 3) whose ankle is the lower one in ``pose`` (both when level
+        within 2 cm): their foot stands on the floor."""
+        if not self.s.use_stance:
+            return []
+        z = pose.seg_end[[LOWER_PART[2], LOWER_PART[3]], 2]
+        return [2 + k for k in range(2) if z[k] <= z.min() + 0.02]
 
 
 _LIMBS = np.arange(4)

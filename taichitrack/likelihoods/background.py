@@ -269,9 +269,11 @@ class BackgroundModel:
 
     def _drop_small_blobs(self, mask: np.ndarray) -> np.ndarray:
         """(H, W) uint8 0/1 -> the same without 8-connected components < min_blob_px."""
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8,
-                                                               ltype=self._ltype)
-        area = stats[1:, cv2.CC_STAT_AREA]
+        n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=self._ltype)
+        if n <= 2:  # one blob at most: its area is the mask's (cheaper than the stats)
+            area = np.array([cv2.countNonZero(mask)] if n == 2 else [], np.int64)
+        else:
+            area = np.bincount(labels.ravel(), minlength=n)[1:]
         small = area < self.settings.min_blob_px
         if not small.any():
             return mask

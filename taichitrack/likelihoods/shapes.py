@@ -130,7 +130,7 @@ def _limb_into(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb
                           ra, rb, p + 1, i)
         else:  # the foot, below the ankle from the heel along x
             dz = 0.5 * dims[ANKLE_HEIGHT]
-            fl = dims[FOOT_LENGTH] - 0.06
+            fl = dims[FOOT_LENGTH] - dims[FOOT_RADIUS]
             cx = ex - dz * R_lo[j, 0, 2]
             cy = ey - dz * R_lo[j, 1, 2]
             cz = ez - dz * R_lo[j, 2, 2]
@@ -206,3 +206,29 @@ def _capsules_into(p0, p1, radius, R_cw, t_cw, K, a, b, ra, rb, p):
     for i in range(p0.shape[0]):
         _capsule_into(p0[i, 0], p0[i, 1], p0[i, 2], p1[i, 0], p1[i, 1], p1[i, 2], radius,
                       R_cw, t_cw, K, a, b, ra, rb, p, i)
+
+
+@njit(**JIT)
+def _sole_bottom(seg_R, seg_end, sole, R_cw, t_cw, K, out):
+    """out (N,): the lowest image row (px, ideal image) of both feet's soles of N bodies.
+
+    Args:
+        seg_R: (N, 9, 3, 3) segment frames; seg_end: (N, 9, 3) segment ends (world m).
+        sole: (4, 3) the sole's corners in the shank's frame relative to the ankle, m.
+    """
+    for i in range(seg_end.shape[0]):
+        lowest = -np.inf
+        for s in _SHANKS:
+            R, e = seg_R[i, s], seg_end[i, s]
+            for k in range(sole.shape[0]):
+                x = e[0] + R[0, 0] * sole[k, 0] + R[0, 1] * sole[k, 1] + R[0, 2] * sole[k, 2]
+                y = e[1] + R[1, 0] * sole[k, 0] + R[1, 1] * sole[k, 1] + R[1, 2] * sole[k, 2]
+                z = e[2] + R[2, 0] * sole[k, 0] + R[2, 1] * sole[k, 1] + R[2, 2] * sole[k, 2]
+                v = _pixel(x, y, z, R_cw, t_cw, K)[1]
+                if v > lowest:
+                    lowest = v
+        out[i] = lowest
+
+
+#: the shanks' segment indices (they carry the feet)
+_SHANKS = (LOWER_PART[2], LOWER_PART[3])
