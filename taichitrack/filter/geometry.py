@@ -138,8 +138,8 @@ class PartGeometry:
         rectangle ``ankle_height`` below the ankle in the shank's frame, from
         foot_length / 4 behind the ankle to foot_length ahead, 2 foot_radius wide."""
         out = np.empty(seg_end.shape[0])
-        S._sole_bottom(np.ascontiguousarray(seg_R), np.ascontiguousarray(seg_end), self._sole,
-                       *self._cam, out)
+        S._sole_bottom(np.ascontiguousarray(seg_R[:, _SHANKS]),
+                       np.ascontiguousarray(seg_end[:, _SHANKS]), self._sole, *self._cam, out)
         return out
 
     def carried_body(self, R_T: np.ndarray, o_T: np.ndarray, pose: Pose):
@@ -182,6 +182,9 @@ class PartGeometry:
                              *self._cam, out.a[:, k], out.b[:, k], out.ra[:, k],
                              out.rb[:, k], 0)
         return out
+
+
+_SHANKS = [LOWER_PART[2], LOWER_PART[3]]
 
 
 def shape_index(limb: int, which: str) -> int:

@@ -209,17 +209,17 @@ def _capsules_into(p0, p1, radius, R_cw, t_cw, K, a, b, ra, rb, p):
 
 
 @njit(**JIT)
-def _sole_bottom(seg_R, seg_end, sole, R_cw, t_cw, K, out):
-    """out (N,): the lowest image row (px, ideal image) of both feet's soles of N bodies.
+def _sole_bottom(R_shank, ankle, sole, R_cw, t_cw, K, out):
+    """out (N,): the lowest image row (px, ideal image) of L feet's soles of N hypotheses.
 
     Args:
-        seg_R: (N, 9, 3, 3) segment frames; seg_end: (N, 9, 3) segment ends (world m).
+        R_shank: (N, L, 3, 3) the shanks' frames; ankle: (N, L, 3) the ankles (world m).
         sole: (4, 3) the sole's corners in the shank's frame relative to the ankle, m.
     """
-    for i in range(seg_end.shape[0]):
+    for i in range(ankle.shape[0]):
         lowest = -np.inf
-        for s in _SHANKS:
-            R, e = seg_R[i, s], seg_end[i, s]
+        for s in range(ankle.shape[1]):
+            R, e = R_shank[i, s], ankle[i, s]
             for k in range(sole.shape[0]):
                 x = e[0] + R[0, 0] * sole[k, 0] + R[0, 1] * sole[k, 1] + R[0, 2] * sole[k, 2]
                 y = e[1] + R[1, 0] * sole[k, 0] + R[1, 1] * sole[k, 1] + R[1, 2] * sole[k, 2]
@@ -228,7 +228,3 @@ def _sole_bottom(seg_R, seg_end, sole, R_cw, t_cw, K, out):
                 if v > lowest:
                     lowest = v
         out[i] = lowest
-
-
-#: the shanks' segment indices (they carry the feet)
-_SHANKS = (LOWER_PART[2], LOWER_PART[3])
