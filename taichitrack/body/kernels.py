@@ -7,7 +7,7 @@ Private kernels; each has a NumPy twin in tests/naive.py. Rotations are (3, 3) f
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..jit import JIT
 
@@ -150,29 +150,30 @@ def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
     return R, o, _segment_ends(o, R, np.full(n, length))
 
 
-@njit(**JIT)
+@njit(parallel=True, **JIT)
 def _upper_frames_limbs(R_base, o_base, sides, consts, signs, x):
-    """``_upper_frames`` of L limbs at once: sides (L,), signs (L, 3), x (L, N, 6) ->
-    R (L, N, 3, 3), o (L, N, 3), end (L, N, 3)."""
+    """``_upper_frames`` of L limbs at once, a limb per thread: sides (L,), signs (L, 3),
+    x (L, N, 6) -> R (L, N, 3, 3), o (L, N, 3), end (L, N, 3)."""
     L, n = x.shape[0], x.shape[1]
     R = np.empty((L, n, 3, 3))
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
-    for k in range(L):
+    for k in prange(L):
         Rk, ok, ek = _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k])
         _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
     return R, o, end
 
 
-@njit(**JIT)
+@njit(parallel=True, **JIT)
 def _lower_frames_limbs(R_upper, lower_base, consts, signs, o_lower, lengths, q):
-    """``_lower_frames`` of L limbs at once: R_upper (L, 3, 3), signs (L, 2), o_lower (L, 3),
-    lengths (L,), q (L, N, 2) -> R (L, N, 3, 3), o (L, N, 3), end (L, N, 3)."""
+    """``_lower_frames`` of L limbs at once, a limb per thread: R_upper (L, 3, 3), signs
+    (L, 2), o_lower (L, 3), lengths (L,), q (L, N, 2) -> R (L, N, 3, 3), o (L, N, 3),
+    end (L, N, 3)."""
     L, n = q.shape[0], q.shape[1]
     R = np.empty((L, n, 3, 3))
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
-    for k in range(L):
+    for k in prange(L):
         Rk, ok, ek = _lower_frames(R_upper[k], lower_base, consts, signs[k], o_lower[k],
                                    lengths[k], q[k])
         _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
@@ -190,9 +191,10 @@ def _copy_frames(R, o, end, R_out, o_out, end_out):
                 R_out[i, r, c] = R[i, r, c]
 
 
-@njit(**JIT)
+@njit(parallel=True, **JIT)
 def _carry_lower(R_up, o_lo, M, lengths):
-    """Lower segments carried rigidly by hypotheses of their upper segments.
+    """Lower segments carried rigidly by hypotheses of their upper segments, a limb per
+    thread.
 
     Args:
         R_up: (L, N, 3, 3) upper-segment frames; o_lo: (L, N, 3) their distal ends, m.
@@ -203,7 +205,7 @@ def _carry_lower(R_up, o_lo, M, lengths):
     L, n = o_lo.shape[0], o_lo.shape[1]
     R = np.empty((L, n, 3, 3))
     end = np.empty((L, n, 3))
-    for k in range(L):
+    for k in prange(L):
         for i in range(n):
             _mul3(R_up[k, i], M[k], R[k, i])
             for r in range(3):

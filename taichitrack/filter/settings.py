@@ -42,7 +42,7 @@ class TrackSettings:
     torso_drift: float | None = None  # share of the last frame's pelvis motion carried on
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
     silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
-    init_iterations: int = 8
+    init_iterations: int = 4
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
     noise_upper_deg: float = 5.0
