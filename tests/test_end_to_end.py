@@ -5,7 +5,7 @@ whole form slightly faster than its natural 24 s), tracked with the default sett
 200 particles instead of 500.
 
 Accuracy bounds, and why they sit where they do (measured on this session, MPJPE /
-root-relative MPJPE in mm, 2026-12-13):
+root-relative MPJPE in mm):
 
 - trackers that do nothing: the reference pose held at the true starting place and heading
   121.8 / 110.5; the true first frame held 116.1 / 103.6; the true torso pose in every
@@ -13,7 +13,9 @@ root-relative MPJPE in mm, 2026-12-13):
 - the tracker of commit 5630d99, seeds 0, 1, 2 at 200 particles: 72.8 / 57.2,
   92.9 / 68.9, 72.9 / 43.4;
 - the tracker of commit bda3a21, seeds 0, 1, 2, 3 at 200 particles: 45.9 / 31.7,
-  48.5 / 33.2, 44.9 / 30.9, 48.6 / 35.3 (this test runs seed 0).
+  48.5 / 33.2, 44.9 / 30.9, 48.6 / 35.3;
+- the tracker of 2026-12-14 (commit 236bf79: the extent term, the drift), seeds 0-3:
+  34.1 / 28.6, 49.1 / 45.2, 44.9 / 39.7, 35.4 / 31.4 (this test runs seed 0).
 
 So MPJPE < 65 mm rules out the trackers that do nothing and a tracker that has lost a good
 part of its accuracy, and root-relative MPJPE < 50 mm also the one handed the true torso (a
