@@ -1,6 +1,7 @@
-"""The tracker's per-frame weighting of the accelerometers."""
+"""The tracker: its weighting of the accelerometers, the torso drift, the stance foot."""
 
 import numpy as np
+import pytest
 
 from taichitrack.body.camera import look_at_camera
 from taichitrack.body.model import BodyModel
@@ -41,3 +42,45 @@ def test_the_papers_method_trusts_every_reading():
     assert TrackSettings().robust_accel == 0.5
     assert TrackSettings(method="paper").robust_accel == 0.0
     assert TrackSettings(method="paper", accel_robust=1.0).robust_accel == 1.0
+
+
+def _gravity_frame(model):
+    """Readings of a subject standing still in the reference pose (gravity alone)."""
+    pose = model.forward(model.reference_state())
+    return _obs(np.einsum("sji,j->si", pose.sensor_R, [0.0, 0.0, G]))
+
+
+def test_the_torso_drifts_on_with_the_last_frames_motion():
+    """The pelvis keeps 0.7 of its last displacement (default method), none for the paper's
+    method; settling on the first frame starts from rest. The accelerometers see no
+    translation, so with the random walk switched off the estimate moves by the drift."""
+    for method, share in (("default", 0.7), ("paper", 0.0)):
+        t = _tracker(method=method, use_video=False, noise_torso_pos_m=0.0,
+                     noise_torso_rot_deg=0.0)
+        x0 = t.model.reference_state()
+        t.start(x0)
+        obs = _gravity_frame(t.model)
+        t.settle(obs, 2)
+        assert (t.velocity == 0).all()
+        start = t.state[:3].copy()
+        t.velocity = np.array([0.05, -0.02, 0.0])
+        est, _ = t.step(obs)
+        np.testing.assert_allclose(est[:3] - start, share * np.array([0.05, -0.02, 0.0]),
+                                   atol=1e-12)
+        np.testing.assert_allclose(t.velocity, est[:3] - start, atol=1e-12)
+    assert TrackSettings(torso_drift=0.3).drift == 0.3
+    for bad in (1.0, -0.1):
+        with pytest.raises(ValueError, match="torso_drift"):
+            TrackSettings(torso_drift=bad)
+
+
+def test_the_stance_foot_stands_on_the_floor_without_an_anchor():
+    t = _tracker()
+    t.start(t.model.reference_state())
+    h = t.model.m.ankle_height
+    ankles = np.array([[[0.0, 0.0, h], [0.5, 0.3, h], [0.0, 0.0, h + 0.03]]])
+    ll = t._stance(ankles)
+    assert ll[0, 0] == ll[0, 1] == 0.0  # anywhere on the floor
+    np.testing.assert_allclose(ll[0, 2], -(0.03**2) / (2 * 0.015**2))
+    assert t._stance_legs(t.pose) == [2, 3]  # both feet level in the reference pose
+    assert _tracker(stance=False)._stance_legs(t.pose) == []
