@@ -80,9 +80,11 @@ class TrackSettings:
 
     @property
     def smoothing(self) -> float:
+        """Sigma of the batch smoothing, frames: 2 for the default method, none for the
+        paper's."""
         if self.smooth_frames is not None:
             return float(self.smooth_frames)
-        return 0.0 if self.method == "paper" else 1.0
+        return 0.0 if self.method == "paper" else 2.0
 
     @property
     def use_coverage(self) -> bool:
