@@ -16,7 +16,7 @@ from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
-from taichitrack.likelihoods.extent import _edges, _extent_cost
+from taichitrack.likelihoods.extent import _column_edges, _extent_cost
 from taichitrack.likelihoods.silhouette import (
     _claimable_cells,
     _project,
@@ -351,7 +351,7 @@ def test_column_edges(rng):
         mask = (rng.random(shape) < p).astype(np.uint8) * rng.integers(1, 255, shape,
                                                                           dtype=np.uint8)
         top = np.empty(shape[1])
-        last = _edges(mask, top)
+        last = _column_edges(mask, top)
         want_top, want_last = naive.column_edges(mask)
         np.testing.assert_array_equal(top, want_top)
         assert last == want_last

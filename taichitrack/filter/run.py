@@ -71,7 +71,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         if observer is not None:
             mask = observer.mask(frame)
             sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell, row_step)
-            extent = SilhouetteExtent(mask)
+            extent = SilhouetteExtent(mask) if settings.use_extent else None
         t2 = time.perf_counter()
         timings["silhouette"] += t2 - t1
         fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],

@@ -38,7 +38,7 @@ class SilhouetteExtent:
         h, w = mask.shape
         self.height = h
         self.col_top = np.empty(w)
-        last = _edges(np.ascontiguousarray(mask, np.uint8), self.col_top)
+        last = _column_edges(np.ascontiguousarray(mask, np.uint8), self.col_top)
         self.bottom = last + 0.5 if last >= 0 else np.nan
         self.bottom_clipped = last >= h - 1
 
@@ -69,7 +69,7 @@ def extent_loglik(obs: SilhouetteExtent, head_top: np.ndarray, head_u: np.ndarra
 
 
 @njit(**JIT)
-def _edges(mask, col_top):
+def _column_edges(mask, col_top):
     """Upper edge per column into col_top (W,) (first nonzero row - 0.5; H + 0.5 where the
     column is empty) of the (H, W) uint8 mask; returns its last row holding a nonzero
     pixel (-1: none)."""
