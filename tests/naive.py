@@ -315,18 +315,17 @@ def column_edges(mask):
     return top, (rows[-1] if rows.size else -1)
 
 
-def extent_cost(head_u, head_top, head_r, sole_bottom, col_top, height, bottom,
-                bottom_clipped, c2):
+def extent_cost(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, c2):
     w = col_top.size
-    out = np.zeros(head_u.size)
-    for i in range(head_u.size):
+    out = np.zeros(head_r.size)
+    for i in range(head_r.size):
         half = 0.5 * head_r[i]
         cols = np.arange(w)
-        near = np.abs(cols - np.rint(head_u[i])) <= half
+        near = np.abs(cols - np.rint(head[i, 0])) <= half
         top = col_top[near].min() if near.any() else height + 0.5
         d = 0.0
         if top <= height:
-            d = head_top[i] - top
+            d = head[i, 1] - head_r[i] - top
             if top <= -0.5:
                 d = max(d, 0.0)
         out[i] = np.log1p(d * d / c2)

@@ -25,9 +25,8 @@ def mask():
 def _loglik(mask, states, sigma=2.0, robust=4.0):
     seg_R, seg_o, seg_end = MODEL.segments(states)
     shapes = GEOM.segment_shapes(seg_R, seg_o, seg_end)
-    return extent_loglik(SilhouetteExtent(mask), shapes.a[1, :, 1] - shapes.ra[1],
-                         shapes.a[1, :, 0], shapes.ra[1], GEOM.sole_bottom(seg_R, seg_end),
-                         sigma, robust)
+    return extent_loglik(SilhouetteExtent(mask), shapes.a[1], shapes.ra[1],
+                         GEOM.sole_bottom(seg_R, seg_end), sigma, robust)
 
 
 def _along_sight(offsets):
@@ -68,19 +67,19 @@ def test_a_cut_off_edge_counts_one_way(mask):
     x = _along_sight(np.zeros(1))
     seg_R, seg_o, seg_end = MODEL.segments(x)
     sh = GEOM.segment_shapes(seg_R, seg_o, seg_end)
-    top = sh.a[1, :, 1] - sh.ra[1]
-    below = extent_loglik(ext, top, sh.a[1, :, 0], sh.ra[1], np.array([ext.bottom + 5.0]),
-                          2.0, 4.0)
-    above = extent_loglik(ext, top, sh.a[1, :, 0], sh.ra[1], np.array([ext.bottom - 5.0]),
-                          2.0, 4.0)
-    level = extent_loglik(ext, top, sh.a[1, :, 0], sh.ra[1], np.array([ext.bottom]), 2.0, 4.0)
+
+    def at(row):
+        return extent_loglik(ext, sh.a[1], sh.ra[1], np.array([row]), 2.0, 4.0)
+
+    below, above, level = at(ext.bottom + 5.0), at(ext.bottom - 5.0), at(ext.bottom)
     assert below[0] == pytest.approx(level[0])
     assert above[0] < level[0] - 1.0
 
 
 def test_a_hand_above_the_head_costs_a_bounded_amount(mask):
-    """A raised hand over the head's columns moves the observed upper edge: the Cauchy
-    loss makes that an outlier, far cheaper than the squared misfit."""
+    """A raised hand over the head's columns moves the observed upper edge 30 px: the
+    Cauchy loss makes that an outlier. It costs c^2 log(1 + 30^2 / c^2) / (2 sigma^2) =
+    8.1 nats, where the squared misfit would cost 30^2 / (2 sigma^2) = 112.5."""
     hand = mask.copy()
     ext = SilhouetteExtent(mask)
     cols = np.flatnonzero(ext.col_top < ext.col_top.min() + 3)
@@ -88,8 +87,8 @@ def test_a_hand_above_the_head_costs_a_bounded_amount(mask):
     hand[top - 30:top, cols.min():cols.max() + 1] = 1
     x = _along_sight(np.zeros(1))
     clean, raised = _loglik(mask, x)[0], _loglik(hand, x)[0]
-    squared = -(30.0 ** 2) / (2 * 2.0 ** 2)
-    assert squared < raised - 50 < clean
+    cauchy = 16.0 * np.log1p(30.0**2 / 16.0) / (2 * 2.0**2)
+    assert clean - raised == pytest.approx(cauchy, abs=1.0)
 
 
 def test_an_empty_silhouette_says_nothing():

@@ -363,13 +363,11 @@ def test_extent_cost(rng, clipped):
     col_top[rng.random(50) < 0.2] = 40.5  # empty columns
     col_top[:3] = -0.5  # the silhouette reaches the top border there
     n = 200
-    head_u = rng.uniform(-5, 55, n)
+    head = np.stack([rng.uniform(-5, 55, n), rng.uniform(-5, 40, n)], axis=1)
     head_r = rng.uniform(0, 8, n)
-    head_top = rng.uniform(-5, 35, n)
     sole = rng.uniform(20, 50, n)
     for bottom in (38.5, np.nan):
         got = np.empty(n)
-        _extent_cost(head_u, head_top, head_r, sole, col_top, 40.0, bottom, clipped, 16.0, got)
-        want = naive.extent_cost(head_u, head_top, head_r, sole, col_top, 40.0, bottom,
-                                 clipped, 16.0)
+        _extent_cost(head, head_r, sole, col_top, 40.0, bottom, clipped, 16.0, got)
+        want = naive.extent_cost(head, head_r, sole, col_top, 40.0, bottom, clipped, 16.0)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)

@@ -74,58 +74,53 @@ class TrackSettings:
         """Image rows between those eq 16 counts, for images ``height`` px tall."""
         return max(1, round(height / self.silhouette_rows))
 
+    def _own(self, value, default, paper):
+        """A field left at None means the method's own value: ``default`` for
+        taichitrack's method, ``paper`` for the paper's."""
+        if value is not None:
+            return type(default)(value)
+        return default if self.method == "default" else paper
+
     @property
     def estimator(self) -> str:
         return self.estimate or ("map" if self.method == "paper" else "mean")
 
     @property
     def smoothing(self) -> float:
-        """Sigma of the batch smoothing, frames: 2 for the default method, none for the
-        paper's."""
-        if self.smooth_frames is not None:
-            return float(self.smooth_frames)
-        return 0.0 if self.method == "paper" else 2.0
+        """Sigma of the batch smoothing, frames."""
+        return self._own(self.smooth_frames, 2.0, 0.0)
 
     @property
     def use_coverage(self) -> bool:
-        if self.coverage is not None:
-            return bool(self.coverage)
-        return self.method == "default"
+        return self._own(self.coverage, True, False)
 
     @property
     def use_lookahead(self) -> bool:
-        return self.method == "default" if self.lookahead is None else bool(self.lookahead)
+        return self._own(self.lookahead, True, False)
 
     @property
     def use_stance(self) -> bool:
-        return self.method == "default" if self.stance is None else bool(self.stance)
+        return self._own(self.stance, True, False)
 
     @property
     def use_extent(self) -> bool:
-        return self.method == "default" if self.extent is None else bool(self.extent)
+        return self._own(self.extent, True, False)
 
     @property
     def drift(self) -> float:
         """Share of the pelvis's last displacement added to every torso hypothesis before
-        the random walk (a damped constant velocity): 0.7 for the default method, 0 for the
-        paper's."""
-        if self.torso_drift is not None:
-            return float(self.torso_drift)
-        return 0.7 if self.method == "default" else 0.0
+        the random walk (a damped constant velocity)."""
+        return self._own(self.torso_drift, 0.7, 0.0)
 
     @property
     def robust_accel(self) -> float:
         """How fast sigma_accel grows with a reading's departure from |g| (gravity-only
-        accelerometer term): 0.5 for the default method, 0 for the paper's."""
-        if self.accel_robust is not None:
-            return float(self.accel_robust)
-        return 0.5 if self.method == "default" else 0.0
+        accelerometer term)."""
+        return self._own(self.accel_robust, 0.5, 0.0)
 
     @property
     def use_dynamics(self) -> bool:
-        if self.accel_dynamics is not None:
-            return bool(self.accel_dynamics)
-        return self.method == "paper"
+        return self._own(self.accel_dynamics, False, True)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

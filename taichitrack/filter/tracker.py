@@ -228,8 +228,7 @@ class Tracker:
                     ankles = seg_end[:, [LOWER_PART[li] for li in legs]].transpose(1, 0, 2)
                     ll += self._stance(ankles).sum(axis=0)
                 if s.use_extent and obs.extent is not None:
-                    ll += extent_loglik(obs.extent, shapes.a[1, :, 1] - shapes.ra[1],
-                                        shapes.a[1, :, 0], shapes.ra[1],
+                    ll += extent_loglik(obs.extent, shapes.a[1], shapes.ra[1],
                                         g.sole_bottom(seg_R, seg_end), s.sigma_extent_px,
                                         s.robust_extent_px)
             else:

@@ -43,16 +43,15 @@ class SilhouetteExtent:
         self.bottom_clipped = last >= h - 1
 
 
-def extent_loglik(obs: SilhouetteExtent, head_top: np.ndarray, head_u: np.ndarray,
-                  head_r: np.ndarray, sole_bottom: np.ndarray, sigma_px: float,
-                  robust_px: float) -> np.ndarray:
+def extent_loglik(obs: SilhouetteExtent, head: np.ndarray, head_r: np.ndarray,
+                  sole_bottom: np.ndarray, sigma_px: float, robust_px: float) -> np.ndarray:
     """(N,) log-likelihood of N hypotheses' vertical extent.
 
     Args:
         obs: the frame's SilhouetteExtent.
-        head_top: (N,) predicted top of the head, px (ideal image, v down).
-        head_u, head_r: (N,) the head disc's centre column and radius, px; the observed
-            upper edge is the highest over the columns within head_r / 2 of head_u.
+        head, head_r: (N, 2) the predicted head disc's centre (u, v) and (N,) its radius,
+            px (ideal image, v down): its top is v - r, compared with the observed upper
+            edge highest over the columns within r / 2 of u.
         sole_bottom: (N,) predicted lowest point of the soles, px.
         sigma_px: standard deviation of an edge, px.
         robust_px: scale of the Cauchy loss, px: a hand raised above the head or a foot
@@ -61,10 +60,10 @@ def extent_loglik(obs: SilhouetteExtent, head_top: np.ndarray, head_u: np.ndarra
     Edges the image cuts off count only one way (the prediction must not end inside the
     image); an empty head window or an empty silhouette contributes nothing.
     """
-    out = np.empty(head_top.shape[0])
-    _extent_cost(np.ascontiguousarray(head_u), np.ascontiguousarray(head_top),
-                 np.ascontiguousarray(head_r), sole_bottom, obs.col_top, float(obs.height),
-                 obs.bottom, obs.bottom_clipped, robust_px * robust_px, out)
+    out = np.empty(head_r.shape[0])
+    _extent_cost(np.ascontiguousarray(head), np.ascontiguousarray(head_r), sole_bottom,
+                 obs.col_top, float(obs.height), obs.bottom, obs.bottom_clipped,
+                 robust_px * robust_px, out)
     return out * (-(robust_px * robust_px) / (2.0 * sigma_px * sigma_px))
 
 
@@ -90,12 +89,12 @@ def _column_edges(mask, col_top):
 
 
 @njit(**JIT)
-def _extent_cost(head_u, head_top, head_r, sole_bottom, col_top, height, bottom,
-                 bottom_clipped, c2, out):
+def _extent_cost(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, c2,
+                 out):
     """out (N,): log1p(d_top^2 / c2) + log1p(d_bottom^2 / c2) (see extent_loglik)."""
     w = col_top.shape[0]
-    for i in range(head_u.shape[0]):
-        u, half = np.rint(head_u[i]), 0.5 * head_r[i]
+    for i in range(head_r.shape[0]):
+        u, half = np.rint(head[i, 0]), 0.5 * head_r[i]
         top = height + 0.5
         k = int(np.ceil(half))
         for j in range(-k, k + 1):
@@ -104,7 +103,7 @@ def _extent_cost(head_u, head_top, head_r, sole_bottom, col_top, height, bottom,
                 top = col_top[c]
         d = 0.0
         if top <= height:
-            d = head_top[i] - top
+            d = head[i, 1] - head_r[i] - top
             if top <= -0.5 and d < 0.0:  # cut off at the top: only too low counts
                 d = 0.0
         cost = np.log1p(d * d / c2)
