@@ -50,7 +50,8 @@ def track_task(path: str, config: str, particles: int, seed: int) -> dict:
         wall = time.perf_counter() - t0
     n = res.states.shape[0]
     ev = evaluate(res.joints, gt["joints"][:n], res.states, gt["state"][:n])
-    return {"frames": n, "wall_s": wall, **{k: float(ev[k]) for k in METRICS}}
+    return {"frames": n, "wall_s": wall, "passes_per_frame": float(res.passes.mean()),
+            **{k: float(ev[k]) for k in METRICS}}
 
 
 # -- summary and report -------------------------------------------------------------------------
@@ -128,18 +129,20 @@ def render(res: dict) -> str:
     lines += ["MPJPE (mm, 15 joints, world frame):", "", md_table(head, table, {2, 3, 4, 5, 6}),
               ""]
     head = ["motion", *(f"root-rel. {c}" for c in CONFIGS), *(f"angle {c}" for c in CONFIGS),
-            "p95 frame MPJPE default"]
+            "p95 frame MPJPE default", "passes per frame default"]
     table = [[r["label"], *(_cell(r["runs"].get(c), "root_relative_mpjpe_mm") for c in CONFIGS),
               *(_cell(r["runs"].get(c), "angle_error_deg") for c in CONFIGS),
-              _cell(r["runs"].get("default"), "p95_frame_mpjpe_mm")] for r in rows]
+              _cell(r["runs"].get("default"), "p95_frame_mpjpe_mm"),
+              _cell(r["runs"].get("default"), "passes_per_frame")] for r in rows]
     for g, m in summ["means"].items():
         table.append([f"**mean, {g}** ({summ['n'][g]})",
                       *(f"**{num(m[c]['root_relative_mpjpe_mm'])}**" for c in CONFIGS),
                       *(f"**{num(m[c]['angle_error_deg'])}**" for c in CONFIGS),
-                      f"**{num(m['default']['p95_frame_mpjpe_mm'])}**"])
+                      f"**{num(m['default']['p95_frame_mpjpe_mm'])}**", ""])
     lines += ["Root-relative MPJPE (mm, pelvis subtracted), mean absolute joint-angle error "
-              "(deg, torso and limb angles) and the 95th percentile of the per-frame MPJPE "
-              "(mm):", "", md_table(head, table), ""]
+              "(deg, torso and limb angles), the 95th percentile of the per-frame MPJPE "
+              "(mm) and the default method's mean passes over a frame (a frame whose torso "
+              "fits poorly is passed over again, at most 5 times):", "", md_table(head, table), ""]
     lines += _verdicts(summ)
     errors = [(r["label"], c, run["error"]) for r in rows for c, run in r["runs"].items()
               if isinstance(run, dict) and "error" in run]

@@ -152,8 +152,10 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, max_fr
                    res.elapsed_s)
     if not quiet:
         n = res.states.shape[0]
+        again = int((res.passes > 1).sum())
         click.echo(f"tracked {n} frames in {res.elapsed_s:.2f} s "
-                   f"({n / res.elapsed_s:.0f} frames/s) -> {session}", err=True)
+                   f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again) "
+                   f"-> {session}", err=True)
 
 
 @main.command()

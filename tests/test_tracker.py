@@ -1,4 +1,5 @@
-"""The tracker: its weighting of the accelerometers, the torso drift, the stance foot."""
+"""The tracker: its weighting of the accelerometers, the torso drift, the stance foot,
+the passes over a frame."""
 
 import numpy as np
 import pytest
@@ -12,10 +13,10 @@ from taichitrack.filter.tracker import FrameInput, Tracker
 from taichitrack.likelihoods.accel import G
 
 
-def _tracker(**kw):
+def _tracker(particles=10, **kw):
     model = BodyModel(Subject())
     geom = PartGeometry(model, look_at_camera((3.3, 0.0, 1.15), (0.0, 0.0, 0.95)))
-    return Tracker(model, geom, TrackSettings(particles=10, **kw), 0.1)
+    return Tracker(model, geom, TrackSettings(particles=particles, **kw), 0.1)
 
 
 def _obs(f):
@@ -84,3 +85,35 @@ def test_the_stance_foot_stands_on_the_floor_without_an_anchor():
     np.testing.assert_allclose(ll[0, 2], -(0.03**2) / (2 * 0.015**2))
     assert t._stance_legs(t.pose) == [2, 3]  # both feet level in the reference pose
     assert _tracker(stance=False)._stance_legs(t.pose) == []
+
+
+def test_a_frame_the_torso_does_not_fit_is_passed_over_again():
+    """A subject leaning forward by 40 degrees, tracked from upright with the
+    accelerometers alone: one random-walk step (2.5 degrees sd) gets a fifth of the way,
+    the torso fits poorly, and each further pass steps on from the last; a still subject
+    that the estimate already fits is passed over once."""
+    lean = _tracker().model.reference_state()
+    lean[4] = np.radians(40.0)
+    errors = {}
+    for most in (1, 5):
+        t = _tracker(particles=200, use_video=False, passes=most)
+        t.start(t.model.reference_state())
+        pose = t.model.forward(lean)
+        est, conf = t.step(_obs(np.einsum("sji,j->si", pose.sensor_R, [0.0, 0.0, G])))
+        errors[most] = abs(est[4] - lean[4])
+        assert t.passes == most  # each pass still short of the lean (best log-lik. < -0.6)
+        assert conf[0] < t.retry_conf
+    assert errors[1] > np.radians(25.0)
+    assert errors[5] < 0.2 * errors[1]
+    t = _tracker(use_video=False)
+    t.start(t.model.reference_state())
+    t.step(_gravity_frame(t.model))
+    assert t.passes == 1
+
+
+def test_the_papers_method_passes_over_a_frame_once():
+    assert TrackSettings().n_passes == 5
+    assert TrackSettings(method="paper").n_passes == 1
+    assert TrackSettings(method="paper", passes=3).n_passes == 3
+    with pytest.raises(ValueError, match="passes"):
+        TrackSettings(passes=0)

@@ -23,7 +23,8 @@ from .tracker import FrameInput, Tracker
 
 @dataclass
 class TrackResult:
-    """states (N, 38), joints (N, 15, 3) m world, confidence (N, 9) in [0, 1]."""
+    """states (N, 38), joints (N, 15, 3) m world, confidence (N, 9) in [0, 1], passes (N,)
+    int the tracker's passes over each frame (Tracker.step)."""
 
     states: np.ndarray
     joints: np.ndarray
@@ -31,6 +32,7 @@ class TrackResult:
     settings: TrackSettings
     elapsed_s: float
     timings: dict = field(default_factory=dict)
+    passes: np.ndarray | None = None
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -61,6 +63,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     row_step = settings.row_step(session.camera.height)
     states = np.zeros((n, 38))
     conf = np.zeros((n, 9))
+    passes = np.zeros(n, np.int64)
     bar = tqdm(total=n, desc="track", unit="frame", disable=not progress, leave=False)
     centres = observer.cell_centres if observer is not None else None
     t0 = time.perf_counter()
@@ -84,6 +87,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
             timings["init"] += t2b - t2
             t2 = t2b
         states[i], conf[i] = tracker.step(fi)
+        passes[i] = tracker.passes
         t0 = time.perf_counter()
         timings["filter"] += t0 - t2
         bar.update(1)
@@ -91,7 +95,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     states = smooth_states(session_wide_params(states), settings.smoothing)
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})
-    return TrackResult(states, joints, conf, settings, time.perf_counter() - t_start, timings)
+    return TrackResult(states, joints, conf, settings, time.perf_counter() - t_start, timings,
+                       passes)
 
 
 def _start_state(model, geom, sil, settings):

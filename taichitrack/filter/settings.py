@@ -43,6 +43,8 @@ class TrackSettings:
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
     silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
     init_iterations: int = 4
+    passes: int | None = None       # most passes over a frame; None = the method's own
+    retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
     noise_upper_deg: float = 5.0
@@ -61,6 +63,8 @@ class TrackSettings:
             raise ValueError(f"torso_drift must be in [0, 1), got {self.torso_drift!r}")
         if self.robust_extent_px <= 0 or self.sigma_extent_px <= 0:
             raise ValueError("sigma_extent_px and robust_extent_px must be positive")
+        if self.passes is not None and self.passes < 1:
+            raise ValueError(f"passes must be at least 1, got {self.passes}")
         if self.silhouette_rows < 1:
             raise ValueError(f"silhouette_rows must be at least 1, got {self.silhouette_rows}")
         if self.estimate not in ("", "map", "mean"):
@@ -111,6 +115,11 @@ class TrackSettings:
         """Share of the pelvis's last displacement added to every torso hypothesis before
         the random walk (a damped constant velocity)."""
         return self._own(self.torso_drift, 0.7, 0.0)
+
+    @property
+    def n_passes(self) -> int:
+        """Most passes over one frame (Tracker.step): the paper's method makes one."""
+        return self._own(self.passes, 5, 1)
 
     @property
     def robust_accel(self) -> float:

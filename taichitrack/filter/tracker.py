@@ -4,7 +4,8 @@ Order per video frame: torso; upper arms and thighs; forearms and shanks (the fo
 filters of a stage side by side, one batch through each kernel). Each filter samples its
 part's transition (random walk inside the joint limits), weights by eq 12 (its silhouette
 and its accelerometer), picks its estimate (eq 18 or the weighted mean) and resamples;
-children are then tracked in the frame of their parent's estimate.
+children are then tracked in the frame of their parent's estimate. A frame whose torso
+fits poorly is passed over again (``Tracker.step``).
 """
 
 from __future__ import annotations
@@ -91,6 +92,9 @@ class Tracker:
         self.inv_2var_c = 1.0 / (2 * s.sigma_coverage**2)
         self.inv_dt2 = 1.0 / dt**2
         self.inv_2var_st = 1.0 / (2 * s.sigma_stance_m**2)
+        #: a pass is repeated while the torso's confidence (best likelihood) is below this
+        self.retry_conf = np.exp(-s.retry_fit)
+        self.passes = 0  # passes over the last frame
         self.state = None  # (38,) the last estimate
         self.pose = None  # its forward kinematics
         self.hist = None  # (2, 9, 3) estimated sensor positions at t-1, t-2, m, world
@@ -198,23 +202,47 @@ class Tracker:
         return uv, 1.1 * px + 4.0
 
     # -- one frame --------------------------------------------------------------------------
-    def step(self, obs: FrameInput, dynamics: bool | None = None):
-        """Track one frame; returns the (38,) estimate and (9,) per-part confidence."""
-        s, g, n, rng = self.s, self.geom, self.n, self.rng
+    def step(self, obs: FrameInput, dynamics: bool | None = None, max_passes: int | None = None):
+        """Track one frame; returns the (38,) estimate and (9,) per-part confidence.
+
+        While the torso's best hypothesis fits poorly (log-likelihood below -retry_fit),
+        the frame is passed over again, at most ``passes`` times in all: each pass starts
+        from the last one's resampled particles, steps them once more through the
+        transition, and carries the limbs (look-ahead, coverage, stance) at the last
+        pass's estimate; the last pass's estimate is the frame's. ``max_passes`` overrides the
+        settings' most passes."""
+        s = self.s
         dyn = s.use_dynamics if dynamics is None else dynamics
+        self.inv_2var_g = self._gravity_weights(obs)
+        if s.drift > 0:  # the pelvis keeps moving as it did over the last frame
+            self.p_torso[:, :3] += s.drift * self.velocity
+        ahead = self.pose  # forward kinematics of the previous estimate
+        self.passes = 0
+        while True:
+            est, conf = self._pass(obs, dyn, ahead)
+            self.passes += 1
+            if self.passes >= (max_passes or s.n_passes) or conf[0] >= self.retry_conf:
+                break
+            ahead = self.model.forward(est)
+        self.velocity = est[0:3] - self.state[0:3]
+        self.state = est
+        self.pose = self.model.forward(est)
+        self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
+        return est, conf
+
+    def _pass(self, obs: FrameInput, dyn: bool, prev_pose):
+        """One pass of the three stages over a frame, the limbs carried at ``prev_pose``
+        (a BodyModel.forward result); returns the (38,) estimate and (9,) confidence."""
+        s, g, n, rng = self.s, self.geom, self.n, self.rng
         video = s.use_video and obs.sil is not None
         cover = video and s.use_coverage
         look = s.use_lookahead
         conf = np.zeros(9)
         est = self.state.copy()
-        self.inv_2var_g = self._gravity_weights(obs)
-        prev_pose = self.pose  # forward kinematics of the previous estimate
         context = _Context(obs.sil, g.pose_shapes(prev_pose)) if cover else None
         legs = self._stance_legs(prev_pose)
         clock = time.perf_counter()
         # -- torso --------------------------------------------------------------------
-        if s.drift > 0:  # the pelvis keeps moving as it did over the last frame
-            self.p_torso[:, :3] += s.drift * self.velocity
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
         R, o = g.torso_frames(X)
         ll = np.zeros(n)
@@ -303,17 +331,13 @@ class Tracker:
         conf[_LOWER] = np.exp(ll[_LIMBS, b])
         self.p_lower = V[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
         self._tick("forearms and shanks", clock)
-        self.velocity = est[0:3] - self.state[0:3]
-        self.state = est
-        self.pose = self.model.forward(est)
-        self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
 
     def settle(self, obs: FrameInput, iterations: int):
         """Refine the start on one frame of a subject standing still: ``iterations`` steps
         without body motion; the motion history then restarts at the result."""
         for _ in range(iterations):
-            self.step(obs, dynamics=False)
+            self.step(obs, dynamics=False, max_passes=1)
             self.velocity[:] = 0.0
         self.hist[:] = self.pose.sensor_p
 
