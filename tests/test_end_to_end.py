@@ -14,8 +14,10 @@ root-relative MPJPE in mm):
   92.9 / 68.9, 72.9 / 43.4;
 - the tracker of commit bda3a21, seeds 0, 1, 2, 3 at 200 particles: 45.9 / 31.7,
   48.5 / 33.2, 44.9 / 30.9, 48.6 / 35.3;
-- the tracker with the extent term, the drift and two-frame smoothing (2026-12-14),
-  seeds 0-3: 33.0 / 28.1, 48.5 / 45.0, 44.2 / 39.2, 34.6 / 31.1 (this test runs seed 0).
+- the tracker with the extent term, the drift and two-frame smoothing (2026-12-13),
+  seeds 0-3: 33.0 / 28.1, 48.5 / 45.0, 44.2 / 39.2, 34.6 / 31.1;
+- with the passes over a frame (2026-12-14), seeds 0-3: 30.3 / 26.8, 42.4 / 39.9,
+  30.1 / 27.6, 32.5 / 28.6 (this test runs seed 0).
 
 So MPJPE < 65 mm rules out the trackers that do nothing and a tracker that has lost a good
 part of its accuracy, and root-relative MPJPE < 50 mm also the one handed the true torso (a
