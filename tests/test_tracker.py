@@ -117,3 +117,31 @@ def test_the_papers_method_passes_over_a_frame_once():
     assert TrackSettings(method="paper", passes=3).n_passes == 3
     with pytest.raises(ValueError, match="passes"):
         TrackSettings(passes=0)
+
+
+def test_a_further_pass_tries_the_mirror_heading():
+    """A torso turned by +a from facing the camera is also tried at -a, on the branch of
+    the angle nearest its own (no 2 pi jumps for the weighted mean)."""
+    t = _tracker(particles=4, mirror_share=1.0)
+    t.start(t.model.reference_state())
+    c = t.geom.cam.center_world  # (3.3, 0, 1.15): facing it is a heading of 0 from x = 0
+    t.p_torso[:, :3] = [0.0, 0.0, 0.9]
+    t.p_torso[:, 3] = [0.3, -0.5, 2 * np.pi + 0.3, 0.0]
+    t._mirror_headings()
+    np.testing.assert_allclose(t.p_torso[:, 3], [-0.3, 0.5, 2 * np.pi - 0.3, 0.0],
+                               atol=1e-12)
+    # seen from behind the camera's side of the body: facing it is a heading of pi
+    t.p_torso[:, :3] = [2 * c[0], 0.0, 0.9]
+    t.p_torso[:, 3] = [np.pi - 0.1, 0.2, -np.pi + 0.1, np.pi]
+    t._mirror_headings()
+    np.testing.assert_allclose(t.p_torso[:, 3], [np.pi + 0.1, -0.2, -np.pi - 0.1, np.pi],
+                               atol=1e-12)
+    half = _tracker(particles=10, mirror_share=0.5)
+    half.start(half.model.reference_state())
+    before = half.p_torso.copy()
+    half._mirror_headings()
+    assert (half.p_torso[:, 3] != before[:, 3]).sum() == 5
+    assert (half.p_torso[:, [0, 1, 2, 4, 5]] == before[:, [0, 1, 2, 4, 5]]).all()
+    assert TrackSettings().mirror == 0.1 and TrackSettings(method="paper").mirror == 0.0
+    with pytest.raises(ValueError, match="mirror_share"):
+        TrackSettings(mirror_share=1.5)

@@ -45,6 +45,7 @@ class TrackSettings:
     init_iterations: int = 4
     passes: int | None = None       # most passes over a frame; None = the method's own
     retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
+    mirror_share: float | None = None  # torso hypotheses mirrored in heading per pass
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
     noise_upper_deg: float = 5.0
@@ -63,6 +64,8 @@ class TrackSettings:
             raise ValueError(f"torso_drift must be in [0, 1), got {self.torso_drift!r}")
         if self.robust_extent_px <= 0 or self.sigma_extent_px <= 0:
             raise ValueError("sigma_extent_px and robust_extent_px must be positive")
+        if self.mirror_share is not None and not 0 <= self.mirror_share <= 1:
+            raise ValueError(f"mirror_share must be in [0, 1], got {self.mirror_share!r}")
         if self.passes is not None and self.passes < 1:
             raise ValueError(f"passes must be at least 1, got {self.passes}")
         if self.silhouette_rows < 1:
@@ -120,6 +123,12 @@ class TrackSettings:
     def n_passes(self) -> int:
         """Most passes over one frame (Tracker.step): the paper's method makes one."""
         return self._own(self.passes, 5, 1)
+
+    @property
+    def mirror(self) -> float:
+        """Share of the torso hypotheses turned to their mirror heading before each pass
+        over a frame (Tracker._mirror_headings)."""
+        return self._own(self.mirror_share, 0.1, 0.0)
 
     @property
     def robust_accel(self) -> float:

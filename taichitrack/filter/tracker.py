@@ -205,12 +205,13 @@ class Tracker:
     def step(self, obs: FrameInput, dynamics: bool | None = None, max_passes: int | None = None):
         """Track one frame; returns the (38,) estimate and (9,) per-part confidence.
 
-        While the torso's best hypothesis fits poorly (log-likelihood below -retry_fit),
-        the frame is passed over again, at most ``passes`` times in all: each pass starts
+        Before each pass over the frame, a share of the torso hypotheses is turned to its
+        mirror heading (``_mirror_headings``). While the torso's best hypothesis fits
+        poorly (log-likelihood below -retry_fit), the frame is passed over again, at most
+        TrackSettings.n_passes times in all (``max_passes`` overrides it): each pass starts
         from the last one's resampled particles, steps them once more through the
         transition, and carries the limbs (look-ahead, coverage, stance) at the last
-        pass's estimate; the last pass's estimate is the frame's. ``max_passes`` overrides the
-        settings' most passes."""
+        pass's estimate; the last pass's estimate is the frame's."""
         s = self.s
         dyn = s.use_dynamics if dynamics is None else dynamics
         self.inv_2var_g = self._gravity_weights(obs)
@@ -219,6 +220,7 @@ class Tracker:
         ahead = self.pose  # forward kinematics of the previous estimate
         self.passes = 0
         while True:
+            self._mirror_headings()
             est, conf = self._pass(obs, dyn, ahead)
             self.passes += 1
             if self.passes >= (max_passes or s.n_passes) or conf[0] >= self.retry_conf:
@@ -229,6 +231,21 @@ class Tracker:
         self.pose = self.model.forward(est)
         self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
+
+    def _mirror_headings(self):
+        """Turn a share (TrackSettings.mirror) of the torso hypotheses, drawn at random, to
+        their mirror heading about the line of sight: yaw' = 2 yaw_c - yaw, yaw_c the
+        heading that faces the camera from the hypothesis's pelvis, on the branch nearest
+        yaw. One camera sees a turn of +a from facing it much like one of -a."""
+        p, k = self.p_torso, int(round(self.s.mirror * self.n))
+        if k == 0:
+            return
+        i = self.rng.permutation(self.n)[:k]
+        c = self.geom.cam.center_world
+        d = p[i, 3] - np.arctan2(c[1] - p[i, 1], c[0] - p[i, 0])
+        d = (d + np.pi) % (2 * np.pi) - np.pi  # the heading off the camera's, (-pi, pi]
+        new = p[i, 3] - 2 * d
+        p[i, 3] = new + 2 * np.pi * np.round((p[i, 3] - new) / (2 * np.pi))
 
     def _pass(self, obs: FrameInput, dyn: bool, prev_pose):
         """One pass of the three stages over a frame, the limbs carried at ``prev_pose``
