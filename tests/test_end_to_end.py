@@ -17,7 +17,8 @@ root-relative MPJPE in mm):
 - the tracker with the extent term, the drift and two-frame smoothing (2026-12-13),
   seeds 0-3: 33.0 / 28.1, 48.5 / 45.0, 44.2 / 39.2, 34.6 / 31.1;
 - with the passes over a frame (2026-12-14), seeds 0-3: 30.3 / 26.8, 42.4 / 39.9,
-  30.1 / 27.6, 32.5 / 28.6 (this test runs seed 0).
+  30.1 / 27.6, 32.5 / 28.6; with mirror headings as well: 26.5 / 20.6, 27.7 / 23.9,
+  29.2 / 22.3, 28.4 / 24.4 (this test runs seed 0).
 
 So MPJPE < 65 mm rules out the trackers that do nothing and a tracker that has lost a good
 part of its accuracy, and root-relative MPJPE < 50 mm also the one handed the true torso (a
