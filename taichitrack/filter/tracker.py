@@ -243,7 +243,7 @@ class Tracker:
         i = self.rng.permutation(self.n)[:k]
         c = self.geom.cam.center_world
         d = p[i, 3] - np.arctan2(c[1] - p[i, 1], c[0] - p[i, 0])
-        d = (d + np.pi) % (2 * np.pi) - np.pi  # the heading off the camera's, (-pi, pi]
+        d = (d + np.pi) % (2 * np.pi) - np.pi  # the heading off the camera's, [-pi, pi)
         new = p[i, 3] - 2 * d
         p[i, 3] = new + 2 * np.pi * np.round((p[i, 3] - new) / (2 * np.pi))
 
