@@ -89,7 +89,7 @@ def summarize(rows: list[dict]) -> dict:
 def _cell(run, metric):
     if not isinstance(run, dict):
         return "–"
-    return "error" if "error" in run else num(run[metric])
+    return "error" if "error" in run else num(run.get(metric))  # absent: an older run
 
 
 def render(res: dict) -> str:
@@ -142,7 +142,8 @@ def render(res: dict) -> str:
     lines += ["Root-relative MPJPE (mm, pelvis subtracted), mean absolute joint-angle error "
               "(deg, torso and limb angles), the 95th percentile of the per-frame MPJPE "
               "(mm) and the default method's mean passes over a frame (a frame whose torso "
-              "fits poorly is passed over again, at most 5 times):", "", md_table(head, table), ""]
+              f"fits poorly is passed over again, at most {_most_passes()} times in all):",
+              "", md_table(head, table), ""]
     lines += _verdicts(summ)
     errors = [(r["label"], c, run["error"]) for r in rows for c, run in r["runs"].items()
               if isinstance(run, dict) and "error" in run]
@@ -157,6 +158,12 @@ def render(res: dict) -> str:
               "tracked in all). Tracking speed is not measured here (workers run side by "
               "side); see Speed."]
     return "\n".join(lines)
+
+
+def _most_passes() -> int:
+    from taichitrack.filter.settings import TrackSettings
+
+    return TrackSettings(**CONFIGS["default"]).n_passes
 
 
 def _verdicts(summ) -> list[str]:

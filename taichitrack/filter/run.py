@@ -29,10 +29,10 @@ class TrackResult:
     states: np.ndarray
     joints: np.ndarray
     confidence: np.ndarray
+    passes: np.ndarray
     settings: TrackSettings
     elapsed_s: float
     timings: dict = field(default_factory=dict)
-    passes: np.ndarray | None = None
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -95,8 +95,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     states = smooth_states(session_wide_params(states), settings.smoothing)
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})
-    return TrackResult(states, joints, conf, settings, time.perf_counter() - t_start, timings,
-                       passes)
+    return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
+                       timings)
 
 
 def _start_state(model, geom, sil, settings):

@@ -95,6 +95,7 @@ class Tracker:
         #: a pass is repeated while the torso's confidence (best likelihood) is below this
         self.retry_conf = np.exp(-s.retry_fit)
         self.passes = 0  # passes over the last frame
+        self.cam_centre = geometry.cam.center_world  # (3,) m, world
         self.state = None  # (38,) the last estimate
         self.pose = None  # its forward kinematics
         self.hist = None  # (2, 9, 3) estimated sensor positions at t-1, t-2, m, world
@@ -241,7 +242,7 @@ class Tracker:
         if k == 0:
             return
         i = self.rng.permutation(self.n)[:k]
-        c = self.geom.cam.center_world
+        c = self.cam_centre
         d = p[i, 3] - np.arctan2(c[1] - p[i, 1], c[0] - p[i, 0])
         d = (d + np.pi) % (2 * np.pi) - np.pi  # the heading off the camera's, [-pi, pi)
         new = p[i, 3] - 2 * d
