@@ -48,6 +48,21 @@ def atomic_text(target):
         yield fh
 
 
+def sync_folder(folder) -> None:
+    """fsync a folder, so that a file just created or renamed in it survives a power cut
+    (a no-op where folders cannot be opened)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - platforms without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -20,7 +20,7 @@ import bvh_reader
 import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from clitools import error_line, invoke, ok
 
 from taichitrack.body.state import JOINTS
 from taichitrack.cli import main
@@ -32,45 +32,8 @@ N_FRAMES = 41
 PARTICLES = "100"
 
 
-def _runner() -> CliRunner:
-    try:  # click < 8.2 mixes stderr into the output unless told not to
-        return CliRunner(mix_stderr=False)
-    except TypeError:  # click >= 8.2: result.stdout and result.stderr are separate
-        return CliRunner()
-
-
-RUNNER = _runner()
-
-
-def invoke(*args, input=None):
-    """Run the CLI in-process; an exception other than SystemExit fails the test."""
-    return RUNNER.invoke(main, [str(a) for a in args], input=input, catch_exceptions=False)
-
-
-def ok(*args):
-    result = invoke(*args)
-    assert result.exit_code == 0, result.stderr
-    return result
-
-
 def sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def error_line(result, *needles, code=None) -> str:
-    """Check the result is one clean error line (and nothing on stdout); return it."""
-    out, err = result.stdout, result.stderr
-    assert "Traceback" not in out + err
-    assert result.exit_code != 0, (out, err)
-    if code is not None:
-        assert result.exit_code == code, err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert len(lines) == 1, err
-    assert lines[0].startswith("taichitrack: error: "), err
-    for needle in needles:
-        assert str(needle) in lines[0], (needle, lines[0])
-    assert out == ""
-    return lines[0]
 
 
 def usage_error(result, *needles) -> None:
@@ -141,7 +104,10 @@ COMMANDS = sorted(main.commands)
 
 
 def test_all_commands_are_tested():
-    assert COMMANDS == ["evaluate", "export", "info", "simulate", "track"]
+    # each command has its own tests: test_cli.py (evaluate, export, info, simulate,
+    # track), test_calibrate.py, test_import.py, test_record.py (record, repair)
+    assert COMMANDS == ["calibrate", "evaluate", "export", "import", "info", "record",
+                        "repair", "simulate", "track"]
 
 
 @pytest.mark.parametrize("name", COMMANDS)

@@ -6,6 +6,7 @@ in metres in the camera frame (x right, y down, z forward), pixels from the imag
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,8 +123,10 @@ class Camera:
             raise InputError(path, "camera file not found")
         try:
             fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        except cv2.error as exc:
-            raise InputError(path, f"not an OpenCV FileStorage file ({exc.msg.strip()})") from None
+        except (cv2.error, SystemError) as exc:
+            # OpenCV 5 raises a SystemError whose cause is the cv2.error of the parser
+            raise InputError(path, f"not a valid OpenCV FileStorage file "
+                             f"({_parse_problem(exc)})") from None
         if not fs.isOpened():
             raise InputError(path, "not an OpenCV FileStorage file")
         try:
@@ -153,6 +156,15 @@ class Camera:
     def from_dict(cls, d) -> Camera:
         return cls(int(d["image_width"]), int(d["image_height"]), d["camera_matrix"],
                    d["distortion_coefficients"], d["rotation"], d["translation"])
+
+
+def _parse_problem(exc: BaseException) -> str:
+    """The parser's complaint in a cv2.error (or a SystemError caused by one): 'line N:
+    what', else the message on one line."""
+    cause = exc if isinstance(exc, cv2.error) else (exc.__cause__ or exc)
+    text = str(getattr(cause, "msg", "") or cause)
+    m = re.search(r"\((\d+)\): (.*?)'?\s*$", text)
+    return f"line {m[1]}: {m[2]}" if m else " ".join(text.split())
 
 
 def look_at_camera(eye, target, width=320, height=240, focal_px=300.0, dist=(0, 0, 0, 0, 0)):

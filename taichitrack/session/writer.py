@@ -21,6 +21,9 @@ from ..body.subject import Subject
 from ..errors import OutputError
 from . import format as fmt
 
+#: the first bytes of an encoded frame, per encoding
+_MAGIC = {"jpeg": b"\xff\xd8\xff", "png": b"\x89PNG"}
+
 
 def utc_now() -> str:
     """The current UTC time as ISO 8601 text, e.g. ``2026-05-09T07:35:25.123456Z``."""
@@ -152,7 +155,9 @@ class SessionWriter:
         return fmt.check_array("frame", bgr, (self.height, self.width, 3), np.uint8)
 
     def _append_frame(self, group: str, img: np.ndarray, t_s: float) -> None:
-        buf = fmt.encode_frame(img, self.encoding, self.quality)
+        self._append_encoded(group, fmt.encode_frame(img, self.encoding, self.quality), t_s)
+
+    def _append_encoded(self, group: str, buf: np.ndarray, t_s: float) -> None:
         if buf.size > self._row_bytes:  # pragma: no cover - max_frame_bytes leaves room
             raise ValueError(f"Expected an encoded frame of at most {self._row_bytes} bytes, "
                              f"got {buf.size}")
@@ -163,6 +168,22 @@ class SessionWriter:
         g["data"][n, :buf.size] = buf  # the chunks past the frame stay unwritten (zeros)
         g["nbytes"][n] = buf.size
         g["t_s"][n] = t_s
+
+    def _check_encoded(self, buf) -> np.ndarray:
+        """An encoded frame in the writer's encoding that decodes to the camera's size."""
+        arr = np.frombuffer(bytes(buf), np.uint8)
+        magic = _MAGIC[self.encoding]
+        if arr[:len(magic)].tobytes() != magic:
+            raise ValueError(f"Expected a {self.encoding} frame, got {arr.size} bytes that "
+                             f"start {arr[:4].tobytes()!r}")
+        self._check_frame(fmt.decode_frame(arr))
+        return arr
+
+    def _next_video_time(self, t_s: float) -> float:
+        t = fmt.check_scalar("t_s", t_s)
+        if t <= self._last_t:
+            raise ValueError(f"Expected video t_s increasing beyond {self._last_t} s, got {t}")
+        return t
 
     def add_video_frame(self, bgr: np.ndarray, t_s: float) -> None:
         """Append one video frame.
@@ -175,10 +196,22 @@ class SessionWriter:
         """
         self._check_open()
         img = self._check_frame(bgr)
-        t = fmt.check_scalar("t_s", t_s)
-        if t <= self._last_t:
-            raise ValueError(f"Expected video t_s increasing beyond {self._last_t} s, got {t}")
+        t = self._next_video_time(t_s)
         self._append_frame(fmt.VIDEO, img, t)
+        self._last_t = t
+
+    def add_encoded_video_frame(self, buf: bytes, t_s: float) -> None:
+        """Append one video frame already encoded (a recorder's JPEG), stored as it is.
+
+        Args:
+            buf: the encoded image file's bytes, in the writer's encoding; it must decode
+                to a (height, width, 3) image.
+            t_s: as in :meth:`add_video_frame`.
+        """
+        self._check_open()
+        arr = self._check_encoded(buf)
+        t = self._next_video_time(t_s)
+        self._append_encoded(fmt.VIDEO, arr, t)
         self._last_t = t
 
     def add_background_frame(self, bgr: np.ndarray, t_s: float = 0.0) -> None:
@@ -191,6 +224,13 @@ class SessionWriter:
         self._check_open()
         img = self._check_frame(bgr)
         self._append_frame(fmt.BACKGROUND, img, fmt.check_scalar("t_s", t_s))
+
+    def add_encoded_background_frame(self, buf: bytes, t_s: float = 0.0) -> None:
+        """Append one frame of the empty scene already encoded (see
+        :meth:`add_encoded_video_frame`); t_s as in :meth:`add_background_frame`."""
+        self._check_open()
+        arr = self._check_encoded(buf)
+        self._append_encoded(fmt.BACKGROUND, arr, fmt.check_scalar("t_s", t_s))
 
     def add_accel(self, counts: np.ndarray, t_us: np.ndarray, seq: np.ndarray,
                   t_s: np.ndarray) -> None:
@@ -302,7 +342,7 @@ class SessionWriter:
         self._closed = True
 
     def _publish(self) -> None:
-        from ..atomic import _umask
+        from ..atomic import _umask, sync_folder
 
         os.chmod(self.tmp_path, 0o666 & ~_umask())  # mkstemp made it 0600
         if self.overwrite:
@@ -318,16 +358,7 @@ class SessionWriter:
                 os.replace(self.tmp_path, self.path)
             else:
                 os.unlink(self.tmp_path)
-        try:
-            dir_fd = os.open(self.path.parent, os.O_RDONLY)
-        except OSError:  # pragma: no cover - platforms without directory fds
-            return
-        try:
-            os.fsync(dir_fd)
-        except OSError:  # pragma: no cover
-            pass
-        finally:
-            os.close(dir_fd)
+        sync_folder(self.path.parent)
 
     def _keep_and_refuse(self) -> None:
         """``path`` appeared while writing: keep the finished session beside it and refuse."""

@@ -35,6 +35,10 @@ class SimOptions:
     yaw_deg: float = 0.0
     background_frames: int = 20
     encoding: str = "jpeg"
+    # session time of the sensor box's first tick, s; None: SensorStyle's default, slightly
+    # before video frame 0 (``simulate --loose`` uses 0.0: its serial log's first frame is
+    # sampled at video frame 0, the import rule)
+    accel_start_s: float | None = None
 
     def __post_init__(self):
         if not (1.0 <= self.fps <= 120.0):
@@ -96,9 +100,70 @@ def build_motion(model: BodyModel, motion_name, bvh_path, seconds, yaw):
     return builtin_motion(motion_name, model, seconds=seconds, yaw=yaw)
 
 
-def simulate_session(path, motion_name=None, bvh_path=None, seed: int = 0,
-                     options: SimOptions | None = None, progress: bool = True) -> dict:
-    """Write a complete simulated session to ``path`` (a new file). Returns a summary."""
+@dataclass
+class Simulation:
+    """One simulated session, drawn but not yet rendered (:func:`prepare_simulation`).
+
+    Attributes:
+        options: the SimOptions.
+        camera: the simulated webcam; subject: the subject as measured (what the session
+            stores); true_subject: the subject the motion was made with.
+        times: (N,) float64 video frame times, s, session clock (frame i at i / fps).
+        gt_states: (N, 38) float64 true states (body/state.py layout, radians, metres).
+        gt_joints: (N, 15, 3) float64 true named joints, metres, world frame.
+        accel: the dict of :func:`~taichitrack.simulate.sensors.simulate_accel` (the box's
+            frames as sent, lost frames absent, and the clock map).
+        renderer, rng: draw the frames; the frames' noise comes from ``rng``, so render the
+            background frames first, then the video frames, each once and in order.
+    """
+
+    options: SimOptions
+    camera: Camera
+    subject: Subject
+    true_subject: Subject
+    times: np.ndarray
+    gt_states: np.ndarray
+    gt_joints: np.ndarray
+    accel: dict
+    renderer: object
+    rng: np.random.Generator
+
+    def background_frames(self):
+        """Yield (t_s, bgr): the empty scene before the session, t_s < 0 session seconds,
+        bgr (height, width, 3) uint8 BGR."""
+        m = self.options.background_frames
+        for k in range(m):
+            t = -(m - k) * 0.1 - 1.0
+            yield t, self.renderer.render_background(t, self.rng)
+
+    def video_frames(self, progress: bool = False):
+        """Yield (t_s, bgr) for every video frame: t_s session seconds, bgr (height, width, 3)
+        uint8 BGR as the camera sees it."""
+        for i in tqdm(range(self.times.size), desc="simulate", unit="frame",
+                      disable=not progress, leave=False):
+            yield float(self.times[i]), self.renderer.render(self.gt_states[i],
+                                                             float(self.times[i]), self.rng)
+
+    def store_accel_and_truth(self, w: SessionWriter) -> None:
+        """Write the accelerometer frames, their clock map and the ground truth into ``w``."""
+        acc = self.accel
+        cal = AccelCalibration.default()
+        w.add_accel(acc["counts"], acc["t_us"], acc["seq"], acc["t_s"])
+        w.set_accel_meta(cal.offset, cal.counts_per_g, lost_frames=int(acc["lost_frames"]),
+                         clock_offset_s=float(acc["clock_offset_s"]),
+                         clock_drift=float(acc["clock_drift"]))
+        w.set_ground_truth(self.gt_states, self.gt_joints, self.true_subject)
+
+    def summary(self) -> dict:
+        """video_frames, accel_frames (as sent), duration_s."""
+        n = int(self.times.size)
+        return {"video_frames": n, "accel_frames": int(self.accel["counts"].shape[0]),
+                "duration_s": n / self.options.fps}
+
+
+def prepare_simulation(motion_name=None, bvh_path=None, seed: int = 0,
+                       options: SimOptions | None = None) -> Simulation:
+    """Draw a simulated session: subject, motion, ground truth, sensor frames."""
     from .render import Renderer, SceneStyle
     from .sensors import SensorStyle, simulate_accel
 
@@ -121,22 +186,24 @@ def simulate_session(path, motion_name=None, bvh_path=None, seed: int = 0,
     renderer = Renderer(model, camera, scene)
     sstyle = dataclasses.replace(SensorStyle(), noise_sigma=SensorStyle().noise_sigma *
                                  o.accel_noise, mounting_error_deg=o.mounting_error_deg)
+    if o.accel_start_s is not None:
+        sstyle = dataclasses.replace(sstyle, start_s=float(o.accel_start_s))
     acc = simulate_accel(model, motion, float(times[-1]), rng, sstyle)
     measured = measured_subject(subj, o.measurement_error, rng)
-    cal = AccelCalibration.default()
-    with SessionWriter(path, "simulate", camera, measured, o.width, o.height,
+    return Simulation(o, camera, measured, subj, times, gt_states, gt_joints, acc, renderer,
+                      rng)
+
+
+def simulate_session(path, motion_name=None, bvh_path=None, seed: int = 0,
+                     options: SimOptions | None = None, progress: bool = True) -> dict:
+    """Write a complete simulated session to ``path`` (a new file). Returns a summary."""
+    sim = prepare_simulation(motion_name, bvh_path, seed, options)
+    o = sim.options
+    with SessionWriter(path, "simulate", sim.camera, sim.subject, o.width, o.height,
                        encoding=o.encoding) as w:
-        for k in range(o.background_frames):
-            t = -(o.background_frames - k) * 0.1 - 1.0
-            w.add_background_frame(renderer.render_background(t, rng), t)
-        for i in tqdm(range(n), desc="simulate", unit="frame", disable=not progress,
-                      leave=False):
-            w.add_video_frame(renderer.render(gt_states[i], float(times[i]), rng),
-                              float(times[i]))
-        w.add_accel(acc["counts"], acc["t_us"], acc["seq"], acc["t_s"])
-        w.set_accel_meta(cal.offset, cal.counts_per_g, lost_frames=int(acc["lost_frames"]),
-                         clock_offset_s=float(acc["clock_offset_s"]),
-                         clock_drift=float(acc["clock_drift"]))
-        w.set_ground_truth(gt_states, gt_joints, subj)
-    return {"video_frames": n, "accel_frames": int(acc["counts"].shape[0]),
-            "duration_s": n / o.fps}
+        for t, img in sim.background_frames():
+            w.add_background_frame(img, t)
+        for t, img in sim.video_frames(progress):
+            w.add_video_frame(img, t)
+        sim.store_accel_and_truth(w)
+    return sim.summary()

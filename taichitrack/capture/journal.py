@@ -1,0 +1,195 @@
+"""The recording journal: an append-only file that a crash cannot corrupt.
+
+``record`` never writes the session file while the person performs. It appends what it
+captures to ``SESSION.h5.journal`` and syncs it to disk at least every half second; when
+the recording ends, :func:`replay` turns the journal into the session file (written
+atomically by SessionWriter) and the journal is deleted. After a crash, a kill or a power
+cut, the journal holds everything up to its last sync and ``taichitrack repair`` replays it.
+
+Layout (little-endian): the magic ``TTJOURNAL1\\n``, then records back to back. A record is
+a 17-byte head (kind u8, payload length u32, t_s f64, CRC-32 of the payload u32) and its
+payload. ``t_s`` is the host's monotonic clock in seconds. The first record is the
+header (JSON). A torn or corrupt record ends the journal: replay keeps what precedes it.
+"""
+
+from __future__ import annotations
+
+import json
+import mmap
+import os
+import struct
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..atomic import sync_folder
+from ..errors import InputError, OutputError
+
+MAGIC = b"TTJOURNAL1\n"
+SUFFIX = ".journal"
+_HEAD = struct.Struct("<BIdI")
+
+HEADER, BACKGROUND, VIDEO, SERIAL, EVENT = 1, 2, 3, 4, 5
+KINDS = (HEADER, BACKGROUND, VIDEO, SERIAL, EVENT)
+#: the longest payload a record may claim (a 1920x1080 PNG is about 6 MB)
+MAX_PAYLOAD = 64 * 1024 * 1024
+
+
+def journal_path(session_path) -> Path:
+    """The journal of a session being recorded: ``SESSION.h5`` -> ``SESSION.h5.journal``."""
+    p = Path(session_path)
+    return p.with_name(p.name + SUFFIX)
+
+
+class JournalWriter:
+    """Append records to a new journal file.
+
+    Args:
+        path: the journal to create; an existing file is refused (it may hold a recording).
+        header: JSON-serialisable dict, the first record (camera, subject, settings).
+        sync_every_s: :meth:`maybe_sync` syncs when the oldest unsynced record is this old.
+    """
+
+    def __init__(self, path, header: dict, sync_every_s: float = 0.5):
+        self.path = Path(path)
+        try:
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            raise OutputError(self.path, "already exists (an unfinished recording?): run "
+                              "'taichitrack repair' on it or move it away") from None
+        except OSError as exc:
+            raise OutputError(self.path, exc.strerror or str(exc)) from None
+        self._fh = os.fdopen(fd, "wb", buffering=1024 * 1024)
+        self.sync_every_s = sync_every_s
+        self._dirty_since: float | None = None
+        self.records = 0
+        self._fh.write(MAGIC)
+        self.append(HEADER, json.dumps(header).encode(), 0.0)
+        self.sync()
+        sync_folder(self.path.parent)
+
+    def append(self, kind: int, payload: bytes, t_s: float) -> None:
+        """Append one record: ``kind`` (one of KINDS), ``payload`` bytes, ``t_s`` host
+        monotonic seconds."""
+        if kind not in KINDS:
+            raise ValueError(f"Expected a record kind in {KINDS}, got {kind!r}")
+        payload = bytes(payload)
+        self._fh.write(_HEAD.pack(kind, len(payload), float(t_s), zlib.crc32(payload)))
+        self._fh.write(payload)
+        self.records += 1
+        if self._dirty_since is None:
+            self._dirty_since = time.monotonic()
+
+    def maybe_sync(self) -> None:
+        """Sync when the oldest record not yet on disk is sync_every_s old (call often)."""
+        if (self._dirty_since is not None
+                and time.monotonic() - self._dirty_since >= self.sync_every_s):
+            self.sync()
+
+    def event(self, name: str, t_s: float, **info) -> None:
+        """Append an EVENT record: {"event": name, **info} as JSON."""
+        self.append(EVENT, json.dumps({"event": name, **info}).encode(), t_s)
+
+    def sync(self) -> None:
+        """Write everything appended so far through to the disk."""
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._dirty_since = None
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self.sync()
+            self._fh.close()
+
+
+@dataclass
+class JournalContents:
+    """What a journal holds, in the order appended. header: the header dict;
+    background, video: lists of (t_s, offset, length) of the encoded images in the file
+    (read one at a time with :meth:`frame`: a long recording is never loaded whole);
+    serial: list of (t_s, bytes) as read off the port; events: list of (t_s, dict); torn:
+    bytes after the last intact record (a crash mid-write), 0 for a journal closed
+    cleanly. Close it (or use ``with``) when done."""
+
+    header: dict
+    background: list = field(default_factory=list)
+    video: list = field(default_factory=list)
+    serial: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    torn: int = 0
+    _data: object = None
+
+    def frame(self, entry) -> bytes:
+        """The encoded image of a ``background`` or ``video`` entry."""
+        _, offset, n = entry
+        return self._data[offset:offset + n]
+
+    def close(self) -> None:
+        if self._data is not None:
+            self._data.close()
+            self._data = None
+
+    def __enter__(self) -> JournalContents:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_journal(path) -> JournalContents:
+    """Index every intact record of a journal; stop at the first torn or corrupt one."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size else b""
+    except FileNotFoundError:
+        raise InputError(path, "does not exist") from None
+    except IsADirectoryError:
+        raise InputError(path, "is a folder, not a recording journal") from None
+    try:
+        contents = _index(path, data)
+    except BaseException:
+        if size:
+            data.close()
+        raise
+    contents._data = data if size else None
+    return contents
+
+
+def _index(path: Path, data) -> JournalContents:
+    if data[:len(MAGIC)] != MAGIC:
+        raise InputError(path, "not a taichitrack recording journal")
+    pos = len(MAGIC)
+    contents = None
+    frames = {BACKGROUND: "background", VIDEO: "video"}
+    while pos + _HEAD.size <= len(data):
+        kind, n, t_s, crc = _HEAD.unpack_from(data, pos)
+        start = pos + _HEAD.size
+        if kind not in KINDS or n > MAX_PAYLOAD or start + n > len(data):
+            break
+        payload = data[start:start + n]
+        if zlib.crc32(payload) != crc:
+            break
+        pos = start + n
+        if contents is None:
+            if kind != HEADER:
+                break
+            try:
+                contents = JournalContents(json.loads(payload))
+            except ValueError:
+                break
+        elif kind == EVENT:
+            try:
+                contents.events.append((t_s, json.loads(payload)))
+            except ValueError:
+                break
+        elif kind == SERIAL:
+            contents.serial.append((t_s, payload))
+        elif kind in frames:
+            getattr(contents, frames[kind]).append((t_s, start, n))
+    if contents is None:
+        raise InputError(path, "holds no intact header: nothing can be recovered")
+    contents.torn = len(data) - pos
+    return contents

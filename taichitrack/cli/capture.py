@@ -1,0 +1,145 @@
+"""Commands that capture: record, and repair of a recording that did not finish."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import click
+
+from ._common import _friendly
+
+
+@click.command()
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="session file to create (never overwritten)")
+@click.option("--camera", "camera_spec", required=True, metavar="0|FILE|URL",
+              help="camera index, a video file (plays at its own rate) or a stream URL")
+@click.option("--serial", "serial_url", required=True, metavar="PORT|URL",
+              help="the sensor box's serial port, or any pyserial URL (socket://, loop://)")
+@click.option("--camera-calib", required=True, type=click.Path(dir_okay=False),
+              help="camera file (CONVENTIONS.md); its image size is the video's size")
+@click.option("--subject", "subject_path", required=True, type=click.Path(dir_okay=False),
+              help="subject file (TOML, docs/subject-file.md)")
+@click.option("--accel-calib", type=click.Path(dir_okay=False),
+              help="per-axis accelerometer calibration (taichitrack calibrate accel)")
+@click.option("--duration", type=float, help="seconds of performance (default: until Ctrl-C)")
+@click.option("--fps", default=10.0, show_default=True, help="video frames kept per second")
+@click.option("--baud", default=115200, show_default=True, help="serial baud rate")
+@click.option("--background-seconds", default=3.0, show_default=True,
+              help="length of the empty-scene phase")
+@click.option("--countdown-seconds", type=float,
+              help="time to step in before the reference pose [default: 5, unattended 0]")
+@click.option("--reference-seconds", default=2.0, show_default=True,
+              help="length of the reference-pose hold (at least 1)")
+@click.option("--yes", is_flag=True, help="unattended: never wait for Enter")
+@click.option("--quiet", is_flag=True, help="no live status line")
+@_friendly
+def record(output, camera_spec, serial_url, camera_calib, subject_path, accel_calib, duration,
+           fps, baud, background_seconds, countdown_seconds, reference_seconds, yes, quiet):
+    """Record a session from a webcam and the body-sensor box.
+
+    Guides the person on stderr: the empty scene, then the reference pose held still,
+    then the performance, until Ctrl-C or --duration. Unattended (--yes, or stdin not a
+    terminal) each phase lasts its set time. What is captured is synced to
+    OUTPUT.journal at least every half second; if the recorder is killed, run
+    'taichitrack repair OUTPUT'.
+    """
+    import signal
+
+    from ..body.camera import Camera
+    from ..body.subject import Subject
+    from ..capture.journal import journal_path
+    from ..capture.recorder import Recorder, RecordOptions
+    from ..capture.sources import SerialSource, VideoSource
+    from ..errors import OutputError
+
+    for path in (output, journal_path(output)):
+        if os.path.lexists(path):
+            raise OutputError(path, "already exists; refusing to overwrite a recording")
+    folder = os.path.dirname(output) or "."
+    if not os.path.isdir(folder):
+        raise OutputError(output, f"folder {folder} does not exist")
+    camera = Camera.load(camera_calib)
+    subject = Subject.load(subject_path)
+    calibration = None
+    if accel_calib is not None:
+        from ..capture.accel_calibration import load_accel_calibration
+
+        calibration = load_accel_calibration(accel_calib)
+    attended = not yes and sys.stdin.isatty()
+    opts = RecordOptions(fps=fps, background_s=background_seconds,
+                         countdown_s=(countdown_seconds if countdown_seconds is not None
+                                      else 5.0 if attended else 0.0),
+                         reference_s=reference_seconds, duration_s=duration,
+                         wait_for_enter=attended)
+    serial = SerialSource(serial_url, baud)
+    try:
+        video = VideoSource(camera_spec, camera.width, camera.height, fps)
+    except BaseException:
+        serial.join(0.0)
+        raise
+    rec = Recorder(output, camera, subject, video, serial, opts, calibration,
+                   say=lambda m: click.echo(m, err=True),
+                   status=None if quiet else _status_printer())
+
+    def _stop(signum, frame):  # SIGTERM ends the recording like Ctrl-C
+        raise KeyboardInterrupt("stopped by SIGTERM")
+
+    old = signal.signal(signal.SIGTERM, _stop)
+    try:
+        s = rec.run()
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    click.echo(f"wrote {output}: {s.video_frames} video frames ({s.duration_s:.1f} s), "
+               f"{s.background_frames} background frames, {s.accel_frames} accelerometer "
+               f"frames ({s.crc_failures} CRC failures, {s.lost_frames} lost)"
+               + (f"; {s.dropped_frames} frames that did not decode left out"
+                  if s.dropped_frames else ""), err=True)
+
+
+def _status_printer():
+    """A live status line on stderr: rewritten in place on a terminal, else every 5 s."""
+    import time
+
+    tty = sys.stderr.isatty()
+    last = [0.0]
+
+    def show(line):
+        if line is None:
+            if tty:
+                click.echo("", err=True)
+            return
+        if tty:
+            click.echo(f"\r{line}", err=True, nl=False)
+        elif time.monotonic() - last[0] >= 5.0:
+            last[0] = time.monotonic()
+            click.echo(line, err=True)
+
+    return show
+
+
+@click.command()
+@click.argument("recording", type=click.Path())
+@_friendly
+def repair(recording):
+    """Make the session file of a recording that did not finish (killed, power cut).
+
+    RECORDING is the session file that was being recorded (its OUTPUT.journal is
+    read) or the journal itself. Everything synced before the end is kept."""
+    from ..capture.replay import find_journal, replay, session_for
+    from ..errors import OutputError
+
+    journal = find_journal(recording)
+    target = session_for(journal)
+    if os.path.lexists(target):
+        raise OutputError(target, f"already exists; move it away to rebuild it from "
+                          f"{journal.name}")
+    s = replay(journal, target)
+    journal.unlink()
+    torn = f"; {s.torn_bytes} bytes of a torn last record left out" if s.torn_bytes else ""
+    if s.dropped_frames:
+        torn += f"; {s.dropped_frames} frames that did not decode left out"
+    click.echo(f"recovered {target}: {s.video_frames} video frames ({s.duration_s:.1f} s), "
+               f"{s.background_frames} background frames, {s.accel_frames} accelerometer "
+               f"frames{torn}", err=True)

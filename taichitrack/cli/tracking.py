@@ -1,0 +1,157 @@
+"""Commands over a session file: track, export, evaluate, info."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+
+import click
+
+from ._common import _friendly, _jsonable
+
+
+@click.command()
+@click.argument("session", type=click.Path())
+@click.option("--particles", default=500, show_default=True, type=click.IntRange(min=2),
+              help="particles per body part")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+              help="random seed (the same seed gives the same result)")
+@click.option("--method", type=click.Choice(["default", "paper"]), default="default",
+              show_default=True, help="taichitrack's method or the paper's as published")
+@click.option("--estimate", type=click.Choice(["map", "mean"]), default=None,
+              help="estimate per part: eq 18 MAP particle or the weighted mean")
+@click.option("--no-accel", is_flag=True, help="ablation: ignore the accelerometers")
+@click.option("--no-video", is_flag=True, help="ablation: ignore the camera")
+@click.option("--max-frames", type=click.IntRange(min=3),
+              help="track only the first N frames (the result covers those frames)")
+@click.option("--quiet", is_flag=True, help="no progress bar or summary")
+@_friendly
+def track(session, particles, seed, method, estimate, no_accel, no_video, max_frames, quiet):
+    """Track a session and store the result in it (recorded data is never touched)."""
+    from ..filter.run import track_session
+    from ..filter.settings import TrackSettings
+    from ..session import Session, write_tracking
+
+    if no_accel and no_video:
+        raise click.UsageError("--no-accel and --no-video together leave nothing to track "
+                               "with; give at most one of them")
+    settings = TrackSettings(particles=particles, seed=seed, method=method,
+                             estimate=estimate or "", use_accel=not no_accel,
+                             use_video=not no_video)
+    with Session.open(session) as s:
+        res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
+    write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),
+                   res.elapsed_s)
+    if not quiet:
+        n = res.states.shape[0]
+        again = int((res.passes > 1).sum())
+        click.echo(f"tracked {n} frames in {res.elapsed_s:.2f} s "
+                   f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again) "
+                   f"-> {session}", err=True)
+
+
+@click.command()
+@click.argument("session", type=click.Path())
+@click.option("--csv", "csv_out", metavar="FILE|-",
+              type=click.Path(dir_okay=False, allow_dash=True),
+              help="joint angles and positions as CSV, one row per video frame")
+@click.option("--bvh", "bvh_out", metavar="FILE|-",
+              type=click.Path(dir_okay=False, allow_dash=True),
+              help="motion as BVH (Y up, centimetres)")
+@_friendly
+def export(session, csv_out, bvh_out):
+    """Export the tracking result as CSV and/or BVH ('-': standard output).
+
+    An existing output file is replaced atomically, and only once every requested output
+    has been produced: a failed export leaves existing files as they were.
+    """
+    from ..atomic import atomic_text
+    from ..body.model import BodyModel
+    from ..errors import InputError, OutputError
+    from ..export.bvh import write_bvh
+    from ..export.csv import write_csv
+    from ..session import Session
+
+    if not csv_out and not bvh_out:
+        raise click.UsageError("give --csv FILE and/or --bvh FILE ('-' for stdout)")
+    if csv_out == "-" and bvh_out == "-":
+        raise click.UsageError("only one of --csv and --bvh can go to stdout")
+    outputs = [p for p in (csv_out, bvh_out) if p and p != "-"]
+    if len(outputs) == 2 and os.path.abspath(outputs[0]) == os.path.abspath(outputs[1]):
+        raise click.UsageError("--csv and --bvh must be different files")
+    for out in outputs:
+        if os.path.exists(out) and os.path.exists(session) and os.path.samefile(out, session):
+            raise OutputError(out, "is the session file itself; refusing to overwrite it")
+    with Session.open(session) as s:
+        tr = s.tracking
+        if tr is None:
+            raise InputError(session, "not tracked yet (run: taichitrack track "
+                                      f"{session})")
+        times = s.video_times[: tr["state"].shape[0]]
+        model = BodyModel(s.subject)
+    # produce everything in memory first, so that a failure writes nothing anywhere
+    texts = []
+    if csv_out:
+        buf = io.StringIO()
+        write_csv(buf, times, tr["state"], tr["joints"], tr["confidence"])
+        texts.append((csv_out, buf.getvalue()))
+    if bvh_out:
+        dt = float(times[1] - times[0]) if times.size > 1 else 0.1
+        buf = io.StringIO()
+        try:
+            write_bvh(buf, model, tr["state"], dt)
+        except ValueError as exc:
+            raise InputError(session, f"/tracking cannot be exported as BVH ({exc})") from None
+        texts.append((bvh_out, buf.getvalue()))
+    # then replace the files together: all temporaries are written before any rename
+    with contextlib.ExitStack() as stack:
+        handles = [(stack.enter_context(atomic_text(path)), text) for path, text in texts]
+        for fh, text in handles:
+            fh.write(text)
+
+
+@click.command()
+@click.argument("session", type=click.Path())
+@click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
+@_friendly
+def evaluate(session, as_json):
+    """Compare the tracking result with the session's ground truth."""
+    from ..errors import InputError
+    from ..evaluate import evaluate as run_eval
+    from ..evaluate import format_report
+    from ..session import Session
+
+    with Session.open(session) as s:
+        tr = s.tracking
+        gt = s.ground_truth
+    if tr is None:
+        raise InputError(session, f"not tracked yet (run: taichitrack track {session})")
+    if gt is None:
+        raise InputError(session, "has no ground truth to evaluate against")
+    n = tr["state"].shape[0]
+    r = run_eval(tr["joints"], gt["joints"][:n], tr["state"], gt["state"][:n])
+    r["settings"] = tr.get("settings", {})
+    if as_json:
+        click.echo(json.dumps(r, indent=None, sort_keys=False))
+    else:
+        click.echo(format_report(r))
+
+
+@click.command()
+@click.argument("session", type=click.Path())
+@click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
+@_friendly
+def info(session, as_json):
+    """What a session file holds."""
+    from ..session import Session
+
+    with Session.open(session) as s:
+        d = s.info()
+    if as_json:
+        click.echo(json.dumps(d, default=_jsonable))
+    else:
+        for k, v in d.items():
+            v = _jsonable(v)
+            click.echo(f"{k:<22s} {f'{v:.6g}' if isinstance(v, float) else v}")
