@@ -23,10 +23,12 @@ class FakeBox:
     (0: never). garbage_every: insert junk bytes before every n-th frame. lose_every: never
     send every n-th frame (a gap in seq). seq0, t_us0: the first frame's counters (near
     their wraps by default). stop_after_s: pull the cable (close the master) after this
-    long. seed: the generator of the counts and faults."""
+    long. restart_after_s: the box restarts after this long (seq and t_us start again
+    from 0). seed: the generator of the counts and faults."""
 
     def __init__(self, rate_hz=30.0, flip_every=0, garbage_every=0, lose_every=0,
-                 seq0=65500, t_us0=2**32 - 2_000_000, stop_after_s=None, seed=0):
+                 seq0=65500, t_us0=2**32 - 2_000_000, stop_after_s=None, restart_after_s=None,
+                 seed=0):
         self.master, slave = os.openpty()
         self.port = os.ttyname(slave)
         self._slave = slave  # kept open so the line exists before the recorder opens it
@@ -34,6 +36,7 @@ class FakeBox:
         self.rate_hz, self.flip_every = rate_hz, flip_every
         self.garbage_every, self.lose_every = garbage_every, lose_every
         self.seq0, self.t_us0, self.stop_after_s = seq0, t_us0, stop_after_s
+        self.restart_after_s = restart_after_s
         self.rng = np.random.default_rng(seed)
         #: (seq, t_us, counts) of every frame sent intact, with the host time it was sent
         self.sent: list[tuple[int, int, np.ndarray, float]] = []
@@ -56,7 +59,7 @@ class FakeBox:
 
     def _run(self) -> None:
         t_start = time.monotonic()
-        k = 0
+        k = k0 = 0
         while not self._stop.is_set():
             due = t_start + k / self.rate_hz
             wait = due - time.monotonic()
@@ -67,8 +70,10 @@ class FakeBox:
                 os.close(self.master)  # the cable is pulled
                 self.master = -1
                 return
-            seq = (self.seq0 + k) % 2**16
-            t_us = (self.t_us0 + int(round(k * 1e6 / self.rate_hz))) % 2**32
+            if self.restart_after_s is not None and now - t_start >= self.restart_after_s:
+                self.restart_after_s, self.seq0, self.t_us0, k0 = None, 0, 0, k  # power cycle
+            seq = (self.seq0 + k - k0) % 2**16
+            t_us = (self.t_us0 + int(round((k - k0) * 1e6 / self.rate_hz))) % 2**32
             counts = np.clip(2048 + self.rng.normal(0, 300, (9, 3)), 0, 4095).astype(np.uint16)
             k += 1
             if self.lose_every and k % self.lose_every == 0:

@@ -26,14 +26,8 @@ from taichitrack.capture.accel_calibration import (
     load_accel_calibration,
     save_accel_calibration,
 )
-from taichitrack.capture.camera_calibration import (
-    Board,
-    View,
-    calibrate_camera,
-    find_board,
-    floor_extrinsics,
-    write_camera,
-)
+from taichitrack.capture.board import Board, View, find_board
+from taichitrack.capture.camera_calibration import calibrate_camera, floor_extrinsics, write_camera
 from taichitrack.capture.protocol import AccelCalibration, encode_frame
 from taichitrack.capture.stream import decode_stream
 from taichitrack.cli import main

@@ -141,6 +141,15 @@ def test_every_intact_accelerometer_frame_arrives_in_order(made):
         assert np.abs(t - sim.accel_t_s[kept]).max() <= 2e-3 + 4.1 * 100e-6 + 1e-6
 
 
+def test_accel_offset_moves_the_accelerometer_times_later(made, tmp_path):
+    out = tmp_path / "late.h5"
+    ok(*import_args(made["loose"], out, accel_offset="0.25"))
+    with Session.open(out) as late, Session.open(made["imported"]) as imp:
+        np.testing.assert_allclose(late.accel_t_s, imp.accel_t_s + 0.25, rtol=0, atol=1e-9)
+        assert late.accel_t_s[0] == pytest.approx(0.25)
+        np.testing.assert_array_equal(late.video_times, imp.video_times)
+
+
 def test_the_ground_truth_comes_along(made):
     with Session.open(made["imported"]) as imp, Session.open(made["simulated"]) as sim:
         a, b = imp.ground_truth, sim.ground_truth
@@ -297,15 +306,18 @@ def test_a_serial_log_whose_frames_do_not_carry_nine_sensors(made, tmp_path):
     nothing_left(out)
 
 
-def test_a_serial_log_whose_clock_runs_backwards(made, tmp_path):
+@pytest.mark.parametrize("uptime_us", [1_000_000, 3_000_000_000])
+def test_a_serial_log_in_which_the_box_restarted(made, tmp_path, uptime_us):
+    """A restart steps the clock back; after 35.8 min of uptime (3e9 us) the step back reads
+    as a forward wrap of t_us, and only the frame counter gives it away."""
     log = tmp_path / "serial.log"
-    t_us = [1_000_000 + 33_333 * k for k in range(10)] + [500_000 + 33_333 * k
+    t_us = [uptime_us + 33_333 * k for k in range(10)] + [500_000 + 33_333 * k
                                                           for k in range(10)]
     log.write_bytes(b"".join(encode_frame(k, t, np.full((9, 3), 2048))
                              for k, t in enumerate(t_us)))
     out = tmp_path / "out.h5"
-    error_line(invoke(*import_args(made["loose"], out, serial_log=log)), log, "backwards",
-               code=2)
+    error_line(invoke(*import_args(made["loose"], out, serial_log=log)), log, "restart",
+               "frame 10", code=2)
     nothing_left(out)
 
 

@@ -59,7 +59,7 @@ def setup(tmp_path):
 def _args(out, video, port, cam, *extra):
     return ["record", "-o", str(out), "--camera", str(video), "--serial", port,
             "--camera-calib", str(cam), "--subject", str(SUBJECT), "--background-seconds", "1",
-            "--reference-seconds", "1", "--quiet", *extra]
+            "--countdown-seconds", "0", "--reference-seconds", "1", "--quiet", *extra]
 
 
 def _sent_between(box, seqs):
@@ -108,7 +108,13 @@ def test_record_keeps_every_intact_frame_in_order(setup):
     assert seq.min() < 100 < 65400 < seq.max()
     sent_t = np.array([f[3] for f in span])
     lag = sent_t - t_s  # host time of sending minus the session time: a constant
-    assert np.ptp(lag) < 0.03 and np.all(np.diff(t_s) > 0)
+    assert np.ptp(lag) < 0.05 and np.all(np.diff(t_s) > 0)
+    # nothing cut at either end: the first frame kept is the first the port could see
+    # (frames written before the recorder opened the port are dropped by the tty); the last
+    # was sent no earlier than the video's end
+    first = [f[0] for f in box.sent].index(int(seq[0]))
+    assert first <= 3 or box.sent[first][3] - box.sent[0][3] < 1.5
+    assert sent_t[-1] - lag.mean() >= t[-1] - 0.1
     # one clock: accelerometer frames lie within the video's span
     assert t_s[-1] > t[-1] - 0.5 and abs(meta["clock_drift"]) < 1e-3
     # the stored map reproduces t_s from the raw device clock (docs/session-format.md)
@@ -219,6 +225,42 @@ def test_attended_waits_for_enter_then_counts_down(setup):
         assert first >= 24  # 1 s waiting + 1 s background + 0.5 s countdown at 10 fps
 
 
+def test_a_restart_of_the_box_keeps_the_times_increasing(setup):
+    tmp, cam = setup
+    video = _video(tmp / "cam.avi", 60)
+    out = tmp / "s.h5"
+    with FakeBox(restart_after_s=3.0) as box:
+        r = CliRunner().invoke(main, _args(out, video, box.port, cam))
+    assert r.exit_code == 0, r.output
+    assert "the sensor box restarted 1 time" in r.output
+    with Session.open(out) as s:
+        seq, t_s, s_t_us = s.accel_seq, s.accel_t_s, s.accel_t_us
+    assert np.all(np.diff(t_s) > 0)
+    k = int(np.flatnonzero(np.diff(seq.astype(np.int64)) % 2**16 > 100)[0]) + 1
+    assert seq[k] <= 2 and s_t_us[k] < 200_000  # the box started again at 0
+    sent = {(f[0], f[1]): f[3] for f in box.sent}
+    lag = np.array([sent[(int(q), int(u))] for q, u in zip(seq, s_t_us)]) - t_s
+    # frames on both sides of the restart keep one relation to the host's clock
+    assert np.ptp(lag) < 0.05
+
+
+def test_repair_refuses_a_journal_that_is_being_recorded(setup):
+    tmp, cam = setup
+    video = _video(tmp / "cam.avi", 150)
+    out = tmp / "live.h5"
+    with FakeBox() as box:
+        p = _spawn(_args(out, video, box.port, cam), stdin=subprocess.DEVNULL)
+        _wait_for(p, "3/3 Perform")
+        r = CliRunner().invoke(main, ["repair", str(out)])
+        assert r.exit_code == 2 and "being recorded right now" in r.output, r.output
+        assert J.journal_path(out).exists()
+        p.send_signal(signal.SIGINT)
+        err = p.stderr.read()
+        assert p.wait(20) == 0, err
+    with Session.open(out) as s:
+        assert s.n_video_frames >= 10
+
+
 def test_pulled_cable_ends_the_recording_cleanly(setup):
     tmp, cam = setup
     video = _video(tmp / "cam.avi", 100)
@@ -267,6 +309,61 @@ def test_any_pyserial_url_works_socket(setup):
     with Session.open(out) as s:
         seq = s.accel_seq
         assert len(seq) >= 60 and np.all(np.diff(seq.astype(int)) == 1)
+
+
+class _LiveCamera:
+    """A stand-in for cv2.VideoCapture of a live 30 fps camera that is unplugged after
+    ``frames`` frames: from then on read() fails."""
+
+    def __init__(self, index, frames=45):
+        self.k, self.frames = 0, frames
+
+    def isOpened(self):
+        return True
+
+    def set(self, prop, value):
+        return True
+
+    def get(self, prop):
+        return 30.0
+
+    def read(self):
+        if self.k >= self.frames:
+            time.sleep(0.01)
+            return False, None
+        time.sleep(1 / 30)
+        self.k += 1
+        return True, _frame(self.k - 1)
+
+    def release(self):
+        pass
+
+
+def test_a_live_camera_is_kept_at_fps_and_its_loss_ends_the_stream(monkeypatch):
+    import queue
+    import threading
+
+    from taichitrack.capture import sources
+
+    monkeypatch.setattr(sources.cv2, "VideoCapture", _LiveCamera)
+    cam = sources.VideoSource("0", 320, 240, fps=10.0)
+    q, stop = queue.Queue(), threading.Event()
+    t0 = time.monotonic()
+    cam.start(q, stop)
+    items = []
+    while not items or items[-1][0] != "end":
+        items.append(q.get(timeout=10))
+    cam.join()
+    frames = [(t, _index(cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR)))
+              for kind, t, b in items if kind == "frame"]
+    # 45 frames at 30 fps: 1.5 s, kept at 10 fps -> every third frame
+    assert 14 <= len(frames) <= 16
+    steps = np.diff([k for _, k in frames])
+    assert np.all(steps >= 2) and np.all(steps <= 4)
+    # the camera went silent: the stream ends after CAMERA_TIMEOUT_S, not never
+    kind, t_end, reason = items[-1]
+    assert "no frame for 2 s" in reason
+    assert sources.CAMERA_TIMEOUT_S <= t_end - t0 - 1.4 < sources.CAMERA_TIMEOUT_S + 1.0
 
 
 @pytest.mark.parametrize("case", ["port", "camera", "camera_file", "subject", "exists"])

@@ -39,7 +39,7 @@ from ..body.subject import Subject
 from ..errors import InputError, OutputError
 from .protocol import AccelCalibration
 from .quiet import native_stderr_silenced
-from .stream import N_SENSORS, AccelStream, ClockMap, decode_stream
+from .stream import N_SENSORS, AccelStream, ClockMap, decode_stream, restarts
 
 #: Frames of a background video kept at most (spread evenly over a longer video).
 MAX_BACKGROUND_FRAMES = 300
@@ -147,8 +147,8 @@ def frame_rate(video: VideoFile, fps: float | None) -> float:
 def read_serial_log(path) -> AccelStream:
     """Decode a serial log (frames back to back as they came off the wire), in chunks.
 
-    Refuses a log without valid 9-sensor frames and one whose device clock runs backwards
-    (the box restarted: one offset cannot place both parts).
+    Refuses a log without valid 9-sensor frames and one in which the box restarted (its
+    clock steps back, or away from its frame counter: one offset cannot place both parts).
     """
     path = Path(path)
     if not path.is_file():
@@ -172,12 +172,12 @@ def read_serial_log(path) -> AccelStream:
         raise InputError(path, f"no valid sensor frame in its {size} bytes (CRC failures: "
                                f"{stream.crc_failures}); is it a serial log of the box "
                                f"(SENSOR_PROTOCOL.md)?")
-    back = np.flatnonzero(np.diff(stream.device_s) < 0)
+    back = restarts(stream)
     if back.size:
-        k = int(back[0]) + 1
-        raise InputError(path, f"the device clock runs backwards at frame {k} (seq "
-                               f"{int(stream.seq[k])}): did the box restart? Split the log "
-                               f"there and import each part")
+        k = int(back[0])
+        raise InputError(path, f"the device clock jumps at frame {k} (seq "
+                               f"{int(stream.seq[k])}) against its frame counter: did the box "
+                               f"restart? Split the log there and import each part")
     return stream
 
 

@@ -14,6 +14,7 @@ header (JSON). A torn or corrupt record ends the journal: replay keeps what prec
 
 from __future__ import annotations
 
+import fcntl
 import json
 import mmap
 import os
@@ -60,6 +61,8 @@ class JournalWriter:
                               "'taichitrack repair' on it or move it away") from None
         except OSError as exc:
             raise OutputError(self.path, exc.strerror or str(exc)) from None
+        # held until closed: ``repair`` refuses a journal that is still being recorded
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         self._fh = os.fdopen(fd, "wb", buffering=1024 * 1024)
         self.sync_every_s = sync_every_s
         self._dirty_since: float | None = None
@@ -75,8 +78,8 @@ class JournalWriter:
         if kind not in KINDS:
             raise ValueError(f"Expected a record kind in {KINDS}, got {kind!r}")
         payload = bytes(payload)
-        self._fh.write(_HEAD.pack(kind, len(payload), float(t_s), zlib.crc32(payload)))
-        self._fh.write(payload)
+        self._fh.write(_HEAD.pack(kind, len(payload), float(t_s), zlib.crc32(payload))
+                       + payload)
         self.records += 1
         if self._dirty_since is None:
             self._dirty_since = time.monotonic()
@@ -138,10 +141,12 @@ class JournalContents:
 
 
 def read_journal(path) -> JournalContents:
-    """Index every intact record of a journal; stop at the first torn or corrupt one."""
+    """Index every intact record of a journal; stop at the first torn or corrupt one.
+    Raises InputError for a journal that a recorder is still writing."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
+            _check_not_recording(path, fh.fileno())
             size = os.fstat(fh.fileno()).st_size
             data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size else b""
     except FileNotFoundError:
@@ -156,6 +161,15 @@ def read_journal(path) -> JournalContents:
         raise
     contents._data = data if size else None
     return contents
+
+
+def _check_not_recording(path: Path, fd: int) -> None:
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise InputError(path, "is being recorded right now (a recorder holds it); wait for "
+                         "it to finish") from None
+    fcntl.flock(fd, fcntl.LOCK_UN)
 
 
 def _index(path: Path, data) -> JournalContents:

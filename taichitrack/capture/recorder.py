@@ -26,6 +26,7 @@ from ..session.writer import utc_now
 from . import journal as J
 from .protocol import AccelCalibration, FrameParser
 from .replay import JOURNAL_FORMAT, ReplaySummary, replay
+from .sources import CAMERA_TIMEOUT_S
 
 REFERENCE_POSE = ("stand upright facing the camera, feet hip-width apart, arms hanging "
                   "straight down at your sides, palms to the thighs")
@@ -74,25 +75,33 @@ class Recorder:
     Args:
         output: the session file to make (must not exist, nor its journal).
         camera, subject: the calibrated camera and the measured subject.
-        video: a started-able capture.sources.VideoSource; serial: a SerialSource.
+        video: a capture.sources.VideoSource, not yet started; serial: a SerialSource.
         options: RecordOptions. calibration: the sensors' per-axis calibration, or None.
-        say: callable(str) for the guidance lines (stderr); status: callable(str) for the
-            live status line, or None.
+        say: callable(str) for the guidance lines (default: stderr); status:
+            callable(str | None) for the live status line (None: the recording has
+            ended), or None for no status line.
     """
 
     def __init__(self, output, camera: Camera, subject: Subject, video, serial,
                  options: RecordOptions, calibration: AccelCalibration | None = None,
-                 say=print, status=None):
+                 say=None, status=None):
         self.output = Path(output)
         self.journal_path = J.journal_path(self.output)
         if self.output.exists():
             raise OutputError(self.output, "already exists; refusing to overwrite a session")
         self.camera, self.subject, self.video, self.serial = camera, subject, video, serial
-        self.o, self.cal, self.say, self.status = options, calibration, say, status
+        self.o, self.cal, self.status = options, calibration, status
+        self.say = say or (lambda m: print(m, file=sys.stderr))
         self.parser = FrameParser()  # live counters for the status line
         self.counts = {"background": 0, "video": 0, "bytes": 0}
         self._video_times: list[float] = []
-        self._last_data = time.monotonic()  # when serial bytes last arrived
+        now = time.monotonic()
+        self._last_data = self._last_frame = self._last_valid = now
+        self._valid_seen = 0
+        #: (host time, phase) of every phase change: frames go to the phase of their time
+        self._bounds: list[tuple[float, str]] = []
+        self._stop_reason: str | None = None  # set by a signal
+        self.reason, self.t_perform, self.phase = "stopped", None, "ready"
 
     def _header(self) -> dict:
         cam = {k: (v.tolist() if hasattr(v, "tolist") else v)
@@ -108,36 +117,48 @@ class Recorder:
     def run(self) -> ReplaySummary:
         """Record; return what went into the session file. Raises Cancelled when stopped
         before the performance (the journal is then deleted: it holds no performance).
-        Ctrl-C and SIGTERM end the capture; once it has ended, further ones are ignored
-        while the session file is written (the journal keeps everything meanwhile)."""
-        self.journal = J.JournalWriter(self.journal_path, self._header())
+
+        Ctrl-C and SIGTERM (in the main thread) only ask the capture loop to stop, so they
+        never cut a journal record in half; once capture has ended they are ignored while
+        the session file is written (the journal keeps everything meanwhile)."""
         q: queue.Queue = queue.Queue()
         stop = threading.Event()
-        self.reason, self.t_perform, self.phase = "stopped", None, "ready"
-        interrupted = False
-        try:
-            self._capture(q, stop)
-        except KeyboardInterrupt as exc:  # Ctrl-C; the CLI turns SIGTERM into one too
-            self.reason = str(exc) or "stopped by Ctrl-C"
-            interrupted = True
-        finally:
-            with _signals_ignored():
+        with _signals_to(self._on_signal):
+            self.journal = J.JournalWriter(self.journal_path, self._header())
+            failure = None
+            try:
+                self._capture(q, stop)
+            except OSError as exc:  # the journal cannot be written (a full disk)
+                failure = exc
+                self.reason = f"the journal could not be written ({exc.strerror or exc})"
+            finally:
                 stop.set()
                 self.serial.join()
                 self.video.join()
-                self._drain(q, "perform" if self.phase == "done" else self.phase, 0.0)
+                try:
+                    self._drain(q, 0.0)
+                    self.journal.event("stop", time.monotonic(), reason=self.reason)
+                    self.journal.close()
+                except OSError as exc:
+                    failure = failure or exc
                 if self.status is not None:
                     self.status(None)
-                self.journal.event("stop", time.monotonic(), reason=self.reason)
-                self.journal.close()
-        with _signals_ignored():
-            return self._finish(interrupted)
+        if failure is not None:
+            raise OutputError(self.journal_path, f"{self.reason}; what was synced before is "
+                              f"kept: free some space, then run 'taichitrack repair "
+                              f"{self.output}'")
+        with _signals_to(None):
+            return self._finish(self._stop_reason is not None)
+
+    def _on_signal(self, signum, frame) -> None:
+        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        self._stop_reason = self._stop_reason or f"stopped by {name}"
 
     def _capture(self, q: queue.Queue, stop: threading.Event) -> None:
         o = self.o
         self.serial.start(q, stop)
         self.video.start(q, stop)
-        self.phase = "ready" if o.wait_for_enter else "background"
+        self._enter("ready" if o.wait_for_enter else "background", time.monotonic())
         if o.wait_for_enter:
             self.say("1/3 Step out of the camera's view and press Enter.")
         else:
@@ -145,13 +166,35 @@ class Recorder:
         t_phase, last_status = time.monotonic(), 0.0
         while True:
             now = time.monotonic()
-            self.phase, t_phase = self._advance(self.phase, t_phase, now)
-            if self.phase == "done" or not self._drain(q, self.phase, timeout=0.02):
+            if self._stop_reason is not None:
+                self.reason = self._stop_reason
+                return
+            if now - self._last_frame > CAMERA_TIMEOUT_S + 1.0:  # a read that never returns
+                self.reason = f"the camera delivered no frame for {now - self._last_frame:.0f} s"
+                self.journal.event("source_end", now, reason=self.reason)
+                return
+            phase, t_phase = self._advance(self.phase, t_phase, now)
+            if phase != self.phase:
+                self._enter(phase, now)
+            if self.phase == "done" or not self._drain(q, timeout=0.02):
                 return
             self.journal.maybe_sync()
             if self.status is not None and now - last_status >= o.status_every_s:
                 self.status(self._status_line(self.phase, now))
                 last_status = now
+
+    def _enter(self, phase: str, now: float) -> None:
+        self.phase = phase
+        self._bounds.append((now, phase))
+
+    def _phase_at(self, t: float) -> str:
+        """The phase a frame captured at host time ``t`` belongs to."""
+        phase = "ready"
+        for start, name in self._bounds:
+            if start > t:
+                break
+            phase = name
+        return "perform" if phase == "done" else phase
 
     def _finish(self, interrupted: bool) -> ReplaySummary:
         """The journal -> the session file (or nothing, when there was no performance)."""
@@ -160,12 +203,16 @@ class Recorder:
             raise Cancelled(f"{self.output}: {self.reason} before the performance began; "
                             "nothing was written", interrupted)
         self.say(f"Recording ended ({self.reason}); writing {self.output} ...")
+        if self.parser.frames_ok == 0:
+            self.say("Warning: no valid frame came from the sensor box (is --baud right? is "
+                     "it the box's port?); the session has no accelerometer data.")
         try:
             summary = replay(self.journal_path, self.output)
         except Exception as exc:
-            raise OutputError(self.output, f"could not be written ({exc}); the recording is "
-                              f"safe in {self.journal_path}: run 'taichitrack repair "
-                              f"{self.output}'") from None
+            where = (f"the recording is safe in {self.journal_path}: run 'taichitrack repair "
+                     f"{self.output}'" if self.journal_path.exists() else
+                     f"and its journal {self.journal_path} is gone")
+            raise OutputError(self.output, f"could not be written ({exc}); {where}") from None
         self.journal_path.unlink()
         return summary
 
@@ -199,8 +246,9 @@ class Recorder:
             return "done", now
         return phase, t_phase
 
-    def _drain(self, q: queue.Queue, phase: str, timeout: float) -> bool:
-        """Journal every item waiting; False when a source ended."""
+    def _drain(self, q: queue.Queue, timeout: float) -> bool:
+        """Journal every item waiting, each frame in the phase of its capture time; False
+        when a source ended."""
         j = self.journal
         while True:
             try:
@@ -213,7 +261,11 @@ class Recorder:
                 self.parser.feed(payload)
                 self.counts["bytes"] += len(payload)
                 self._last_data = t
+                if self.parser.frames_ok > self._valid_seen:
+                    self._valid_seen, self._last_valid = self.parser.frames_ok, t
             elif kind == "frame":
+                self._last_frame = t
+                phase = self._phase_at(t)
                 if phase == "background":
                     j.append(J.BACKGROUND, payload, t)
                     self.counts["background"] += 1
@@ -231,25 +283,32 @@ class Recorder:
         fps = (len(vt) - 1) / (vt[-1] - vt[0]) if len(vt) > 1 and vt[-1] > vt[0] else 0.0
         t0 = self.t_perform
         p = self.parser
-        quiet = now - self._last_data
-        warn = f"  NO SERIAL DATA for {quiet:.0f} s" if quiet >= 2.0 else ""
+        warn = ""
+        if now - self._last_data >= 2.0:
+            warn += f"  NO SERIAL DATA for {now - self._last_data:.0f} s"
+        elif now - self._last_valid >= 2.0:
+            warn += "  NO VALID FRAMES (wrong --baud?)"
+        if now - self._last_frame >= 1.0:
+            warn += f"  NO VIDEO for {now - self._last_frame:.0f} s"
         return (f"{phase:10s} {now - t0 if t0 else 0.0:7.1f} s  video {fps:4.1f} fps "
                 f"{self.counts['video']:6d} frames  serial {p.frames_ok:7d} frames  "
                 f"CRC failures {p.crc_failures}  lost {p.lost_frames}{warn}")
 
 
 @contextlib.contextmanager
-def _signals_ignored():
-    """Ignore SIGINT and SIGTERM inside the block (main thread only)."""
+def _signals_to(handler):
+    """SIGINT and SIGTERM call ``handler`` (None: ignored) inside the block; main thread
+    only (elsewhere the block runs as it is)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    h = signal.SIG_IGN if handler is None else handler
+    old = {s: signal.signal(s, h) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        for s, prev in old.items():
+            signal.signal(s, prev)
 
 
 def _enter_pressed() -> bool:

@@ -3,7 +3,8 @@
 The session clock's 0 is the first video frame (the start of the reference-pose hold);
 background frames and the accelerometer frames sampled before it get negative times.
 The accelerometer frames' sample times come from the device clock, mapped onto the host's
-clock by :func:`stream.fit_clock` from when they arrived.
+clock from when they arrived (:func:`stream.map_to_session`: one offset per stretch between
+restarts of the box, whose clock then starts again).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ..errors import InputError
 from ..session import SessionWriter
 from .journal import journal_path, read_journal
 from .protocol import AccelCalibration
-from .stream import decode_stream, fit_clock
+from .stream import decode_stream, map_to_session
 
 JOURNAL_FORMAT = "taichitrack-journal"
 
@@ -42,6 +43,7 @@ class ReplaySummary:
     clock_drift: float
     torn_bytes: int
     dropped_frames: int = 0
+    box_restarts: int = 0
     events: tuple = ()
 
 
@@ -89,7 +91,7 @@ def _replay(journal: Path, c, session_path, progress) -> ReplaySummary:
     t0 = c.video[0][0]
     chunks = [b for _, b in c.serial]
     acc = decode_stream(chunks, times=[t for t, _ in c.serial])
-    clock = fit_clock(acc.device_s, acc.arrival_s - t0)
+    t_acc, clock, n_restarts = map_to_session(acc, acc.arrival_s - t0)
     with SessionWriter(session_path, "record", camera, subject, camera.width, camera.height,
                        encoding=encoding) as w:
         dropped = 0
@@ -99,7 +101,7 @@ def _replay(journal: Path, c, session_path, progress) -> ReplaySummary:
             dropped += not _try(w.add_encoded_video_frame, c.frame(entry), entry[0] - t0)
             if progress is not None and k % 50 == 0:
                 progress(k)
-        w.add_accel(acc.counts, acc.t_us, acc.seq, clock(acc.device_s))
+        w.add_accel(acc.counts, acc.t_us, acc.seq, t_acc)
         offset = clock.stored_offset(int(acc.t_us[0])) if len(acc) else clock.offset_s
         w.set_accel_meta(cal.offset, cal.counts_per_g, acc.crc_failures, acc.lost_frames,
                          acc.bytes_dropped, offset, clock.drift)
@@ -107,7 +109,7 @@ def _replay(journal: Path, c, session_path, progress) -> ReplaySummary:
     events = tuple((t - t0, e) for t, e in c.events)
     return ReplaySummary(n_video, n_bg, len(acc), c.video[-1][0] - t0, acc.crc_failures,
                          acc.lost_frames, acc.bytes_dropped, offset, clock.drift,
-                         c.torn, dropped, events)
+                         c.torn, dropped, n_restarts, events)
 
 
 def _try(add, buf, t) -> bool:

@@ -20,6 +20,10 @@ from .quiet import native_stderr_silenced
 
 #: a live camera that delivers no frame for this long is lost, s
 CAMERA_TIMEOUT_S = 2.0
+#: a stream URL's open and read timeouts, ms
+URL_TIMEOUT_MS = 5000
+#: the serial reader's timeout: bytes are stamped at most this late, s
+READ_S = 0.01
 
 
 class VideoSource:
@@ -53,7 +57,9 @@ class VideoSource:
             cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
             cap.set(cv2.CAP_PROP_FPS, fps)
         elif self.is_file or "://" in self.spec:
-            cap = cv2.VideoCapture(self.spec)
+            cap = (cv2.VideoCapture(self.spec) if self.is_file else cv2.VideoCapture(
+                self.spec, cv2.CAP_ANY, [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, URL_TIMEOUT_MS,
+                                         cv2.CAP_PROP_READ_TIMEOUT_MSEC, URL_TIMEOUT_MS]))
         else:
             raise InputError(self.spec, "no such camera: give a camera index (0, 1, ...), a "
                              "video file or a stream URL")
@@ -82,8 +88,12 @@ class VideoSource:
         self._thread.start()
 
     def join(self, timeout: float = 2.0) -> None:
+        """Wait for the reader thread; release the camera once it is out of ``read``
+        (a read that never returns keeps it: releasing under a read is undefined)."""
         if self._thread is not None:
             self._thread.join(timeout)
+            if self._thread.is_alive():
+                return
         self._cap.release()
 
     def _run(self, out: queue.Queue, stop: threading.Event) -> None:
@@ -130,7 +140,9 @@ class SerialSource:
 
         self.url = str(url)
         try:
-            self._port = serial.serial_for_url(self.url, baudrate=baudrate, timeout=0.05)
+            # a read returns what came within READ_S: one chunk per call, whatever the port
+            # (a socket:// port's in_waiting says only 0 or 1)
+            self._port = serial.serial_for_url(self.url, baudrate=baudrate, timeout=READ_S)
         except serial.SerialException as exc:
             text = str(exc)
             hint = (" (add yourself to the 'dialout' group, then log in again)"
@@ -158,7 +170,7 @@ class SerialSource:
         port = self._port
         while not stop.is_set():
             try:
-                data = port.read(max(1, min(port.in_waiting, 65536)))
+                data = port.read(65536)
             except (OSError, self._serial_error) as exc:
                 out.put(("end", time.monotonic(), f"the serial port failed ({exc}; cable "
                          "pulled?)"))

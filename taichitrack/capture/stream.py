@@ -136,3 +136,51 @@ def fit_clock(device_s: np.ndarray, arrival_s: np.ndarray, max_drift: float = 1e
                 drift = 0.0
     offset = float(np.min(a - (1.0 + drift) * d))
     return ClockMap(offset, drift)
+
+
+#: a step of the device clock this far from what seq or the arrival times say is a restart
+RESTART_TOLERANCE_S = 1.0
+
+
+def restarts(stream: AccelStream, arrival_s: np.ndarray | None = None) -> np.ndarray:
+    """Indices k where the box restarted between frames k-1 and k: its clock stepped back,
+    or stepped otherwise than the frame counter (seq, at the nominal 30 Hz) — and, with
+    ``arrival_s`` (K,) host seconds, than the arrival times — say, by more than
+    RESTART_TOLERANCE_S. A restart after 35.8 min of uptime reads as a forward wrap of
+    t_us; the counters and the arrivals tell it apart."""
+    d = np.diff(stream.device_s)
+    steps = (np.diff(stream.seq.astype(np.int64)) % 2**16) / 30.0
+    bad = (d < 0) | (np.abs(d - steps) > RESTART_TOLERANCE_S)
+    if arrival_s is not None:
+        bad |= np.abs(d - np.diff(arrival_s)) > RESTART_TOLERANCE_S
+    return np.flatnonzero(bad) + 1
+
+
+def map_to_session(stream: AccelStream, arrival_s: np.ndarray):
+    """Session times of every frame from the arrival times, restarts of the box included.
+
+    Each stretch between restarts gets its own offset (the lower envelope of its
+    arrivals, as :func:`fit_clock`); the drift is fitted on the longest stretch.
+
+    Args:
+        stream: the decoded frames. arrival_s: (K,) float64 session-clock seconds at which
+            each frame arrived.
+    Returns:
+        t_s: (K,) float64 session seconds; clock: the first stretch's ClockMap (what the
+        session file stores, docs/session-format.md); n_restarts: int.
+    """
+    d, a = stream.device_s, np.asarray(arrival_s, np.float64)
+    cuts = np.concatenate(([0], restarts(stream, a), [len(d)]))
+    stretches = [(lo, hi) for lo, hi in zip(cuts[:-1], cuts[1:]) if hi > lo]
+    if not stretches:
+        return np.zeros(0), ClockMap(), 0
+    lo, hi = max(stretches, key=lambda s: s[1] - s[0])
+    drift = fit_clock(d[lo:hi] - d[lo], a[lo:hi]).drift
+    t_s = np.empty(len(d))
+    maps = []
+    for lo, hi in stretches:
+        dd = d[lo:hi] - d[lo]
+        off = float(np.min(a[lo:hi] - (1.0 + drift) * dd))
+        t_s[lo:hi] = off + (1.0 + drift) * dd
+        maps.append(ClockMap(off - (1.0 + drift) * d[lo], drift))
+    return t_s, maps[0], len(stretches) - 1

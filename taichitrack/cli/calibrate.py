@@ -64,8 +64,9 @@ def calibrate_camera(inputs, board, square, floor, max_views, estimate_k3, outpu
     """
     from tqdm import tqdm
 
-    from ..capture.camera_calibration import Board, format_report, write_camera
+    from ..capture.board import Board
     from ..capture.camera_calibration import calibrate_camera as run_calibration
+    from ..capture.camera_calibration import format_report, write_camera
 
     _check_output(output, force, list(inputs) + [floor])
     b = Board.parse(board, square)

@@ -28,8 +28,8 @@ from ._common import _friendly
 @click.option("--baud", default=115200, show_default=True, help="serial baud rate")
 @click.option("--background-seconds", default=3.0, show_default=True,
               help="length of the empty-scene phase")
-@click.option("--countdown-seconds", type=float,
-              help="time to step in before the reference pose [default: 5, unattended 0]")
+@click.option("--countdown-seconds", default=5.0, show_default=True,
+              help="time to step in before the reference-pose hold")
 @click.option("--reference-seconds", default=2.0, show_default=True,
               help="length of the reference-pose hold (at least 1)")
 @click.option("--yes", is_flag=True, help="unattended: never wait for Enter")
@@ -45,8 +45,6 @@ def record(output, camera_spec, serial_url, camera_calib, subject_path, accel_ca
     OUTPUT.journal at least every half second; if the recorder is killed, run
     'taichitrack repair OUTPUT'.
     """
-    import signal
-
     from ..body.camera import Camera
     from ..body.subject import Subject
     from ..capture.journal import journal_path
@@ -68,9 +66,7 @@ def record(output, camera_spec, serial_url, camera_calib, subject_path, accel_ca
 
         calibration = load_accel_calibration(accel_calib)
     attended = not yes and sys.stdin.isatty()
-    opts = RecordOptions(fps=fps, background_s=background_seconds,
-                         countdown_s=(countdown_seconds if countdown_seconds is not None
-                                      else 5.0 if attended else 0.0),
+    opts = RecordOptions(fps=fps, background_s=background_seconds, countdown_s=countdown_seconds,
                          reference_s=reference_seconds, duration_s=duration,
                          wait_for_enter=attended)
     serial = SerialSource(serial_url, baud)
@@ -79,44 +75,57 @@ def record(output, camera_spec, serial_url, camera_calib, subject_path, accel_ca
     except BaseException:
         serial.join(0.0)
         raise
+    status = None if quiet else _StatusLine()
     rec = Recorder(output, camera, subject, video, serial, opts, calibration,
-                   say=lambda m: click.echo(m, err=True),
-                   status=None if quiet else _status_printer())
-
-    def _stop(signum, frame):  # SIGTERM ends the recording like Ctrl-C
-        raise KeyboardInterrupt("stopped by SIGTERM")
-
-    old = signal.signal(signal.SIGTERM, _stop)
-    try:
-        s = rec.run()
-    finally:
-        signal.signal(signal.SIGTERM, old)
+                   say=status.say if status else lambda m: click.echo(m, err=True),
+                   status=status)
+    s = rec.run()
     click.echo(f"wrote {output}: {s.video_frames} video frames ({s.duration_s:.1f} s), "
                f"{s.background_frames} background frames, {s.accel_frames} accelerometer "
                f"frames ({s.crc_failures} CRC failures, {s.lost_frames} lost)"
-               + (f"; {s.dropped_frames} frames that did not decode left out"
-                  if s.dropped_frames else ""), err=True)
+               + _notes(s), err=True)
 
 
-def _status_printer():
-    """A live status line on stderr: rewritten in place on a terminal, else every 5 s."""
-    import time
+def _notes(s) -> str:
+    """What a replay summary ``s`` has to say beyond the counts."""
+    out = ""
+    if s.dropped_frames:
+        out += f"; {s.dropped_frames} frames that did not decode left out"
+    if s.box_restarts:
+        out += (f"; the sensor box restarted {s.box_restarts} time"
+                f"{'s' if s.box_restarts > 1 else ''} (each stretch timed on its own)")
+    return out
 
-    tty = sys.stderr.isatty()
-    last = [0.0]
 
-    def show(line):
+class _StatusLine:
+    """The live status line on stderr: rewritten in place on a terminal (guidance lines
+    print above it), else printed every 5 s."""
+
+    def __init__(self):
+        self.tty = sys.stderr.isatty()
+        self.shown = False
+        self.last = 0.0
+
+    def __call__(self, line):
+        import time
+
         if line is None:
-            if tty:
-                click.echo("", err=True)
-            return
-        if tty:
-            click.echo(f"\r{line}", err=True, nl=False)
-        elif time.monotonic() - last[0] >= 5.0:
-            last[0] = time.monotonic()
+            self._clear()
+        elif self.tty:
+            click.echo(f"\r{line}\x1b[K", err=True, nl=False)
+            self.shown = True
+        elif time.monotonic() - self.last >= 5.0:
+            self.last = time.monotonic()
             click.echo(line, err=True)
 
-    return show
+    def say(self, message: str) -> None:
+        self._clear()
+        click.echo(message, err=True)
+
+    def _clear(self):
+        if self.shown:
+            click.echo("\r\x1b[K", err=True, nl=False)
+            self.shown = False
 
 
 @click.command()
@@ -138,8 +147,7 @@ def repair(recording):
     s = replay(journal, target)
     journal.unlink()
     torn = f"; {s.torn_bytes} bytes of a torn last record left out" if s.torn_bytes else ""
-    if s.dropped_frames:
-        torn += f"; {s.dropped_frames} frames that did not decode left out"
+    torn += _notes(s)
     click.echo(f"recovered {target}: {s.video_frames} video frames ({s.duration_s:.1f} s), "
                f"{s.background_frames} background frames, {s.accel_frames} accelerometer "
                f"frames{torn}", err=True)

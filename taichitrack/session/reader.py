@@ -38,8 +38,9 @@ class Session:
         if not self.path.is_file():
             journal = self.path.with_name(self.path.name + ".journal")
             if journal.is_file():
-                raise InputError(self.path, f"not found, but an unfinished recording of it is "
-                                 f"in {journal.name}: run 'taichitrack repair {self.path}'")
+                raise InputError(self.path, f"not found, but a recording of it is in "
+                                 f"{journal.name}: still recording, or it did not finish "
+                                 f"(then run 'taichitrack repair {self.path}')")
             raise InputError(self.path, "file not found")
         try:
             is_h5 = h5py.is_hdf5(self.path)
