@@ -161,13 +161,22 @@ class SessionWriter:
         if buf.size > self._row_bytes:  # pragma: no cover - max_frame_bytes leaves room
             raise ValueError(f"Expected an encoded frame of at most {self._row_bytes} bytes, "
                              f"got {buf.size}")
-        g = self._f[group]
-        n = g["t_s"].shape[0]
-        for name in ("data", "nbytes", "t_s"):
-            g[name].resize(n + 1, axis=0)
-        g["data"][n, :buf.size] = buf  # the chunks past the frame stay unwritten (zeros)
-        g["nbytes"][n] = buf.size
-        g["t_s"][n] = t_s
+        data, nbytes, times = self._frame_datasets(group)
+        n = times.shape[0]
+        for ds in (data, nbytes, times):
+            ds.resize(n + 1, axis=0)
+        data[n, :buf.size] = buf  # the chunks past the frame stay unwritten (zeros)
+        nbytes[n] = buf.size
+        times[n] = t_s
+
+    def _frame_datasets(self, group: str):
+        """(data, nbytes, t_s) of /video or /background, looked up once (an h5py lookup
+        costs about as much as writing a small frame)."""
+        cache = self.__dict__.setdefault("_datasets", {})
+        if group not in cache:
+            g = self._f[group]
+            cache[group] = (g["data"], g["nbytes"], g["t_s"])
+        return cache[group]
 
     def _check_encoded(self, buf) -> np.ndarray:
         """An encoded frame in the writer's encoding that decodes to the camera's size."""
