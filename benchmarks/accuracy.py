@@ -1,6 +1,8 @@
 """Accuracy: simulated sessions of every built-in motion and of every BVH clip beside the
-project, tracked with the accelerometers (default method), without them, and with the
-paper's method; errors against the simulator's ground truth."""
+project, tracked with the accelerometers and the camera (default method), without the
+accelerometers, without the camera, and with the paper's method; the default method with
+other particle counts on a subset of them (error against cost); errors against the
+simulator's ground truth."""
 
 from __future__ import annotations
 
@@ -11,12 +13,20 @@ import numpy as np
 
 from .common import MOCAP, SimSpec, md_table, num
 
-#: The three tracker configurations compared (TrackSettings keywords).
+#: The tracker configurations compared (TrackSettings keywords).
 CONFIGS = {
     "default": {"method": "default", "use_accel": True},
     "no-accel": {"method": "default", "use_accel": False},
+    "no-video": {"method": "default", "use_video": False},
     "paper": {"method": "paper", "use_accel": True},
 }
+#: Particles per part of the error-against-cost sweep (default method; the section's own
+#: count, 500, is its default column), and the BVH clips it covers besides every built-in
+#: motion (None: every clip; with one Numba thread per worker the whole sweep costs about
+#: 260 s of CPU time on the project's machine, some 2 minutes of the section on 2 cores).
+SWEEP = (100, 300, 1000, 3000)
+SWEEP_CLIPS: tuple[str, ...] | None = None
+SWEEP_SEP = "@"  # run key of a sweep run: "default@3000"
 GOAL_MM = 40.0
 #: "Clearly worse": the mean MPJPE without accelerometers at least this many times larger.
 CLEARLY_WORSE = 1.2
@@ -33,8 +43,42 @@ def specs(motions, clips, seconds, seed) -> list[SimSpec]:
     return out
 
 
+def in_sweep(spec: SimSpec, quick: bool) -> bool:
+    """Whether the error-against-cost sweep covers ``spec`` (quick runs: every session)."""
+    return (quick or spec.source == "built-in" or SWEEP_CLIPS is None
+            or spec.label in SWEEP_CLIPS)
+
+
+def jobs(spec: SimSpec, particles: int, seed: int, sweep=()) -> list:
+    """The worker tasks (tag, function, args) of one session: every configuration at
+    ``particles`` and the default method at each count of ``sweep`` (run key
+    ``default@N``); the most expensive first."""
+    path = str(spec.path)
+    out = [(("track", spec, f"default{SWEEP_SEP}{p}"), track_task,
+            (path, "default", p, seed)) for p in sorted(set(sweep) - {particles}, reverse=True)]
+    return out + [(("track", spec, c), track_task, (path, c, particles, seed)) for c in CONFIGS]
+
+
+def one_thread_in_workers() -> bool:
+    """In a worker process of the pool, give Numba's parallel kernels one thread (returns
+    whether it did). The workers already fill the cores; OpenMP threads spin-waiting beside
+    other busy processes slow a worker down many times over (measured on this project's
+    2-core machine under load: one 81-frame session in 11.9 s with 2 threads, 0.8 s with
+    one). Results do not depend on the thread count: every kernel's result is that of its
+    serial loop."""
+    import multiprocessing
+
+    if multiprocessing.parent_process() is None:
+        return False
+    import numba
+
+    numba.set_num_threads(1)
+    return True
+
+
 def track_task(path: str, config: str, particles: int, seed: int) -> dict:
     """Track one session with one configuration and evaluate it (runs in a worker)."""
+    one_thread_in_workers()
     from taichitrack.evaluate import evaluate
     from taichitrack.filter.run import track_session
     from taichitrack.filter.settings import TrackSettings
@@ -45,13 +89,22 @@ def track_task(path: str, config: str, particles: int, seed: int) -> dict:
         gt = s.ground_truth
         if gt is None:
             raise ValueError(f"{path} has no ground truth")
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = track_session(s, settings, progress=False)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     n = res.states.shape[0]
     ev = evaluate(res.joints, gt["joints"][:n], res.states, gt["state"][:n])
-    return {"frames": n, "wall_s": wall, "passes_per_frame": float(res.passes.mean()),
+    return {"frames": n, "wall_s": wall, "cpu_s": cpu, "particles": particles,
+            "threads": _threads(),
+            "passes_per_frame": float(res.passes.mean()),
+            "per_joint_mm": {k: float(v) for k, v in ev["per_joint_mm"].items()},
             **{k: float(ev[k]) for k in METRICS}}
+
+
+def _threads() -> int:
+    import numba
+
+    return int(numba.get_num_threads())
 
 
 # -- summary and report -------------------------------------------------------------------------
@@ -83,7 +136,64 @@ def summarize(rows: list[dict]) -> dict:
                         for g, m in means.items()}
         out["paper_ratio"] = {g: m["paper"]["mpjpe_mm"] / m["default"]["mpjpe_mm"]
                               for g, m in means.items()}
+        out["novideo_ratio"] = {g: m["no-video"]["mpjpe_mm"] / m["default"]["mpjpe_mm"]
+                                for g, m in means.items()}
+        nv = [r["runs"]["no-video"]["mpjpe_mm"] for r in ok]
+        out["novideo_worse"] = sum(b > a for a, b in zip(d, nv))
     return out
+
+
+def _groups(rows) -> dict:
+    out = {"built-in": [r for r in rows if r["source"] == "built-in"],
+           "BVH": [r for r in rows if r["source"] == "BVH"], "all": rows}
+    return {g: rs for g, rs in out.items() if rs}
+
+
+def _ok(run) -> bool:
+    return isinstance(run, dict) and "error" not in run
+
+
+def per_joint(rows: list[dict], config: str = "default") -> dict:
+    """{group: {joint: mean over motions of the joint's mean error, mm}} of ``config``,
+    over the motions whose run has per-joint errors."""
+    have = [r for r in rows if _ok(r["runs"].get(config)) and
+            "per_joint_mm" in r["runs"][config]]
+    return {g: {j: float(np.mean([r["runs"][config]["per_joint_mm"][j] for r in rs]))
+                for j in rs[0]["runs"][config]["per_joint_mm"]}
+            for g, rs in _groups(have).items()}
+
+
+def sweep_key(particles: int, base: int) -> str:
+    return "default" if particles == base else f"default{SWEEP_SEP}{particles}"
+
+
+def sweep_summary(rows: list[dict], base: int) -> dict | None:
+    """The error-against-cost sweep: the particle counts (``base``'s runs are the default
+    column), the motions tracked at every count, and per count the means over them (per
+    group) and the cost: frames/s and CPU time per frame over all their frames."""
+    counts = sorted({int(k.split(SWEEP_SEP)[1]) for r in rows for k in r["runs"]
+                     if k.startswith("default" + SWEEP_SEP)} | {base})
+    if len(counts) < 2:
+        return None
+    keys = {p: sweep_key(p, base) for p in counts}
+    full = [r for r in rows if all(_ok(r["runs"].get(k)) for k in keys.values())]
+    if not full:
+        return {"counts": counts, "motions": [], "by_count": {}}
+    by = {}
+    for p, k in keys.items():
+        runs = [r["runs"][k] for r in full]
+        frames = sum(x["frames"] for x in runs)
+        wall = sum(x["wall_s"] for x in runs)
+        cpu = [x.get("cpu_s") for x in runs]
+        by[p] = {"means": {g: {m: float(np.mean([r["runs"][k][m] for r in rs]))
+                               for m in METRICS} for g, rs in _groups(full).items()},
+                 "frames": frames, "wall_s": wall, "fps": frames / wall,
+                 "s_per_frame": wall / frames,
+                 "cpu_per_frame": None if None in cpu else sum(cpu) / frames,
+                 "passes": float(np.mean([x["passes_per_frame"] for x in runs])),
+                 "per_motion": {r["label"]: r["runs"][k]["mpjpe_mm"] for r in full}}
+    return {"counts": counts, "motions": [r["label"] for r in full],
+            "sources": {r["label"]: r["source"] for r in full}, "by_count": by}
 
 
 def _cell(run, metric):
@@ -105,29 +215,35 @@ def render(res: dict) -> str:
         f"Simulated sessions (seed {res['seed']}, 10 fps, 320×240, simulator defaults) of "
         f"every built-in motion and {clips}, {length}; tracked with {res['particles']} "
         "particles per part, tracker seed " f"{res['seed']}. Columns: **default** = "
-        "`--method default` with the accelerometers, **no-accel** = `--no-accel`, "
+        "`--method default` with the accelerometers and the camera, **no-accel** = "
+        "`--no-accel` (camera only), **no-video** = `--no-video` (accelerometers only), "
         "**paper** = `--method paper`. Errors are over all frames against the simulator's "
         "ground truth; means are over motions (unweighted).")
     lines.append("")
-    head = ["motion", "source", "frames", "default", "no-accel", "paper",
-            "no-accel ÷ default", f"default ≤ {GOAL_MM:.0f} mm"]
+    head = ["motion", "source", "frames", *CONFIGS, "no-accel ÷ default",
+            "no-video ÷ default", f"default ≤ {GOAL_MM:.0f} mm"]
     table = []
     for r in rows:
-        d, na = r["runs"].get("default"), r["runs"].get("no-accel")
-        good = isinstance(d, dict) and "error" not in d
-        ratio = num(na["mpjpe_mm"] / d["mpjpe_mm"], 2) if good and isinstance(na, dict) \
-            and "error" not in na else "–"
+        d = r["runs"].get("default")
+        good = _ok(d)
+
+        def ratio(c, d=d, r=r, good=good):
+            o = r["runs"].get(c)
+            return num(o["mpjpe_mm"] / d["mpjpe_mm"], 2) if good and _ok(o) else "–"
+
         frames = d["frames"] if good else "–"
         table.append([r["label"], r["source"], frames,
-                      *(_cell(r["runs"].get(c), "mpjpe_mm") for c in CONFIGS), ratio,
+                      *(_cell(r["runs"].get(c), "mpjpe_mm") for c in CONFIGS),
+                      ratio("no-accel"), ratio("no-video"),
                       ("yes" if d["mpjpe_mm"] <= GOAL_MM else "no") if good else "–"])
     for g, m in summ["means"].items():
         table.append([f"**mean, {g}** ({summ['n'][g]})", "", "",
                       *(f"**{num(m[c]['mpjpe_mm'])}**" for c in CONFIGS),
                       f"**{num(summ['ratio'][g], 2)}**",
+                      f"**{num(summ['novideo_ratio'][g], 2)}**",
                       "yes" if m["default"]["mpjpe_mm"] <= GOAL_MM else "no"])
-    lines += ["MPJPE (mm, 15 joints, world frame):", "", md_table(head, table, {2, 3, 4, 5, 6}),
-              ""]
+    lines += ["MPJPE (mm, 15 joints, world frame):", "",
+              md_table(head, table, set(range(2, len(head) - 1))), ""]
     head = ["motion", *(f"root-rel. {c}" for c in CONFIGS), *(f"angle {c}" for c in CONFIGS),
             "p95 frame MPJPE default", "passes per frame default"]
     table = [[r["label"], *(_cell(r["runs"].get(c), "root_relative_mpjpe_mm") for c in CONFIGS),
@@ -145,6 +261,8 @@ def render(res: dict) -> str:
               f"fits poorly is passed over again, at most {_most_passes()} times in all):",
               "", md_table(head, table), ""]
     lines += _verdicts(summ)
+    lines += _per_joint_lines(rows)
+    lines += _sweep_lines(res)
     errors = [(r["label"], c, run["error"]) for r in rows for c, run in r["runs"].items()
               if isinstance(run, dict) and "error" in run]
     if r_err := [r for r in rows if r.get("sim_error")]:
@@ -153,10 +271,15 @@ def render(res: dict) -> str:
         lines += ["", "Failures:", ""]
         lines += [f"- {lab} ({what}): `{msg}`" for lab, what, msg in errors]
     sim = f"simulation {res['sim_s']:.0f} s" if res["sim_s"] else "sessions cached"
-    lines += ["", f"Section time {res['wall_s']:.0f} s with {res['jobs']} worker process(es) "
-              f"({sim}, tracking {res['track_s']:.0f} s of worker time, {res['frames']} frames "
-              "tracked in all). Tracking speed is not measured here (workers run side by "
-              "side); see Speed."]
+    threads = sorted({run["threads"] for r in rows for run in r["runs"].values()
+                      if _ok(run) and "threads" in run})
+    thr = (f", Numba on {' or '.join(map(str, threads))} thread(s) per worker" if threads
+           else "")
+    lines += ["", f"Section time {res['wall_s']:.0f} s with {res['jobs']} worker process(es)"
+              f"{thr} ({sim}, tracking {res['track_s']:.0f} s of worker time, "
+              f"{res['frames']} frames tracked in all). Tracking speed is not measured here "
+              "(workers run side by side; the sweep's frames/s compare the particle counts "
+              "with each other); see Speed for the tracker alone."]
     return "\n".join(lines)
 
 
@@ -169,7 +292,7 @@ def _most_passes() -> int:
 def _verdicts(summ) -> list[str]:
     means = summ["means"]
     if "all" not in means:
-        return ["No motion was tracked in all three configurations: no verdict."]
+        return [f"No motion was tracked in all {len(CONFIGS)} configurations: no verdict."]
     shown = [g for g in means if g != "all"] + (["all"] if len(means) > 2 else [])
     parts = [f"{g} {num(means[g]['default']['mpjpe_mm'])} mm "
              f"({'holds' if means[g]['default']['mpjpe_mm'] <= GOAL_MM else 'does not hold'})"
@@ -187,6 +310,15 @@ def _verdicts(summ) -> list[str]:
                f"MPJPE ratio no-accel ÷ default = {r['all']:.2f} ({groups}; criterion "
                f"≥ {CLEARLY_WORSE:.2f}); no-accel is worse on {summ['noaccel_worse']} of "
                f"{n} motions.")
+    v = summ["novideo_ratio"]
+    out.append(f"- **No video** (accelerometers only) vs default: mean MPJPE "
+               f"{num(means['all']['no-video']['mpjpe_mm'])} mm, ratio no-video ÷ default = "
+               f"{v['all']:.2f} (" + ", ".join(f"{g} {v[g]:.2f}" for g in shown if g != "all")
+               + f"); no-video is worse on {summ['novideo_worse']} of {n} motions. Root-"
+               f"relative MPJPE {num(means['all']['no-video']['root_relative_mpjpe_mm'])} "
+               f"mm against {num(means['all']['default']['root_relative_mpjpe_mm'])}: the "
+               "accelerometers (gravity term only in the default method) give the "
+               "segments' tilt, not where the body is, which only the camera observes.")
     p = summ["paper_ratio"]
     out.append(f"- **Paper's method** vs default: mean MPJPE ratio paper ÷ default = "
                f"{p['all']:.2f} (" + ", ".join(f"{g} {p[g]:.2f}" for g in shown if g != "all")
@@ -195,3 +327,147 @@ def _verdicts(summ) -> list[str]:
         out.append(f"- Left out of the means (a configuration failed): "
                    f"{', '.join(summ['incomplete'])}.")
     return out
+
+
+# -- per joint --------------------------------------------------------------------------------
+#: joints by where they are on the body (where the errors concentrate)
+JOINT_GROUPS = {
+    "torso (pelvis, neck, head)": ("pelvis", "neck", "head"),
+    "shoulders": ("l_shoulder", "r_shoulder"), "elbows": ("l_elbow", "r_elbow"),
+    "wrists": ("l_wrist", "r_wrist"), "hips": ("l_hip", "r_hip"),
+    "knees": ("l_knee", "r_knee"), "ankles": ("l_ankle", "r_ankle"),
+}
+
+
+def _per_joint_lines(rows) -> list[str]:
+    pj = per_joint(rows)
+    if not pj:
+        return []
+    groups = list(pj)
+    joints = list(pj[groups[0]])
+    have = [r for r in rows if _ok(r["runs"].get("default"))
+            and "per_joint_mm" in r["runs"]["default"]]
+
+    def worst(j):
+        r = max(have, key=lambda r: r["runs"]["default"]["per_joint_mm"][j])
+        return f"{r['label']} ({num(r['runs']['default']['per_joint_mm'][j])})"
+
+    table = [[f"`{j}`", *(num(pj[g][j]) for g in groups), worst(j)] for j in joints]
+    grp = []
+    for name, js in JOINT_GROUPS.items():
+        grp.append([f"*{name}*", *(num(np.mean([pj[g][j] for j in js])) for g in groups), ""])
+    n = {g: len(rs) for g, rs in _groups(have).items()}
+    lines = ["", "Per-joint error, default method (mm, mean over motions of each joint's mean "
+             "error over the frames; *worst motion* is the motion with the joint's largest "
+             "error), and the joints grouped from the pelvis out:", "",
+             md_table(["joint", *(f"{g} ({n[g]})" for g in groups), "worst motion (mm)"],
+                      table + grp, set(range(1, len(groups) + 1))), ""]
+    g = "all" if "all" in pj else groups[0]
+    order = sorted(joints, key=lambda j: -pj[g][j])
+
+    def mean(name, grp=g):
+        return float(np.mean([pj[grp][j] for j in JOINT_GROUPS[name]]))
+
+    core = mean("torso (pelvis, neck, head)")
+    per = "; ".join(f"{grp}: wrists {num(mean('wrists', grp))} mm, ankles "
+                    f"{num(mean('ankles', grp))}, torso "
+                    f"{num(mean('torso (pelvis, neck, head)', grp))}" for grp in groups)
+    lines.append(f"Where the errors concentrate ({g}): the largest are "
+                 + ", ".join(f"`{j}` {num(pj[g][j])} mm" for j in order[:3])
+                 + f", the smallest `{order[-1]}` {num(pj[g][order[-1]])} mm; the wrists "
+                 f"average {mean('wrists') / core:.1f} times the torso's joints, the ankles "
+                 f"{mean('ankles') / core:.1f} times ({per}).")
+    return lines
+
+
+# -- error against cost -----------------------------------------------------------------------
+def _sweep_lines(res) -> list[str]:
+    sw = sweep_summary(res["rows"], res["particles"])
+    if sw is None:
+        return []
+    counts, by = sw["counts"], sw["by_count"]
+    if not by:
+        return ["", "Error against cost: no motion was tracked at every particle count."]
+    groups = list(by[counts[0]]["means"])
+    n = {g: sum(1 for m in sw["motions"] if g == "all" or sw["sources"][m] == g)
+         for g in groups}
+    table = []
+    for p in counts:
+        b = by[p]
+        table.append([f"**{p}**" if p == res["particles"] else p,
+                      *(num(b["means"][g]["mpjpe_mm"]) for g in groups),
+                      num(b["means"]["all"]["root_relative_mpjpe_mm"]),
+                      num(b["means"]["all"]["angle_error_deg"]), num(b["passes"], 2),
+                      num(b["fps"], 1), num(1000 * b["s_per_frame"], 1),
+                      num(None if b["cpu_per_frame"] is None else 1000 * b["cpu_per_frame"],
+                          1)])
+    every = len(sw["motions"]) == len(res["rows"])
+    which = f"all {len(sw['motions'])} motions above" if every else \
+        f"{len(sw['motions'])} of the motions: " + ", ".join(sw["motions"])
+    lines = [
+        "", f"**Error against cost**: the default method at {', '.join(map(str, counts))} "
+        f"particles per part (the {res['particles']} row is the default column above) on "
+        f"{which}. MPJPE and the other errors are means over these motions; frames/s and "
+        f"ms/frame are over all their frames, wall time in the worker processes "
+        f"({res['jobs']} side by side, one Numba thread each; the whole `track_session` "
+        "call, background model and initialisation included; anything else running on "
+        "the machine slows them), *CPU ms/frame* the worker's processor time per frame "
+        "(the plot's cost: other processes do not change it; Speed times the tracker "
+        "alone on both cores):", "",
+        md_table(["particles per part", *(f"MPJPE {g} ({n[g]})" for g in groups),
+                  "root-rel. all", "angle all (deg)", "passes per frame", "frames/s",
+                  "ms/frame", "CPU ms/frame"], table), ""]
+    if res.get("plots", {}).get("cost"):
+        lines += [f"![MPJPE against CPU time per frame, by particle count]"
+                  f"({res['plots']['cost']})", ""]
+    table = [[m, sw["sources"][m], *(num(by[p]["per_motion"][m]) for p in counts)]
+             for m in sw["motions"]]
+    lines += ["MPJPE per motion (mm) by particles per part:", "",
+              md_table(["motion", "source", *map(str, counts)], table,
+                       set(range(2, len(counts) + 2))), ""]
+    lo, hi = by[counts[0]], by[counts[-1]]
+    cost = "cpu_per_frame" if lo["cpu_per_frame"] and hi["cpu_per_frame"] else "s_per_frame"
+    best = min(counts, key=lambda p: by[p]["means"]["all"]["mpjpe_mm"])
+    lines.append(f"From {counts[0]} to {counts[-1]} particles per part the mean MPJPE goes "
+                 f"from {num(lo['means']['all']['mpjpe_mm'])} to "
+                 f"{num(hi['means']['all']['mpjpe_mm'])} mm at "
+                 f"{hi[cost] / lo[cost]:.1f} times the "
+                 f"{'CPU ' if cost == 'cpu_per_frame' else ''}time per frame; the lowest "
+                 f"mean is at {best} ({num(by[best]['means']['all']['mpjpe_mm'])} mm).")
+    return lines
+
+
+def plots(res: dict, report) -> dict:
+    """The error-against-cost PNG beside ``report``; {"cost": relative link} (empty when
+    the sweep has no complete motion)."""
+    from . import plots as P
+
+    sw = sweep_summary(res["rows"], res["particles"])
+    if not sw or not sw["by_count"]:
+        return {}
+    counts, by = sw["counts"], sw["by_count"]
+    fig, ax = P.figure(7.5, 4.2)
+    cpu = all(by[p]["cpu_per_frame"] for p in counts)  # robust to other processes
+    x = [1000 * by[p]["cpu_per_frame" if cpu else "s_per_frame"] for p in counts]
+    colours = {"built-in": P.BLUE, "BVH": P.ORANGE, "all": P.GREY}
+    for g in by[counts[0]]["means"]:
+        y = [by[p]["means"][g]["mpjpe_mm"] for p in counts]
+        k = sum(1 for m in sw["motions"] if g == "all" or sw["sources"][m] == g)
+        ax.plot(x, y, marker="o", color=colours.get(g, P.GREEN), label=f"mean, {g} ({k})",
+                linestyle="--" if g == "all" else "-")
+        if g == "all":
+            for xi, yi, p in zip(x, y, counts):
+                ax.annotate(f"{p}", (xi, yi), textcoords="offset points", xytext=(4, 4),
+                            fontsize=8)
+    ax.axhline(GOAL_MM, color=P.RED, linewidth=0.8, linestyle=":")
+    ax.text(0.01, GOAL_MM, f" {GOAL_MM:.0f} mm goal", transform=ax.get_yaxis_transform(),
+            fontsize=8, color=P.RED, va="bottom")
+    ax.set_xscale("log")
+    ax.set_xticks(x, [f"{v:.3g}" for v in x])  # the measured points, not powers of ten
+    ax.set_xticks([], minor=True)
+    P.style(ax, "MPJPE against cost, default method (points: particles per part)",
+            f"{'CPU ' if cpu else ''}ms per frame (one thread, log scale)" if cpu else
+            "ms per frame (worker wall time, log scale)", "MPJPE (mm)")
+    ax.legend(fontsize=8, frameon=False)
+    png = P.save(fig, P.plot_dir(report) / "accuracy-cost.png")
+    return {"cost": P.link(report, png)}

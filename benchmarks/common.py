@@ -60,23 +60,28 @@ def source_hash() -> str:
 @dataclass(frozen=True)
 class SimSpec:
     """One simulated session: a built-in motion or a BVH clip, default simulator options
-    (10 fps, 320x240) except the length."""
+    (10 fps, 320x240) except the length and ``options``: (SimOptions field, value) pairs
+    (the robustness sweeps; named in the file name)."""
 
     label: str
     motion: str | None = None
     bvh: str | None = None
     seconds: float | None = None  # None: the motion's own length (a BVH clip: the whole clip)
     seed: int = 0
+    options: tuple[tuple[str, float], ...] = ()
 
     @property
     def source(self) -> str:
         return "built-in" if self.bvh is None else "BVH"
 
-    def key(self) -> str:
+    def sim_options(self):
         from taichitrack.simulate.session import SimOptions
 
+        return SimOptions(seconds=self.seconds, **dict(self.options))
+
+    def key(self) -> str:
         d = {"motion": self.motion, "seed": self.seed, "simulator": simulator_hash(),
-             "options": dataclasses.asdict(SimOptions(seconds=self.seconds))}
+             "options": dataclasses.asdict(self.sim_options())}
         if self.bvh is not None:
             d["bvh"] = hashlib.sha1(Path(self.bvh).read_bytes()).hexdigest()
         return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
@@ -84,7 +89,8 @@ class SimSpec:
     @property
     def stem(self) -> str:
         length = "" if self.seconds is None else f"-{self.seconds:g}s"
-        return f"{self.label}{length}-seed{self.seed}"
+        opts = "".join(f"-{k}{v:g}" for k, v in self.options)
+        return f"{self.label}{opts}{length}-seed{self.seed}"
 
     @property
     def path(self) -> Path:
@@ -100,7 +106,7 @@ class SimSpec:
 def simulate_spec(spec: SimSpec, path) -> dict:
     """Simulate ``spec`` to ``path``, its place in the cache (given by the caller: a worker
     could see another simulator source), atomically; nothing to do when it is there."""
-    from taichitrack.simulate.session import SimOptions, simulate_session
+    from taichitrack.simulate.session import simulate_session
 
     path = Path(path)
     if path.is_file():
@@ -108,7 +114,7 @@ def simulate_spec(spec: SimSpec, path) -> dict:
     SESSIONS_DIR.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh, seed=spec.seed,
-                            options=SimOptions(seconds=spec.seconds), progress=False)
+                            options=spec.sim_options(), progress=False)
     for old in spec.stale():
         old.unlink(missing_ok=True)
     return {"path": str(path), "cached": False, "wall_s": time.perf_counter() - t0, **info}

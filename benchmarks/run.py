@@ -7,8 +7,9 @@ docs/benchmarks.md (``make bench``).
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
 
 Simulated sessions are cached in out/bench/sessions/ (git-ignored), keyed by their
-parameters and the simulator's source; ``--fresh`` simulates them again. Accuracy runs in
-``--jobs`` worker processes; speed and memory always run alone, one measurement at a time.
+parameters and the simulator's source; ``--fresh`` simulates them again. Accuracy (and
+robustness, its sweeps of worse conditions) runs in ``--jobs`` worker processes; speed and
+memory always run alone, one measurement at a time.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/run.py` puts only benchmarks/ there
     sys.path.insert(0, str(ROOT))
 
-SECTIONS = ("accuracy", "speed", "memory")
-TITLES = {"accuracy": "Accuracy", "speed": "Speed", "memory": "Memory"}
+SECTIONS = ("accuracy", "speed", "memory", "robustness")
+TITLES = {"accuracy": "Accuracy", "speed": "Speed", "memory": "Memory",
+          "robustness": "Robustness"}
 QUICK_MOTIONS = ("hands-on-hips", "tai-chi")
 
 
@@ -47,10 +49,13 @@ class Plan:
     motions: tuple[str, ...] = ()
     clips: list = field(default_factory=list)
     seconds: float | None = None       # accuracy and speed sessions; None = own length
-    sweep: tuple[int, ...] = (100, 300, 1000)
+    sweep: tuple[int, ...] = (100, 300, 1000, 3000)
+    acc_sweep: tuple[int, ...] = (100, 300, 1000, 3000)  # accuracy: error against cost
     mem_seconds: tuple[float, float] = (60.0, 600.0)
     mem_max_frames: int = 600
     idle_wait_s: float = 60.0
+    robust_motions: tuple[str, ...] = ()   # robustness: base motions and variant keys
+    robust_variants: tuple[str, ...] = ()
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -66,7 +71,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="particles per part for accuracy, memory and the headline speed "
                          "(default 500)")
     ap.add_argument("--sweep", default=None,
-                    help="particle counts for the speed sweep (default 100,300,1000)")
+                    help="particle counts for the speed sweep (default 100,300,1000,3000)")
     ap.add_argument("--repeats", type=int, default=None,
                     help="speed runs per particle count, best kept (default 2; --quick 1)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
@@ -99,15 +104,18 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def make_plan(args) -> Plan:
+    from benchmarks import robustness
     from benchmarks.accuracy import bvh_clips
     from taichitrack.simulate.motions import BUILTIN
 
     p = Plan(sections=args.only or SECTIONS, particles=args.particles, seed=args.seed,
              jobs=args.jobs, full=args.full, quick=args.quick, repeats=args.repeats or 2,
              motions=tuple(BUILTIN), clips=bvh_clips(), idle_wait_s=args.idle_wait)
+    p.robust_motions, p.robust_variants = robustness.selection(args.quick)
     if args.quick:
         p.motions, p.clips, p.seconds = QUICK_MOTIONS, p.clips[:1], 8.0
         p.sweep, p.repeats = (100,), args.repeats or 1
+        p.acc_sweep = (100, 1000)
         p.mem_seconds, p.mem_max_frames = (20.0, 60.0), 200
     if args.sweep is not None:
         p.sweep = args.sweep
@@ -142,16 +150,16 @@ def run_tasks(jobs: int, first: list, on_done) -> None:
 def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> dict:
     """Simulate every session needed (cached ones are skipped) and track the accuracy
     sessions in all configurations, in the pool. Returns per-spec outcomes."""
-    from benchmarks.accuracy import CONFIGS, track_task
+    from benchmarks.accuracy import in_sweep, jobs
     from benchmarks.common import simulate_spec
 
     specs = list(dict.fromkeys(acc_specs + other_specs))  # unique, in order
     acc = set(acc_specs)
     sims, tracks = {}, {s: {} for s in acc_specs}
 
-    def track_jobs(spec):
-        return [(("track", spec, c), track_task, (str(spec.path), c, plan.particles, plan.seed))
-                for c in CONFIGS] if spec in acc else []
+    def track_jobs(spec):  # every configuration, and the particle sweep where in_sweep says
+        sweep = plan.acc_sweep if in_sweep(spec, plan.quick) else ()
+        return jobs(spec, plan.particles, plan.seed, sweep) if spec in acc else []
 
     def on_done(tag, out):
         kind, spec = tag[0], tag[1]
@@ -212,13 +220,14 @@ def accuracy_result(plan, acc_specs, outcome, wall_s) -> dict:
 
 
 def speed_result(plan, spec, log) -> dict:
-    from benchmarks import speed
+    from benchmarks import kernels, speed
     from benchmarks.common import session_facts
 
     t0 = time.perf_counter()
     res = speed.measure(spec.path, plan.particles, plan.sweep, plan.repeats, plan.seed,
                         idle_wait_s=plan.idle_wait_s, log=log)
     res["first_run"] = speed.first_run(spec.path, plan.particles, plan.seed, log)
+    res["kernels"] = kernels.measure(spec.path, plan.particles, plan.seed, log=log)
     res.update(session=session_facts(spec.path), seed=plan.seed,
                wall_s=time.perf_counter() - t0)
     return res
@@ -234,6 +243,18 @@ def memory_result(plan, specs, outcome, log) -> dict:
     res = memory.measure(short, long, plan.mem_max_frames, plan.full, plan.particles,
                          plan.seed, log)
     res["wall_s"] = time.perf_counter() - t0
+    return res
+
+
+def robustness_result(plan, specs, report: Path, log) -> dict:
+    """The robustness sweeps in the worker pool (``run_tasks``) and their plot, a PNG in
+    the folder beside the report."""
+    from benchmarks import plots, robustness
+
+    res = robustness.measure(plan, specs, run_tasks, log)
+    png = robustness.plot(res, plots.plot_dir(report) / "robustness.png")
+    res["plot"] = plots.link(report, png)
+    log(f"[robustness] wrote {png}")
     return res
 
 
@@ -312,7 +333,7 @@ def command_line(argv) -> str:
 
 
 def main(argv=None) -> int:
-    from benchmarks import accuracy, memory, speed
+    from benchmarks import accuracy, memory, robustness, speed
     from benchmarks.common import (
         BENCH_DIR,
         SimSpec,
@@ -348,8 +369,9 @@ def main(argv=None) -> int:
         (mem_specs if "memory" in plan.sections else [])
     if "accuracy" in plan.sections and not plan.clips:
         log(f"[accuracy] no BVH clips: {accuracy.MOCAP} is absent; skipping them")
+    rob_specs = robustness.specs(plan) if "robustness" in plan.sections else []
     if args.fresh:
-        for s in set(acc_specs + others):
+        for s in set(acc_specs + others + rob_specs):
             s.path.unlink(missing_ok=True)
 
     t0 = time.perf_counter()
@@ -364,14 +386,21 @@ def main(argv=None) -> int:
     if "accuracy" in plan.sections:
         res = accuracy_result(plan, acc_specs, outcome, pool_s)
         results["accuracy"] = res
+        res["plots"] = accuracy.plots(res, out_path)
         blocks["accuracy"] = section_block("accuracy", accuracy.render(res), meta)
         timings["simulation + accuracy"] = pool_s
     elif others:
         timings["simulation"] = pool_s
+    if "robustness" in plan.sections:  # in the pool, before the sections that run alone
+        res = robustness_result(plan, rob_specs, out_path, log)
+        results["robustness"] = res
+        blocks["robustness"] = section_block("robustness", robustness.render(res), meta)
+        timings["robustness"] = res["wall_s"]
     if "speed" in plan.sections:
         log("[speed] running alone, serially")
         res = speed_result(plan, speed_spec, log)
         results["speed"] = res
+        res["plots"] = speed.plots(res, out_path)
         blocks["speed"] = section_block("speed", speed.render(res), meta)
         timings["speed"] = res["wall_s"]
     if "memory" in plan.sections:

@@ -9,6 +9,8 @@ import os
 import tempfile
 import time
 
+import numpy as np
+
 from .common import (
     TMP_DIR,
     CpuWatch,
@@ -27,7 +29,8 @@ BUSY = 0.25  # other processes' CPUs above which a measurement counts as disturb
 EXTRA_TRIES = 2
 
 
-def _timed(session, particles: int, seed: int, max_frames=None) -> dict:
+def _timed(session, particles: int, seed: int, max_frames=None):
+    """One ``track_session`` run: its summary and the TrackResult."""
     from taichitrack.filter.run import track_session
     from taichitrack.filter.settings import TrackSettings
 
@@ -39,7 +42,22 @@ def _timed(session, particles: int, seed: int, max_frames=None) -> dict:
     n = int(res.states.shape[0])
     return {"particles": particles, "frames": n, "wall_s": wall, "fps": n / wall,
             "other_cpus": cpu.other_cores,
-            "timings": {k: float(v) for k, v in res.timings.items()}}
+            "timings": {k: float(v) for k, v in res.timings.items()}}, res
+
+
+def _write_s(path, res, repeats: int) -> float:
+    """Least seconds ``write_tracking`` (what ``taichitrack track`` does at the end) takes
+    to store ``res`` in a throw-away copy of the session (copying it not timed)."""
+    from taichitrack.session import write_tracking
+
+    best = float("inf")
+    for _ in range(repeats):
+        with scratch_copy(path) as copy:
+            t0 = time.perf_counter()
+            write_tracking(copy, res.states, res.joints, res.confidence,
+                           res.settings.to_dict(), res.elapsed_s)
+            best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def measure(path, particles: int, sweep, repeats: int, seed: int, idle_wait_s: float = 60.0,
@@ -57,14 +75,18 @@ def measure(path, particles: int, sweep, repeats: int, seed: int, idle_wait_s: f
         _timed(s, particles, seed, max_frames=WARMUP_FRAMES)
         out["warmup_s"] = time.perf_counter() - t0
         for p in counts:
-            tries = [_timed(s, p, seed) for _ in range(repeats)]
+            tries = []
+            for _ in range(repeats):
+                summary, res = _timed(s, p, seed)
+                tries.append(summary)
             for _ in range(EXTRA_TRIES):  # disturbed by other processes: try again
                 if min(tries, key=lambda r: r["wall_s"])["other_cpus"] <= BUSY:
                     break
                 wait_for_idle(min(idle_wait_s, 20.0), log=log)
-                tries.append(_timed(s, p, seed))
+                tries.append(_timed(s, p, seed)[0])
             best = min(tries, key=lambda r: r["wall_s"])
             best["all_wall_s"] = [r["wall_s"] for r in tries]
+            best["write_s"] = _write_s(path, res, repeats)
             runs[p] = best
             log(f"[speed] {p} particles: {best['fps']:.1f} frames/s "
                 f"({best['frames']} frames in {best['wall_s']:.2f} s, best of {len(tries)}; "
@@ -117,20 +139,11 @@ def render(res: dict) -> str:
         f"({h['frames']} frames in {h['wall_s']:.2f} s, "
         f"{1000 * h['wall_s'] / h['frames']:.1f} ms/frame).",
         "",
-        f"Stages at {res['particles']} particles (`TrackResult.timings`; `init` is the first "
-        "frame's initial-pose search, `other` the rest of the wall time: background model, "
-        "accelerometer resampling, joints):",
-        "",
     ]
-    rows = []
-    # "filter: <stage>" keys split the "filter" time; they are not added again
-    other = h["wall_s"] - sum(v for k, v in h["timings"].items() if ":" not in k)
-    for k, v in [*h["timings"].items(), ("other", other)]:
-        rows.append([k, num(v, 2), num(1000 * v / h["frames"], 2),
-                     f"{100 * v / h['wall_s']:.0f} %"])
-    rows.append(["**total**", num(h["wall_s"], 2), num(1000 * h["wall_s"] / h["frames"], 2),
-                 "100 %"])
-    lines += [md_table(["stage", "time (s)", "ms/frame", "share"], rows), ""]
+    lines += _stage_table(res)
+    if res.get("plots", {}).get("stages"):
+        lines += [f"![Seconds per frame by stage against the particle count]"
+                  f"({res['plots']['stages']})", ""]
     rows = [[r["particles"], r["frames"], num(r["wall_s"], 2), num(r["fps"], 1),
              num(1000 * r["wall_s"] / r["frames"], 1), num(r["other_cpus"], 2)]
             for r in res["runs"]]
@@ -150,5 +163,94 @@ def render(res: dict) -> str:
                       ["warm Numba cache", num(w["wall_s"]), num(w["other_cpus"], 2)],
                       ["compile overhead (cold − warm)", num(c["wall_s"] - w["wall_s"]), ""]]),
             ""]
+    if res.get("kernels"):
+        from .kernels import render as kernels_render
+
+        lines += [kernels_render(res["kernels"]), ""]
     lines.append(f"Section time {res['wall_s']:.0f} s.")
     return "\n".join(lines)
+
+
+# -- stages -----------------------------------------------------------------------------------
+#: (label, seconds of a run): track_session's own timers (TrackResult.timings: "decode",
+#: "silhouette", "filter", "init", and Tracker.timing's per-stage "filter: ..." sums, which
+#: include the first frame's settling iterations), the rest of the wall time, and
+#: write_tracking timed by the benchmark
+STAGES = (
+    ("decoding (JPEG)", lambda r, t: t["decode"]),
+    ("silhouettes (background, mask, scorer)", lambda r, t: t["silhouette"]),
+    ("torso filter", lambda r, t: t["filter: torso"]),
+    ("upper arms and thighs filters", lambda r, t: t["filter: upper arms and thighs"]),
+    ("forearms and shanks filters", lambda r, t: t["filter: forearms and shanks"]),
+    ("other filter work", lambda r, t: t["filter"] + t["init"] - t["filter: torso"]
+     - t["filter: upper arms and thighs"] - t["filter: forearms and shanks"]),
+    ("setup and the rest", lambda r, t: r["wall_s"] - t["decode"] - t["silhouette"]
+     - t["filter"] - t["init"]),
+    ("writing results", lambda r, t: r["write_s"]),
+)
+
+
+def stages(run: dict) -> dict:
+    """Seconds per frame of each of STAGES in one run (summary of ``_timed``)."""
+    n = run["frames"]
+    return {label: f(run, run["timings"]) / n for label, f in STAGES}
+
+
+def _stage_table(res: dict) -> list[str]:
+    runs = [r for r in res["runs"] if "write_s" in r]
+    if not runs:
+        return []
+    head = res["headline"]
+    cols = [stages(r) for r in runs]
+    h = stages(head)
+    total_h = sum(h.values())
+    rows = [[label, *(num(1000 * c[label], 2) for c in cols),
+             f"{100 * h[label] / total_h:.0f} %"] for label, _ in STAGES]
+    totals = [sum(c.values()) for c in cols]
+    rows.append(["**total**", *(f"**{num(1000 * t, 2)}**" for t in totals), "100 %"])
+    rows.append(["frames/s with writing", *(num(1 / t, 1) for t in totals), ""])
+    p = res["particles"]
+    return [
+        "Stages, milliseconds per frame, against the particle count per part (the same "
+        "best runs as the particle-count table below). *Decoding*, *silhouettes* "
+        "(background subtraction, undistortion, dilated and eroded masks, the scorer's row "
+        "sums and the extent's column edges) and the filters are `track_session`'s own "
+        "timers (`TrackResult.timings`; each group of filters is `Tracker.timing`, summed "
+        "over all passes over a frame and including the first frame's settling "
+        "iterations); *other filter work* is the rest of the filter's and the first "
+        "frame's initialisation time (each pass's set-up and mirror headings, forward "
+        "kinematics of the estimates, the initial-pose search); *setup and the rest* the "
+        "rest of the wall time (background model fit, accelerometer resampling, smoothing, "
+        "joints); *writing results* is `write_tracking`, what `taichitrack track` does "
+        "last, timed by the benchmark on a throw-away copy of the session (best of as many "
+        f"writes as runs). The last column is each stage's share at {p} particles.", "",
+        md_table(["stage", *(f"{r['particles']}" for r in runs), f"share at {p}"], rows), ""]
+
+
+def plots(res: dict, report) -> dict:
+    """The stacked-bar PNG of the stages beside ``report``; {"stages": relative link}."""
+    from . import plots as P
+
+    runs = [r for r in res["runs"] if "write_s" in r]
+    if not runs:
+        return {}
+    fig, ax = P.figure(9.0, 4.2)
+    x = np.arange(len(runs))
+    bottom = np.zeros(len(runs))
+    colours = ["#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#7f7f7f",
+               "#d62728"]
+    for (label, _), colour in zip(STAGES, colours):
+        v = np.array([1000 * stages(r)[label] for r in runs])
+        ax.bar(x, v, 0.6, bottom=bottom, label=label, color=colour)
+        bottom += v
+    for xi, t in zip(x, bottom):
+        ax.annotate(f"{1000 / t:.0f} frames/s", (xi, t), textcoords="offset points",
+                    xytext=(0, 3), ha="center", fontsize=8)
+    ax.set_xticks(x, [str(r["particles"]) for r in runs])
+    P.style(ax, f"Tracking time per frame by stage (session tai-chi, {runs[0]['frames']} "
+            "frames)", "particles per part", "ms per frame")
+    handles, labels = ax.get_legend_handles_labels()  # top of the stack first
+    ax.legend(handles[::-1], labels[::-1], fontsize=8, frameon=False, loc="upper left",
+              bbox_to_anchor=(1.0, 1.0))
+    png = P.save(fig, P.plot_dir(report) / "speed-stages.png")
+    return {"stages": P.link(report, png)}

@@ -371,3 +371,20 @@ def test_extent_cost(rng, clipped):
         _extent_cost(head, head_r, sole, col_top, 40.0, bottom, clipped, 16.0, got)
         want = naive.extent_cost(head, head_r, sole, col_top, 40.0, bottom, clipped, 16.0)
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_openmp_threads_spin_briefly_unless_told_otherwise():
+    """taichitrack.jit shortens GNU OpenMP's spin-wait (beside another busy process the
+    default spinning slowed tracking 4x on 2 cores); a value in the environment wins."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, taichitrack.jit; print(os.environ['GOMP_SPINCOUNT'])"
+    env = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True).stdout.strip()
+    assert out == "10000"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "GOMP_SPINCOUNT": "7"},
+                         capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "7"
