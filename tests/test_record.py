@@ -424,20 +424,24 @@ def _journal(tmp, frames=5, serial=b""):
     return path
 
 
-def test_torn_or_corrupt_tail_keeps_what_precedes_it(tmp_path):
+def test_a_torn_tail_or_a_damaged_record_costs_only_that_record(tmp_path):
     path = _journal(tmp_path, frames=6)
     data = path.read_bytes()
+    with J.read_journal(path) as c:
+        times = [t for t, _, _ in c.video]
     path.write_bytes(data[:-500])  # the last frame torn mid-write
-    c = J.read_journal(path)
-    assert len(c.video) == 5 and c.torn > 0
+    with J.read_journal(path) as c:
+        assert len(c.video) == 5 and c.torn > 0 and c.skipped == 0
     corrupt = bytearray(data)
-    corrupt[len(data) // 2] ^= 0xFF  # a flipped byte in some frame: the journal ends before it
+    corrupt[len(data) // 2] ^= 0xFF  # a flipped bit inside one frame's record
     path.write_bytes(bytes(corrupt))
-    c = J.read_journal(path)
-    assert 1 <= len(c.video) < 6
-    s = replay(path, tmp_path / "s.h5")
-    assert s.video_frames == len(c.video) and s.duration_s == pytest.approx(
-        0.1 * (len(c.video) - 1))
+    with J.read_journal(path) as c:
+        kept, skipped = [t for t, _, _ in c.video], c.skipped
+        assert c.torn == 0 and skipped > 0
+    assert len(kept) == 5 and set(kept) < set(times) and kept[-1] == times[-1]
+    r = CliRunner().invoke(main, ["repair", str(path)])
+    assert r.exit_code == 0, r.output
+    assert "5 video frames" in r.output and f"{skipped} bytes of damaged journal" in r.output
 
 
 def test_journal_refuses_what_it_cannot_read(tmp_path):

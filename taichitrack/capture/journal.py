@@ -9,7 +9,8 @@ cut, the journal holds everything up to its last sync and ``taichitrack repair``
 Layout (little-endian): the magic ``TTJOURNAL1\\n``, then records back to back. A record is
 a 17-byte head (kind u8, payload length u32, t_s f64, CRC-32 of the payload u32) and its
 payload. ``t_s`` is the host's monotonic clock in seconds. The first record is the
-header (JSON). A torn or corrupt record ends the journal: replay keeps what precedes it.
+header (JSON). A damaged record is left out and reading goes on at the next intact one; a
+torn last record (a crash mid-write) ends the journal.
 """
 
 from __future__ import annotations
@@ -111,15 +112,17 @@ class JournalContents:
     """What a journal holds, in the order appended. header: the header dict;
     background, video: lists of (t_s, offset, length) of the encoded images in the file
     (read one at a time with :meth:`frame`: a long recording is never loaded whole);
-    serial: list of (t_s, bytes) as read off the port; events: list of (t_s, dict); torn:
-    bytes after the last intact record (a crash mid-write), 0 for a journal closed
-    cleanly. Close it (or use ``with``) when done."""
+    serial: list of (t_s, bytes) as read off the port; events: list of (t_s, dict);
+    skipped: bytes of damaged records between intact ones (left out); torn: bytes after
+    the last intact record (a crash mid-write), 0 for a journal closed cleanly. Close it
+    (or use ``with``) when done."""
 
     header: dict
     background: list = field(default_factory=list)
     video: list = field(default_factory=list)
     serial: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    skipped: int = 0
     torn: int = 0
     _data: object = None
 
@@ -141,8 +144,8 @@ class JournalContents:
 
 
 def read_journal(path) -> JournalContents:
-    """Index every intact record of a journal; stop at the first torn or corrupt one.
-    Raises InputError for a journal that a recorder is still writing."""
+    """Index every intact record of a journal, skipping damaged ones. Raises InputError
+    for a journal that a recorder is still writing, or whose header is damaged."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
@@ -172,38 +175,59 @@ def _check_not_recording(path: Path, fd: int) -> None:
     fcntl.flock(fd, fcntl.LOCK_UN)
 
 
+def _record_at(data, pos: int):
+    """(kind, n, t_s, payload) of the intact record at ``pos``, or None."""
+    if pos + _HEAD.size > len(data):
+        return None
+    kind, n, t_s, crc = _HEAD.unpack_from(data, pos)
+    start = pos + _HEAD.size
+    if kind not in KINDS or n > MAX_PAYLOAD or start + n > len(data):
+        return None
+    payload = data[start:start + n]
+    return (kind, n, t_s, payload) if zlib.crc32(payload) == crc else None
+
+
+def _next_record(data, pos: int) -> int | None:
+    """The first offset after ``pos`` at which an intact record starts (a record whose
+    head and CRC-32 check out), or None: the resynchronisation after a damaged record."""
+    for p in range(pos + 1, len(data) - _HEAD.size + 1):
+        if data[p] in KINDS and _record_at(data, p) is not None:
+            return p
+    return None
+
+
 def _index(path: Path, data) -> JournalContents:
     if data[:len(MAGIC)] != MAGIC:
         raise InputError(path, "not a taichitrack recording journal")
-    pos = len(MAGIC)
-    contents = None
+    first = _record_at(data, len(MAGIC))
+    if first is None or first[0] != HEADER:
+        raise InputError(path, "holds no intact header: nothing can be recovered")
+    try:
+        contents = JournalContents(json.loads(first[3]))
+    except ValueError:
+        raise InputError(path, "holds no intact header: nothing can be recovered") from None
+    pos = len(MAGIC) + _HEAD.size + first[1]
     frames = {BACKGROUND: "background", VIDEO: "video"}
     while pos + _HEAD.size <= len(data):
-        kind, n, t_s, crc = _HEAD.unpack_from(data, pos)
+        rec = _record_at(data, pos)
+        if rec is not None and rec[0] == EVENT:
+            try:
+                contents.events.append((rec[2], json.loads(rec[3])))
+            except ValueError:
+                rec = None
+        if rec is None:  # damaged: go on at the next intact record, if any
+            nxt = _next_record(data, pos)
+            if nxt is None:
+                break
+            contents.skipped += nxt - pos
+            pos = nxt
+            continue
+        kind, n, t_s, payload = rec
         start = pos + _HEAD.size
-        if kind not in KINDS or n > MAX_PAYLOAD or start + n > len(data):
-            break
-        payload = data[start:start + n]
-        if zlib.crc32(payload) != crc:
-            break
-        pos = start + n
-        if contents is None:
-            if kind != HEADER:
-                break
-            try:
-                contents = JournalContents(json.loads(payload))
-            except ValueError:
-                break
-        elif kind == EVENT:
-            try:
-                contents.events.append((t_s, json.loads(payload)))
-            except ValueError:
-                break
-        elif kind == SERIAL:
+        if kind == SERIAL:
             contents.serial.append((t_s, payload))
         elif kind in frames:
             getattr(contents, frames[kind]).append((t_s, start, n))
-    if contents is None:
-        raise InputError(path, "holds no intact header: nothing can be recovered")
+        pos = start + n
     contents.torn = len(data) - pos
     return contents

@@ -28,9 +28,10 @@ JOURNAL_FORMAT = "taichitrack-journal"
 @dataclass(frozen=True)
 class ReplaySummary:
     """What went into the session: frame counts, seconds of video, receiver counters,
-    the clock map, the bytes of a torn tail left out, the frames left out because they
-    did not decode or came out of order, and the recording's events ((t_s, dict) pairs,
-    t_s on the session clock)."""
+    the clock map (the first stretch's), the bytes of a torn tail left out, the frames
+    left out because they did not decode or came out of order, the bytes of damaged
+    journal records left out, the sensor box's restarts, and the recording's events
+    ((t_s, dict) pairs, t_s on the session clock)."""
 
     video_frames: int
     background_frames: int
@@ -43,6 +44,7 @@ class ReplaySummary:
     clock_drift: float
     torn_bytes: int
     dropped_frames: int = 0
+    damaged_bytes: int = 0
     box_restarts: int = 0
     events: tuple = ()
 
@@ -109,7 +111,7 @@ def _replay(journal: Path, c, session_path, progress) -> ReplaySummary:
     events = tuple((t - t0, e) for t, e in c.events)
     return ReplaySummary(n_video, n_bg, len(acc), c.video[-1][0] - t0, acc.crc_failures,
                          acc.lost_frames, acc.bytes_dropped, offset, clock.drift,
-                         c.torn, dropped, n_restarts, events)
+                         c.torn, dropped, c.skipped, n_restarts, events)
 
 
 def _try(add, buf, t) -> bool:

@@ -91,6 +91,8 @@ def _notes(s) -> str:
     out = ""
     if s.dropped_frames:
         out += f"; {s.dropped_frames} frames that did not decode left out"
+    if s.damaged_bytes:
+        out += f"; {s.damaged_bytes} bytes of damaged journal records left out"
     if s.box_restarts:
         out += (f"; the sensor box restarted {s.box_restarts} time"
                 f"{'s' if s.box_restarts > 1 else ''} (each stretch timed on its own)")
