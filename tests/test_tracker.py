@@ -145,3 +145,37 @@ def test_a_further_pass_tries_the_mirror_heading():
     assert TrackSettings().mirror == 0.1 and TrackSettings(method="paper").mirror == 0.0
     with pytest.raises(ValueError, match="mirror_share"):
         TrackSettings(mirror_share=1.5)
+
+
+def test_mounting_calibration_recovers_a_sensor_tilted_on_its_segment():
+    """A sensor strapped 6 degrees off: from the readings of the reference hold (segment z
+    straight up) the calibration recovers where its segment's up points in the sensor's
+    frame; the turn about the vertical it cannot see is all that remains."""
+    from taichitrack.filter.init import _rotation_between, calibrate_mounting
+    from taichitrack.simulate.sensors import random_rotation
+
+    rng = np.random.default_rng(3)
+    nominal = np.stack([random_rotation(rng.uniform(0, np.pi), rng) for _ in range(9)])
+    true = np.stack([m @ random_rotation(np.radians(6.0), rng) for m in nominal])
+    up = np.array([0.0, 0.0, 1.0])
+    f = np.einsum("sji,j->si", true, up * 9.80665)[None] + rng.normal(0, 0.04, (10, 9, 3))
+    valid, sat = np.ones((10, 9), bool), np.zeros((10, 9, 3), np.int8)
+    fixed = calibrate_mounting(nominal, f, valid, sat)
+    for s in range(9):
+        before = np.degrees(np.arccos(np.clip((nominal[s].T @ up) @ (true[s].T @ up), -1, 1)))
+        after = np.degrees(np.arccos(np.clip((fixed[s].T @ up) @ (true[s].T @ up), -1, 1)))
+        assert before > 1.0 and after < 0.5, (s, before, after)
+        # what is left is a turn about the segment's vertical only
+        left = fixed[s] @ true[s].T  # segment frame -> segment frame
+        assert np.allclose(left @ up, up, atol=0.01)
+        assert np.allclose(fixed[s].T @ fixed[s], np.eye(3), atol=1e-9)
+    # a sensor without usable readings, or one reading far from 1 g, keeps its mounting
+    valid[:, 2] = False
+    sat[:, 4, 1] = 1
+    f[:, 6] *= 1.5
+    fixed = calibrate_mounting(nominal, f, valid, sat)
+    for s in (2, 4, 6):
+        assert np.array_equal(fixed[s], nominal[s])
+    a, b = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    assert np.allclose(_rotation_between(a, b) @ a, b)
+    assert np.allclose(_rotation_between(a, a), np.eye(3))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..body.model import BodyModel
+from ..likelihoods.accel import G
 from ..likelihoods.silhouette import SilhouetteScorer
 from .geometry import PartGeometry
 
@@ -105,6 +106,52 @@ def refine_subject(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScore
         cands = np.array(cands)
         st = cands[int(np.argmax(_body_score(geom, cands, scorer, w)))]
     return st
+
+
+def calibrate_mounting(mount_R: np.ndarray, f: np.ndarray, valid: np.ndarray,
+                       sat: np.ndarray) -> np.ndarray:
+    """Sensor-to-segment calibration from the reference pose.
+
+    In the reference pose every segment's frame has its z axis straight up (CONVENTIONS.md),
+    so each sensor at rest reads +g along its segment's z. Each sensor is turned by the
+    smallest rotation that makes the mean of its readings over the hold point that way:
+    a sensor strapped on a few degrees off is corrected in its two tilts (a turn about
+    the vertical cannot be seen, and is left as it is).
+
+    Args:
+        mount_R: (9, 3, 3) float64, each sensor's axes in its segment's frame (columns).
+        f: (K, 9, 3) float64 readings during the hold, m/s^2, sensor frames.
+        valid: (K, 9) bool readings present; sat: (K, 9, 3) int8 saturation flags.
+    Returns:
+        (9, 3, 3) float64, the corrected mounting (a sensor with fewer than 3 usable
+        readings, or reading far from 1 g, keeps its own).
+    """
+    out = np.array(mount_R, dtype=np.float64, copy=True)
+    for s in range(out.shape[0]):
+        ok = valid[:, s] & ~(sat[:, s] != 0).any(axis=-1)
+        if ok.sum() < 3:
+            continue
+        mean = f[ok, s].mean(axis=0)
+        g = np.linalg.norm(mean)
+        if not 0.8 * G < g < 1.2 * G:  # the subject was not holding still
+            continue
+        out[s] = out[s] @ _rotation_between(out[s].T @ _UP, mean / g).T
+    return out
+
+
+def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) the smallest rotation taking unit vector a (3,) onto unit vector b (3,)."""
+    v = np.cross(a, b)
+    s, c = float(np.linalg.norm(v)), float(a @ b)
+    if s < 1e-12:
+        return np.eye(3)
+    k = v / s
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    ang = np.arctan2(s, c)
+    return np.eye(3) + np.sin(ang) * K + (1.0 - np.cos(ang)) * (K @ K)
+
+
+_UP = np.array([0.0, 0.0, 1.0])
 
 
 def _body_score(geom: PartGeometry, states: np.ndarray, scorer: SilhouetteScorer,

@@ -16,7 +16,7 @@ from ..likelihoods.extent import SilhouetteExtent
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from ..likelihoods.silhouette import SilhouetteScorer
 from .geometry import PartGeometry
-from .init import initial_state
+from .init import calibrate_mounting, initial_state
 from .settings import TrackSettings
 from .tracker import FrameInput, Tracker
 
@@ -59,6 +59,10 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     if settings.use_accel and not acc.valid.any():
         raise InputError(session.path, "no accelerometer frames overlap the video "
                                        "(use --no-accel)")
+    if settings.use_accel and settings.calibrate_mounting:
+        k = max(3, int(round(settings.reference_hold_s / dt)))
+        model.mount_R = calibrate_mounting(model.mount_R, acc.f[:k], acc.valid[:k],
+                                           acc.sat[:k])
     tracker = Tracker(model, geom, settings, dt)
     row_step = settings.row_step(session.camera.height)
     states = np.zeros((n, 38))

@@ -46,6 +46,8 @@ class TrackSettings:
     passes: int | None = None       # most passes over a frame; None = the method's own
     retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
     mirror_share: float | None = None  # torso hypotheses mirrored in heading per pass
+    mount_calibration: bool | None = None  # sensors' tilts from the reference hold
+    reference_hold_s: float = 1.0   # the hold at the start the calibration reads, s
     noise_torso_pos_m: float = 0.012
     noise_torso_rot_deg: float = 2.5
     noise_upper_deg: float = 5.0
@@ -129,6 +131,11 @@ class TrackSettings:
         """Share of the torso hypotheses turned to their mirror heading before each pass
         over a frame (Tracker._mirror_headings)."""
         return self._own(self.mirror_share, 0.1, 0.0)
+
+    @property
+    def calibrate_mounting(self) -> bool:
+        """Correct each sensor's mounting from the reference hold (filter.init)."""
+        return self._own(self.mount_calibration, True, False)
 
     @property
     def robust_accel(self) -> float:
