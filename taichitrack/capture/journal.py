@@ -67,7 +67,6 @@ class JournalWriter:
         self._fh = os.fdopen(fd, "wb", buffering=1024 * 1024)
         self.sync_every_s = sync_every_s
         self._dirty_since: float | None = None
-        self.records = 0
         self._fh.write(MAGIC)
         self.append(HEADER, json.dumps(header).encode(), 0.0)
         self.sync()
@@ -81,7 +80,6 @@ class JournalWriter:
         payload = bytes(payload)
         self._fh.write(_HEAD.pack(kind, len(payload), float(t_s), zlib.crc32(payload))
                        + payload)
-        self.records += 1
         if self._dirty_since is None:
             self._dirty_since = time.monotonic()
 

@@ -8,6 +8,7 @@ journal (capture.journal) as it arrives; the session file is made from it at the
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import queue
 import select
@@ -93,8 +94,8 @@ class Recorder:
         self.o, self.cal, self.status = options, calibration, status
         self.say = say or (lambda m: print(m, file=sys.stderr))
         self.parser = FrameParser()  # live counters for the status line
-        self.counts = {"background": 0, "video": 0, "bytes": 0}
-        self._video_times: list[float] = []
+        self.n_video = 0  # video frames journalled
+        self._video_times: collections.deque = collections.deque(maxlen=20)  # the latest
         now = time.monotonic()
         self._last_data = self._last_frame = self._last_valid = now
         self._valid_seen = 0
@@ -198,7 +199,7 @@ class Recorder:
 
     def _finish(self, interrupted: bool) -> ReplaySummary:
         """The journal -> the session file (or nothing, when there was no performance)."""
-        if self.t_perform is None or self.counts["video"] == 0:
+        if self.t_perform is None or self.n_video == 0:
             self.journal_path.unlink()
             raise Cancelled(f"{self.output}: {self.reason} before the performance began; "
                             "nothing was written", interrupted)
@@ -207,7 +208,7 @@ class Recorder:
             self.say("Warning: no valid frame came from the sensor box (is --baud right? is "
                      "it the box's port?); the session has no accelerometer data.")
         try:
-            summary = replay(self.journal_path, self.output)
+            summary = replay(self.journal_path, self.output, progress=self.status is not None)
         except Exception as exc:
             where = (f"the recording is safe in {self.journal_path}: run 'taichitrack repair "
                      f"{self.output}'" if self.journal_path.exists() else
@@ -259,7 +260,6 @@ class Recorder:
             if kind == "data":
                 j.append(J.SERIAL, payload, t)
                 self.parser.feed(payload)
-                self.counts["bytes"] += len(payload)
                 self._last_data = t
                 if self.parser.frames_ok > self._valid_seen:
                     self._valid_seen, self._last_valid = self.parser.frames_ok, t
@@ -268,10 +268,9 @@ class Recorder:
                 phase = self._phase_at(t)
                 if phase == "background":
                     j.append(J.BACKGROUND, payload, t)
-                    self.counts["background"] += 1
                 elif phase in ("reference", "perform"):
                     j.append(J.VIDEO, payload, t)
-                    self.counts["video"] += 1
+                    self.n_video += 1
                     self._video_times.append(t)
             elif kind == "end":
                 j.event("source_end", t, reason=payload)
@@ -279,7 +278,7 @@ class Recorder:
                 return False
 
     def _status_line(self, phase: str, now: float) -> str:
-        vt = self._video_times[-20:]
+        vt = self._video_times
         fps = (len(vt) - 1) / (vt[-1] - vt[0]) if len(vt) > 1 and vt[-1] > vt[0] else 0.0
         t0 = self.t_perform
         p = self.parser
@@ -291,7 +290,7 @@ class Recorder:
         if now - self._last_frame >= 1.0:
             warn += f"  NO VIDEO for {now - self._last_frame:.0f} s"
         return (f"{phase:10s} {now - t0 if t0 else 0.0:7.1f} s  video {fps:4.1f} fps "
-                f"{self.counts['video']:6d} frames  serial {p.frames_ok:7d} frames  "
+                f"{self.n_video:6d} frames  serial {p.frames_ok:7d} frames  "
                 f"CRC failures {p.crc_failures}  lost {p.lost_frames}{warn}")
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from ..body.camera import Camera
 from ..body.subject import Subject
@@ -73,19 +74,19 @@ def _toml(text: str) -> dict:
     return tomllib.loads(text)
 
 
-def replay(journal, session_path, progress=None) -> ReplaySummary:
+def replay(journal, session_path, progress: bool = False) -> ReplaySummary:
     """Write the session file ``session_path`` (must not exist) from the journal.
 
     Frames that do not decode, or come at a time not after the previous one, are left
-    out (a camera's glitch must not cost the recording). ``progress``: an optional
-    callable taking the number of frames written so far.
+    out (a camera's glitch must not cost the recording). ``progress``: a progress bar
+    on stderr while the frames are written.
     Raises InputError for a journal without video frames."""
     journal = Path(journal)
     with read_journal(journal) as c:
         return _replay(journal, c, session_path, progress)
 
 
-def _replay(journal: Path, c, session_path, progress) -> ReplaySummary:
+def _replay(journal: Path, c, session_path, progress: bool) -> ReplaySummary:
     camera, subject, cal, encoding = _header_parts(journal, c.header)
     if not c.video:
         raise InputError(journal, "holds no video frames of the performance: nothing to "
@@ -95,14 +96,15 @@ def _replay(journal: Path, c, session_path, progress) -> ReplaySummary:
     acc = decode_stream(chunks, times=[t for t, _ in c.serial])
     t_acc, clock, n_restarts = map_to_session(acc, acc.arrival_s - t0)
     with SessionWriter(session_path, "record", camera, subject, camera.width, camera.height,
-                       encoding=encoding) as w:
+                       encoding=encoding) as w, tqdm(total=len(c.video), desc="write",
+                                                      unit="frame", leave=False,
+                                                      disable=not progress) as bar:
         dropped = 0
         for entry in c.background:
             dropped += not _try(w.add_encoded_background_frame, c.frame(entry), entry[0] - t0)
-        for k, entry in enumerate(c.video):
+        for entry in c.video:
             dropped += not _try(w.add_encoded_video_frame, c.frame(entry), entry[0] - t0)
-            if progress is not None and k % 50 == 0:
-                progress(k)
+            bar.update(1)
         w.add_accel(acc.counts, acc.t_us, acc.seq, t_acc)
         offset = clock.stored_offset(int(acc.t_us[0])) if len(acc) else clock.offset_s
         w.set_accel_meta(cal.offset, cal.counts_per_g, acc.crc_failures, acc.lost_frames,

@@ -46,7 +46,7 @@ class VideoSource:
         self.is_file = Path(self.spec).is_file()
         with native_stderr_silenced():  # OpenCV and FFmpeg print their own warnings
             cap = self._open()
-        self._cap, self._pending = cap, self._pending_frame
+        self._cap = cap
         self._thread = None
 
     def _open(self):
@@ -79,7 +79,7 @@ class VideoSource:
             cap.release()
             raise InputError(self.spec, f"the video file gives no usable frame rate "
                              f"({self.file_fps:g})")
-        self._pending_frame = frame
+        self._pending = frame  # the first frame, read to check the size
         return cap
 
     def start(self, out: queue.Queue, stop: threading.Event) -> None:

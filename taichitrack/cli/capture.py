@@ -146,7 +146,7 @@ def repair(recording):
     if os.path.lexists(target):
         raise OutputError(target, f"already exists; move it away to rebuild it from "
                           f"{journal.name}")
-    s = replay(journal, target)
+    s = replay(journal, target, progress=True)
     journal.unlink()
     torn = f"; {s.torn_bytes} bytes of a torn last record left out" if s.torn_bytes else ""
     torn += _notes(s)
