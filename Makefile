@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed-stamp
 SAMPLE := sample_data/tai-chi.h5
 DEMO := out/demo
 
-.PHONY: install demo test lint bench sample clean
+.PHONY: install demo test test-browser lint bench sample clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -24,10 +24,17 @@ demo: $(STAMP)
 	$(BIN)/taichitrack track $(DEMO)/session.h5
 	$(BIN)/taichitrack export $(DEMO)/session.h5 --csv $(DEMO)/tai-chi.csv --bvh $(DEMO)/tai-chi.bvh
 	$(BIN)/taichitrack evaluate $(DEMO)/session.h5
-	@echo "demo outputs in $(DEMO)/ (session.h5, tai-chi.csv, tai-chi.bvh)"
+	$(BIN)/taichitrack render $(DEMO)/session.h5 -o $(DEMO)/overlay.mp4
+	$(BIN)/taichitrack report $(DEMO)/session.h5 -o $(DEMO)/report.html
+	@echo "demo outputs in $(DEMO)/ (session.h5, tai-chi.csv, tai-chi.bvh, overlay.mp4, report.html)"
 
 test: $(STAMP) lint
 	$(BIN)/python -m pytest
+
+# The report's headless-browser test; installs Debian's Chromium first (needs apt and root).
+test-browser: $(STAMP)
+	command -v chromium >/dev/null || apt-get install -y -q chromium
+	$(BIN)/python -m pytest tests/test_visualise.py -k browser
 
 lint: $(STAMP)
 	$(BIN)/ruff check taichitrack tests benchmarks

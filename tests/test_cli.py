@@ -105,9 +105,10 @@ COMMANDS = sorted(main.commands)
 
 def test_all_commands_are_tested():
     # each command has its own tests: test_cli.py (evaluate, export, info, simulate,
-    # track), test_calibrate.py, test_import.py, test_record.py (record, repair)
-    assert COMMANDS == ["calibrate", "evaluate", "export", "import", "info", "record",
-                        "repair", "simulate", "track"]
+    # track), test_calibrate.py, test_import.py, test_record.py (record, repair),
+    # test_visualise.py (plot, render, report)
+    assert COMMANDS == ["calibrate", "evaluate", "export", "import", "info", "plot",
+                        "record", "render", "repair", "report", "simulate", "track"]
 
 
 @pytest.mark.parametrize("name", COMMANDS)
@@ -190,10 +191,13 @@ def make_bad(kind: str, tracked: Path, session: Path, folder: Path) -> tuple[Pat
 
 COMMON = ["missing", "folder", "text", "truncated", "not-a-session", "no-accel-t",
           "no-video-data", "short-video-t", "nan-video-t", "nan-offset", "inf-accel-t"]
-CASES = ([(cmd, kind) for cmd in ("info", "evaluate", "export", "track") for kind in COMMON]
+SHOWN = ("render", "plot", "report")
+CASES = ([(cmd, kind) for cmd in ("info", "evaluate", "export", "track", *SHOWN)
+          for kind in COMMON]
          + [("evaluate", k) for k in ("untracked", "nan-ground-truth", "nan-tracking",
                                       "no-ground-truth")]
-         + [("export", k) for k in ("untracked", "nan-tracking")]
+         + [(cmd, k) for cmd in ("export", *SHOWN) for k in ("untracked", "nan-tracking")]
+         + [(cmd, "nan-ground-truth") for cmd in ("plot", "report")]
          + [("export-bvh", "varying-params")])
 
 
@@ -210,7 +214,10 @@ def test_bad_session_gives_one_line_and_changes_nothing(command, kind, tracked, 
             "evaluate": ["evaluate", path, "--json"],
             "export": ["export", path, "--csv", csv_out],
             "export-bvh": ["export", path, "--csv", csv_out, "--bvh", bvh_out],
-            "track": ["track", path, "--particles", PARTICLES, "--quiet"]}[command]
+            "track": ["track", path, "--particles", PARTICLES, "--quiet"],
+            "render": ["render", path, "-o", tmp_path / "overlay.mp4", "--quiet"],
+            "plot": ["plot", path, "-o", tmp_path / "angles.png"],
+            "report": ["report", path, "-o", tmp_path / "report.html", "--quiet"]}[command]
     contents = sorted(p.name for p in tmp_path.iterdir())
     line = error_line(invoke(*args), path, problem, code=2)
     assert line.startswith(f"taichitrack: error: {path}: ")

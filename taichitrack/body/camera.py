@@ -74,6 +74,26 @@ class Camera:
         with np.errstate(divide="ignore", invalid="ignore"):
             x = pc[..., 0] / z
             y = pc[..., 1] / z
+        out = self._to_pixels(x, y, distort)
+        out[z <= 1e-9] = np.nan
+        return out
+
+    def ideal_to_real(self, uv_ideal: np.ndarray) -> np.ndarray:
+        """Ideal pinhole pixels (the tracker's undistorted image, same K) -> real pixels.
+
+        Args:
+            uv_ideal: (..., 2) float, pixels in the ideal image.
+        Returns:
+            (..., 2) float64 pixels in the real (distorted) image.
+        """
+        uv = np.asarray(uv_ideal, np.float64)
+        K = self.K
+        y = (uv[..., 1] - K[1, 2]) / K[1, 1]
+        x = (uv[..., 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
+        return self._to_pixels(x, y, True)
+
+    def _to_pixels(self, x: np.ndarray, y: np.ndarray, distort: bool) -> np.ndarray:
+        """Normalised image coordinates x, y (...,) -> (..., 2) pixels, distorted or not."""
         if distort:
             k1, k2, p1, p2, k3 = self.dist
             r2 = x * x + y * y
@@ -84,9 +104,7 @@ class Camera:
         K = self.K
         u = K[0, 0] * x + K[0, 1] * y + K[0, 2]
         v = K[1, 1] * y + K[1, 2]
-        out = np.stack([u, v], axis=-1)
-        out[z <= 1e-9] = np.nan
-        return out
+        return np.stack([u, v], axis=-1)
 
     def undistort_maps(self):
         """Maps for ``cv2.remap`` taking a real (distorted) image to the ideal pinhole image

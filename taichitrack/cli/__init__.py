@@ -10,7 +10,7 @@ from __future__ import annotations
 import click
 
 from .. import __version__
-from . import calibrate, capture, sessions, tracking
+from . import calibrate, capture, sessions, tracking, visualise
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -21,5 +21,5 @@ def main():
 
 for _command in (sessions.simulate, sessions.import_, tracking.track, tracking.export,
                  tracking.evaluate, tracking.info, capture.record, capture.repair,
-                 calibrate.calibrate):
+                 calibrate.calibrate, visualise.render, visualise.plot, visualise.report):
     main.add_command(_command)

@@ -51,6 +51,18 @@ def _friendly(fn):
 
 
 
+def _refuse_inputs(output, *inputs) -> None:
+    """OutputError when ``output`` is one of the ``inputs`` (recorded data is never
+    overwritten)."""
+    from ..errors import OutputError
+
+    if not output or output == "-" or not os.path.exists(output):
+        return
+    for path in inputs:
+        if path and os.path.exists(path) and os.path.samefile(output, path):
+            raise OutputError(output, "is an input file; refusing to overwrite it")
+
+
 def _jsonable(v):
     try:
         import numpy as np

@@ -1,0 +1,151 @@
+"""Frames of a rendered session: the tracked posture over the camera image with a caption
+(time, per-part confidence), or the paper's Fig. 6 layout (observed image, observed
+silhouette, the model's silhouette and the overlay side by side)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from ..body.model import BodyModel
+from ..likelihoods.background import BackgroundModel
+from .draw import Palette, PoseDrawer
+from .runs import Run
+
+LAYOUTS = ("overlay", "fig6")
+FIG6_PANELS = ("image", "silhouette", "model", "overlay")
+DRAW_MODES = ("both", "outline", "wireframe")
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+#: confidence bars: (group label, the PARTS indices of its bars)
+_BAR_GROUPS = (("T", (0,)), ("UA", (1, 2)), ("FA", (3, 4)), ("TH", (5, 6)), ("SH", (7, 8)))
+
+
+def auto_scale(height: int) -> int:
+    """The smallest whole scale that makes frames ``height`` px tall at least 480 px."""
+    return max(1, -(-480 // max(int(height), 1)))
+
+
+class FrameComposer:
+    """Turns camera frames into rendered frames.
+
+    Args:
+        model: the subject's body model. camera: the session's camera.
+        runs: [(Run, Palette)] drawn in this order; the first one's confidence is shown.
+        layout: "overlay" or "fig6". scale: output px per camera px.
+        draw: "both", "outline" (the model's projected shapes) or "wireframe".
+        background: the session's background model (needed by "fig6").
+        box: (x0, y0, width, height) px, the part of the camera image shown (None: all;
+            see :func:`~taichitrack.visualise.draw.subject_box`).
+    """
+
+    def __init__(self, model: BodyModel, camera, runs: list[tuple[Run, Palette]],
+                 layout: str = "overlay", scale: float = 1.0, draw: str = "both",
+                 background: BackgroundModel | None = None, box=None):
+        if layout not in LAYOUTS:
+            raise ValueError(f"Expected a layout in {LAYOUTS}, got {layout!r}")
+        if draw not in DRAW_MODES:
+            raise ValueError(f"Expected a draw mode in {DRAW_MODES}, got {draw!r}")
+        if layout == "fig6" and background is None:
+            raise ValueError("the fig6 layout needs the session's background model")
+        self.drawer = PoseDrawer(model, camera, scale, box)
+        self.runs = runs
+        self.layout = layout
+        self.background = background
+        self.outline = draw in ("both", "outline")
+        self.wireframe = draw in ("both", "wireframe")
+        w, h = self.drawer.size
+        #: (width, height) of every composed frame, px
+        self.size = (4 * w, h) if layout == "fig6" else (w, h)
+        self._font = max(0.3, h / 1000.0)
+        self._thick = max(1, int(round(h / 400)))
+
+    @property
+    def frames(self) -> int:
+        """Frames that can be rendered: those the first run covers."""
+        return self.runs[0][0].frames
+
+    def compose(self, i: int, t_s: float, frame: np.ndarray) -> np.ndarray:
+        """Rendered frame ``i`` at session time ``t_s`` (s) from its camera image.
+
+        Args:
+            frame: (H, W, 3) uint8 BGR, the real camera image.
+        Returns:
+            (height, width, 3) uint8 BGR of ``self.size``.
+        """
+        w, h = self.drawer.size
+        x0, y0, bw, bh = self.drawer.box
+        image = cv2.resize(frame[y0:y0 + bh, x0:x0 + bw], (w, h),
+                           interpolation=cv2.INTER_LINEAR)
+        over = image.copy()
+        # the compared runs underneath, outlined only; the tracking result on top
+        for k in [*range(1, len(self.runs)), 0]:
+            run, palette = self.runs[k]
+            if i < run.frames:
+                self.drawer.draw(over, run.states[i], run.joints[i], palette,
+                                 outline=self.outline, wireframe=self.wireframe,
+                                 fill=0.25 if k == 0 else 0.0)
+        self._caption(over, i, t_s)
+        if self.layout == "overlay":
+            return over
+        sil = self.background.segment(frame)[y0:y0 + bh, x0:x0 + bw] * np.uint8(255)
+        sil = cv2.resize(sil, (w, h), interpolation=cv2.INTER_NEAREST)
+        run0 = self.runs[0][0]
+        model = self.drawer.model_mask(run0.states[i])
+        panels = [image, cv2.cvtColor(sil, cv2.COLOR_GRAY2BGR),
+                  cv2.cvtColor(model, cv2.COLOR_GRAY2BGR), over]
+        for p, name in zip(panels[:3], FIG6_PANELS[:3]):
+            self._label(p, name)
+        return np.hstack(panels)
+
+    # -- caption -------------------------------------------------------------------------
+    def _text(self, img, text, org, colour, scale=1.0):
+        """``text`` with its baseline's left end at ``org``, on a darkened box."""
+        fs, th = self._font * scale, self._thick
+        (tw, tht), base = cv2.getTextSize(text, _FONT, fs, th)
+        m = max(2, tht // 4)
+        x0, y0 = max(org[0] - m, 0), max(org[1] - tht - m, 0)
+        x1, y1 = min(org[0] + tw + m, img.shape[1]), min(org[1] + base + m, img.shape[0])
+        if x1 > x0 and y1 > y0:
+            img[y0:y1, x0:x1] = (img[y0:y1, x0:x1] * 0.45).astype(np.uint8)
+        cv2.putText(img, text, org, _FONT, fs, colour, th, cv2.LINE_AA)
+
+    def _label(self, img, name):
+        h = img.shape[0]
+        self._text(img, name, (int(0.02 * h), int(0.06 * h)), (255, 255, 255))
+
+    def _caption(self, img: np.ndarray, i: int, t_s: float) -> None:
+        """Time and frame top left, a legend of the runs top right, the first run's
+        per-part confidence as bars bottom left."""
+        h, w = img.shape[:2]
+        pad = int(0.02 * h)
+        self._text(img, f"t {t_s:6.2f} s  frame {i}", (pad, int(0.06 * h)), (255, 255, 255))
+        if len(self.runs) > 1:
+            y = int(0.06 * h)
+            for run, palette in self.runs:
+                label = run.label if len(run.label) <= 28 else run.label[:25] + "..."
+                (tw, _), _ = cv2.getTextSize(label, _FONT, self._font, self._thick)
+                self._text(img, label, (w - pad - tw, y), palette.centre)
+                y += int(0.055 * h)
+        conf = self.runs[0][0].confidence
+        if conf is not None and i < conf.shape[0]:
+            self._bars(img, conf[i], self.runs[0][1])
+
+    def _bars(self, img: np.ndarray, conf: np.ndarray, palette: Palette) -> None:
+        h = img.shape[0]
+        bw, bh, pad = max(3, h // 80), h // 12, int(0.02 * h)
+        fs = self._font * 0.7
+        (_, th), _ = cv2.getTextSize("UA", _FONT, fs, 1)
+        base = h - pad - th - 4  # bars stand on this row
+        x = pad
+        for label, parts in _BAR_GROUPS:
+            x_start = x
+            for k in parts:
+                side = "centre" if k == 0 else ("left" if k % 2 else "right")
+                top = base - int(round(float(np.clip(conf[k], 0, 1)) * bh))
+                cv2.rectangle(img, (x - 1, base - bh - 1), (x + bw, base + 1), (0, 0, 0), 1)
+                if top < base:
+                    cv2.rectangle(img, (x, top), (x + bw - 1, base), palette.of(side), -1)
+                x += bw + 2
+            cv2.putText(img, label, (x_start, h - pad), _FONT, fs, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+            x += bw

@@ -1,0 +1,82 @@
+"""What the pictures show: a session's tracking result (and, for comparison, another
+file's result for the same recording, or the simulator's ground truth) as plain arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..session import Session
+
+
+@dataclass
+class Run:
+    """One posture sequence over the first M video frames.
+
+    Attributes:
+        label: how captions and legends name it (a file name, "ground truth").
+        states: (M, 38) float64 posture states (body/state.py).
+        joints: (M, 15, 3) float64 named joints, metres, world frame.
+        confidence: (M, 9) float64 in [0, 1] per body part (PARTS order), or None.
+        settings: the tracker settings it was made with ({} for the ground truth).
+        meta: elapsed_s, completed_utc and software_version of a tracking run ({} else).
+    """
+
+    label: str
+    states: np.ndarray
+    joints: np.ndarray
+    confidence: np.ndarray | None
+    settings: dict
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def frames(self) -> int:
+        return int(self.states.shape[0])
+
+
+def tracked_run(session: Session, label: str | None = None) -> Run:
+    """The tracking result stored in an open session; InputError when it has none."""
+    tr = session.tracking
+    if tr is None:
+        raise InputError(session.path, f"not tracked yet (run: taichitrack track "
+                                       f"{session.path})")
+    if tr["state"].shape[0] == 0:
+        raise InputError(session.path, "/tracking holds no frames")
+    meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
+    return Run(label or Path(session.path).name, tr["state"], tr["joints"],
+               tr["confidence"], tr.get("settings", {}), meta)
+
+
+def truth_run(session: Session) -> Run | None:
+    """The simulator's ground truth of an open session, or None."""
+    gt = session.ground_truth
+    if gt is None:
+        return None
+    return Run("ground truth", gt["state"], gt["joints"], None, {})
+
+
+def compared_run(session: Session, other_path) -> Run:
+    """The tracking result in ``other_path``, checked to be of the same recording as
+    ``session``: the same video size and frame times, and the same middle and last
+    frames (a copy of the session tracked otherwise)."""
+    with Session.open(other_path) as other:
+        if other.image_size != session.image_size:
+            raise InputError(other_path, f"is not the same recording as {session.path} "
+                                         f"(images {other.image_size[0]}x"
+                                         f"{other.image_size[1]}, not "
+                                         f"{session.image_size[0]}x{session.image_size[1]})")
+        a, b = session.video_times, other.video_times
+        n = min(a.size, b.size)
+        if a.size != b.size or not np.allclose(a[:n], b[:n], atol=1e-4):
+            raise InputError(other_path, f"is not the same recording as {session.path} "
+                                         "(its video frames are at other times)")
+        for i in sorted({n // 2, n - 1}):
+            d = np.abs(session.video_frame(i).astype(np.int16) - other.video_frame(i))
+            if d.mean() > 1.0:
+                raise InputError(other_path, f"is not the same recording as {session.path} "
+                                             f"(video frame {i} differs)")
+        return tracked_run(other)
+

@@ -1,0 +1,126 @@
+"""Where rendered frames go: an MP4 or AVI video, or a folder of PNG images, written
+atomically (a temporary sibling renamed onto the target once the last frame is in)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..atomic import _umask
+from ..errors import OutputError
+
+#: video containers by suffix: (FourCC, what it is)
+VIDEO_CODECS = {".mp4": ("mp4v", "MPEG-4 Part 2 in MP4"), ".avi": ("MJPG", "Motion JPEG in AVI")}
+
+
+def output_kind(path) -> str:
+    """"mp4", "avi" or "png" (a folder of PNG frames) for an output path; ValueError for
+    anything else. A folder is a path with no suffix, one ending in a slash, or an
+    existing folder."""
+    s = str(path)
+    p = Path(s)
+    if s.endswith(("/", os.sep)) or p.is_dir() or p.suffix == "":
+        return "png"
+    if p.suffix.lower() in VIDEO_CODECS:
+        return p.suffix.lower()[1:]
+    raise ValueError(f"{s}: cannot write '{p.suffix}' files; give a .mp4 or .avi file, or "
+                     "a folder for PNG frames")
+
+
+class FrameSink:
+    """Receives rendered frames of one size and puts them at ``path`` when closed.
+
+    Use as a context manager: on success the output appears at once (a video replaces an
+    existing file; a folder must not exist or be empty); on an exception nothing changes
+    at ``path``.
+
+    Args:
+        path: .mp4, .avi or a folder (see :func:`output_kind`).
+        fps: frames per second of a video. size: (width, height) px of every frame.
+    """
+
+    def __init__(self, path, fps: float, size: tuple[int, int]):
+        self.path = Path(str(path).rstrip("/" + os.sep) or str(path))
+        self.kind = output_kind(path)
+        self.size = (int(size[0]), int(size[1]))
+        self.fps = float(fps)
+        self.count = 0
+        folder = self.path.parent
+        if not folder.is_dir():
+            raise OutputError(self.path, f"folder {folder} does not exist")
+        if self.kind == "png":
+            if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
+                raise OutputError(self.path, "already exists and is not an empty folder; "
+                                             "refusing to overwrite it")
+            self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp",
+                                              dir=folder))
+            self._writer = None
+        else:
+            if self.path.is_dir():
+                raise OutputError(self.path, "is a folder")
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.",
+                                       suffix=f".tmp.{self.kind}", dir=folder)
+            os.close(fd)
+            self._tmp = Path(tmp)
+            fourcc = cv2.VideoWriter_fourcc(*VIDEO_CODECS["." + self.kind][0])
+            self._writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, self.size)
+            if not self._writer.isOpened():
+                self._discard()
+                raise OutputError(self.path, f"OpenCV cannot write {self.kind} video here "
+                                             f"(no {VIDEO_CODECS['.' + self.kind][1]} "
+                                             "encoder)")
+
+    def write(self, frame: np.ndarray) -> None:
+        """Append one (height, width, 3) uint8 BGR frame."""
+        if frame.shape != (self.size[1], self.size[0], 3) or frame.dtype != np.uint8:
+            raise ValueError(f"Expected a ({self.size[1]}, {self.size[0]}, 3) uint8 frame, "
+                             f"got {frame.shape} {frame.dtype}")
+        if self._writer is not None:
+            self._writer.write(frame)
+        else:
+            name = self._tmp / f"frame_{self.count:05d}.png"
+            if not cv2.imwrite(str(name), frame):
+                raise OutputError(name, "could not be written")
+        self.count += 1
+
+    def __enter__(self) -> FrameSink:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self._discard()
+            return
+        try:
+            self._commit()
+        except BaseException:
+            self._discard()
+            raise
+
+    def _commit(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+            if self.count and self._tmp.stat().st_size == 0:
+                raise OutputError(self.path, "OpenCV wrote an empty video")
+            os.chmod(self._tmp, 0o666 & ~_umask())
+            os.replace(self._tmp, self.path)
+            return
+        os.chmod(self._tmp, 0o777 & ~_umask())
+        if self.path.is_dir():
+            self.path.rmdir()  # empty (checked at the start); fails if it filled meanwhile
+        os.rename(self._tmp, self.path)
+
+    def _discard(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+        if self._tmp.is_dir():
+            shutil.rmtree(self._tmp, ignore_errors=True)
+        elif self._tmp.exists():
+            self._tmp.unlink()
+

@@ -1,0 +1,76 @@
+"""``render``: every tracked frame of a session drawn over its camera image, into a video or
+a folder of PNGs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tqdm import tqdm
+
+from ..body.model import BodyModel
+from ..errors import InputError
+from ..likelihoods.background import BackgroundModel
+from ..session import Session
+from ..session.format import median_rate
+from .draw import COMPARED, TRACKED, TRUTH
+from .panels import FrameComposer, auto_scale
+from .runs import compared_run, tracked_run, truth_run
+from .sinks import FrameSink, output_kind
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """How ``render`` draws.
+
+    layout: "overlay" or "fig6"; compare: another tracked file of the same recording
+    (drawn in yellow) or None; truth: also draw the ground truth (green); scale: output px
+    per camera px, None = :func:`~taichitrack.visualise.panels.auto_scale`; draw: "both",
+    "outline" or "wireframe"; max_frames: render at most this many frames (None: all).
+    """
+
+    layout: str = "overlay"
+    compare: str | None = None
+    truth: bool = False
+    scale: float | None = None
+    draw: str = "both"
+    max_frames: int | None = None
+
+
+def composer_for(session: Session, options: RenderOptions) -> FrameComposer:
+    """The FrameComposer of an open, tracked session."""
+    runs = [(tracked_run(session), TRACKED)]
+    if options.compare is not None:
+        runs.append((compared_run(session, options.compare), COMPARED))
+    if options.truth:
+        gt = truth_run(session)
+        if gt is None:
+            raise InputError(session.path, "has no ground truth to draw (--truth)")
+        runs.append((gt, TRUTH))
+    background = None
+    if options.layout == "fig6":
+        if session.n_background_frames < 2:
+            raise InputError(session.path, "fewer than 2 background frames: the fig6 "
+                                           "layout cannot show the observed silhouette")
+        background = BackgroundModel.fit(session.background_frames())
+    scale = options.scale or auto_scale(session.camera.height)
+    return FrameComposer(BodyModel(session.subject), session.camera, runs, options.layout,
+                         scale, options.draw, background)
+
+
+def render_session(path, out, options: RenderOptions = RenderOptions(),
+                   progress: bool = True) -> tuple[int, tuple[int, int]]:
+    """Render a tracked session to ``out`` (.mp4, .avi or a folder of PNGs), atomically.
+
+    Returns (frames written, (width, height) px)."""
+    output_kind(out)  # an unsupported output fails before any work
+    with Session.open(path) as s:
+        comp = composer_for(s, options)
+        n = min(comp.frames, s.n_video_frames, options.max_frames or comp.frames)
+        fps = median_rate(s.video_times) or 10.0
+        with FrameSink(out, fps, comp.size) as sink, tqdm(
+                total=n, desc="render", unit="frame", disable=not progress,
+                leave=False) as bar:
+            for i, t, frame in s.iter_video_frames(0, n):
+                sink.write(comp.compose(i, t, frame))
+                bar.update(1)
+    return n, comp.size
