@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 from clitools import error_line, invoke, ok
 
+from taichitrack.body.camera import Camera
 from taichitrack.body.model import BodyModel
+from taichitrack.body.state import JOINTS, PARTS
 from taichitrack.likelihoods.background import BackgroundModel
 from taichitrack.session import Session
 from taichitrack.visualise import draw, panels, plots, report, sinks
@@ -94,18 +96,23 @@ def test_render_draws_every_joint_in_its_side_colour(sessions, tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert names == [f"frame_{i:05d}.png" for i in range(FRAMES)]
     colours = {draw.TRACKED.left, draw.TRACKED.right, draw.TRACKED.centre}
+    own = [draw.TRACKED.left if j.startswith("l_") else draw.TRACKED.right
+           if j.startswith("r_") else draw.TRACKED.centre for j in JOINTS]
     uv = projected_joints(sessions["tracked"])
-    checked = 0
+    checked = mine = 0
     for i, cam in enumerate(camera_frames(sessions["tracked"])):
         img = cv2.imread(str(out / names[i]))
         assert img.shape == cam.shape
-        for x, y in np.rint(uv[i]).astype(int):
+        for k, (x, y) in enumerate(np.rint(uv[i]).astype(int)):
             if 8 <= x < W - 8 and 8 <= y < H - 8:
-                assert tuple(int(c) for c in img[y, x]) in colours
+                drawn = tuple(int(c) for c in img[y, x])
+                assert drawn in colours and drawn != tuple(int(c) for c in cam[y, x])
                 checked += 1
+                mine += drawn == own[k]  # a dot drawn later may cover it
         # the caption's box and text change the top left; most of the image is untouched
         assert np.mean(np.abs(img.astype(int) - cam).sum(2) > 0) < 0.2
     assert checked >= 0.9 * FRAMES * 15
+    assert mine >= 0.95 * checked  # left joints azure, right ones orange, the middle grey
 
 
 def test_render_scales_the_drawing_with_the_frame(sessions, tmp_path):
@@ -142,8 +149,8 @@ def test_render_fig6_puts_four_panels_side_by_side(sessions, tmp_path):
     assert len(frames) == FRAMES and frames[0].shape == (H, 4 * W, 3)
     with Session.open(sessions["tracked"]) as s:
         bg = BackgroundModel.fit(s.background_frames())
-        comp = panels.FrameComposer(BodyModel(s.subject), s.camera, [(tracked_run(s),
-                                    draw.TRACKED)], "fig6", 1.0, "both", bg)
+        comp = panels.FrameComposer(s.camera, [(tracked_run(s), draw.TRACKED)], "fig6", 1.0,
+                                    "both", bg)
         _, t, cam = next(s.iter_video_frames(10, 11))
         exact = comp.compose(10, t, cam)
         model_mask = comp.drawer.model_mask(s.tracking["state"][10])
@@ -437,3 +444,124 @@ def test_subject_box_holds_every_joint_and_stays_in_the_image(sessions):
     assert (uv[:, 1] >= y0).all() and (uv[:, 1] <= y0 + h).all()
     assert w >= 0.75 * h - 2 and h < H  # the subject, not the whole frame
     assert draw.subject_box(cam, joints[:0]) == (0, 0, W, H)
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+def test_outlines_cover_the_body_through_a_strong_lens(sessions, scale):
+    """The drawn model silhouette is where the simulator renders the body, through a lens
+    with strong barrel distortion (the outlines are mapped through the distortion)."""
+    from taichitrack.simulate.render import Renderer
+
+    with Session.open(sessions["tracked"]) as s:
+        cam, gt = s.camera, s.ground_truth
+    bent = Camera(cam.width, cam.height, cam.K, [-0.35, 0.12, 0.0, 0.0, 0.0], cam.R, cam.t)
+    model = BodyModel(gt["subject"])
+    truth = Renderer(model, bent)
+
+    def iou(drawer, state):
+        mask = drawer.model_mask(state)
+        if scale != 1:
+            mask = cv2.resize(mask, (W, H), interpolation=cv2.INTER_AREA)
+        a, b = mask >= 128, truth.model_mask(state, include_extras=True) > 0
+        return (a & b).sum() / (a | b).sum()
+
+    lens = draw.PoseDrawer(model, bent, scale)
+    pinhole = draw.PoseDrawer(model, Camera(cam.width, cam.height, cam.K, np.zeros(5), cam.R,
+                                            cam.t), scale)
+    # in the reference pose each limb's outline lies nearest to a joint of its own side
+    uv = lens.joints_px(gt["joints"][0])
+    sides = np.array([j[:2] for j in JOINTS])
+    limb_outlines = [(side, poly) for side, poly in lens.outlines(gt["state"][0])
+                     if side != "centre"]
+    assert len(limb_outlines) == 12
+    for side, poly in limb_outlines:
+        nearest = sides[np.argmin(np.linalg.norm(uv - poly.mean(axis=0), axis=1))]
+        assert nearest == side[0] + "_", (side, nearest)
+    for i in (0, 15, 30):
+        state = gt["state"][i].copy()
+        state[1] += 0.9  # to the image's side, where the lens bends most
+        assert iou(lens, state) > 0.88
+        assert iou(pinhole, state) < iou(lens, state) - 0.1
+
+
+def test_confidence_bars_show_each_parts_confidence(sessions):
+    with Session.open(sessions["tracked"]) as s:
+        run = tracked_run(s)
+        cam = s.camera
+        _, t, frame = next(s.iter_video_frames(12, 13))
+    for conf in (np.linspace(0.0, 1.0, 9), np.linspace(1.0, 0.0, 9)):
+        run.confidence[12] = conf
+        comp = panels.FrameComposer(cam, [(run, draw.TRACKED)], "overlay", 2.0)
+        img = comp.compose(12, t, frame)
+        for k, x, base, bw, bh in panels.bar_layout(img.shape[0]):
+            colour = (draw.TRACKED.left if PARTS[k].startswith("left_") else
+                      draw.TRACKED.right if PARTS[k].startswith("right_") else
+                      draw.TRACKED.centre)
+            column = img[base - bh:base + 1, x + bw // 2]
+            filled = int(np.all(column == colour, axis=1).sum())
+            assert abs(filled - conf[k] * bh) <= 1.5, (k, conf[k], filled)
+
+
+def test_render_shows_untracked_frames_too(sessions, tmp_path):
+    part = tmp_path / "part.h5"
+    shutil.copy(sessions["raw"], part)
+    ok("track", part, "--particles", 30, "--max-frames", 10, "--quiet")
+    out = tmp_path / "frames"
+    result = ok("render", part, "-o", out, "--scale", 1, "--draw", "wireframe")
+    assert "rendered 31 frames (320x240; the last 21 are not tracked)" in result.stderr
+    assert len(list(out.iterdir())) == FRAMES
+    cams = camera_frames(part)
+    for i in (9, 10, 30):
+        img = cv2.imread(str(out / f"frame_{i:05d}.png")).astype(int)
+        changed = np.abs(img - cams[i]).sum(2) > 0
+        changed[:30] = False  # the caption
+        changed[-40:, :80] = False  # the bars
+        assert changed.any() == (i < 10)
+
+
+def test_mp4_frames_get_even_sides(sessions, tmp_path):
+    out = tmp_path / "odd.mp4"
+    result = ok("render", sessions["tracked"], "-o", out, "--scale", 1.01, "--max-frames", 3)
+    assert "(324x243 " not in result.stderr and "(324x242" in result.stderr
+    frames = read_video(out)
+    assert len(frames) == 3 and frames[0].shape == (242, 324, 3)
+    error_line(invoke("render", sessions["tracked"], "-o", out, "--scale", 8, "--layout",
+                      "fig6", "--quiet"), "too large for MP4", code=3)
+    assert len(read_video(out)) == 3
+
+
+@pytest.mark.parametrize("command, out, words", [
+    ("render", "-", "cannot go to stdout"), ("render", ".mp4", "give the video a name"),
+    ("render", "", "an empty path"), ("plot", "out/", "is a folder"),
+    ("plot", ".png", "no name before its suffix"), ("report", "", "is a folder"),
+    ("report", "page.txt", "cannot write '.txt' files")])
+def test_odd_output_paths_are_refused(command, out, words, sessions, tmp_path):
+    os.chdir(tmp_path)
+    result = invoke(command, sessions["tracked"], "-o", out, "--quiet" if command != "plot"
+                    else "--no-truth")
+    assert result.exit_code == 2 and "Traceback" not in result.stderr
+    assert words in result.stderr, result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_interrupts_like_ctrl_c():
+    import signal
+
+    from taichitrack.cli._common import _signals_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), _signals_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(100):  # the handler runs between bytecodes
+            pass
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_report_compares_runs_over_their_common_frames(sessions, tmp_path):
+    part = tmp_path / "part.h5"
+    shutil.copy(sessions["raw"], part)
+    ok("track", part, "--particles", 30, "--max-frames", 12, "--quiet")
+    page = ok("report", sessions["tracked"], "-o", "-", "--quiet", "--frames", 2,
+              "--compare", part).stdout
+    text = " ".join(" ".join(parse(page).text).split())
+    assert "frames compared 12 12" in text

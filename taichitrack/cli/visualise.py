@@ -2,16 +2,35 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
 import click
 
-from ._common import _friendly, _refuse_inputs
+from ._common import _friendly, _refuse_inputs, _signals_interrupt
 
 _COMPARE = click.option("--compare", type=click.Path(), metavar="OTHER.h5",
                         help="also show the tracking result in OTHER.h5 (the same recording "
                              "tracked otherwise, e.g. with --no-accel), in yellow")
+
+
+def _file_output(out: str, suffixes: tuple[str, ...]) -> str:
+    """The output's format (its suffix without the dot; "-" is stdout): a file name with one
+    of ``suffixes``. Anything else is a usage error naming the problem."""
+    if out == "-":
+        return "-"
+    p = Path(out)
+    if not out or out.endswith(("/", os.sep)) or p.is_dir():
+        raise click.BadParameter(f"{out!r} is a folder; give a file name ending in "
+                                 f"{' or '.join(suffixes)}", param_hint="'-o'")
+    if p.name.lower() in suffixes:  # ".png": a hidden file with no name
+        raise click.BadParameter(f"{out!r} has no name before its suffix",
+                                 param_hint="'-o'")
+    if p.suffix.lower() not in suffixes:
+        raise click.BadParameter(f"cannot write '{p.suffix or p.name}' files; give "
+                                 f"{', '.join(suffixes)}", param_hint="'-o'")
+    return p.suffix.lower()[1:]
 
 
 def _write_bytes(out: str, data: bytes) -> None:
@@ -59,9 +78,11 @@ def render(session, out, layout, compare, truth, draw, scale, max_frames, quiet)
     _refuse_inputs(out, session, compare)
     opts = RenderOptions(layout=layout, compare=compare, truth=truth, scale=scale, draw=draw,
                          max_frames=max_frames)
-    n, (w, h) = render_session(session, out, opts, progress=not quiet)
+    with _signals_interrupt():
+        n, tracked, (w, h) = render_session(session, out, opts, progress=not quiet)
     if not quiet:
-        click.echo(f"rendered {n} frames ({w}x{h}) -> {out}", err=True)
+        note = "" if tracked == n else f"; the last {n - tracked} are not tracked"
+        click.echo(f"rendered {n} frames ({w}x{h}{note}) -> {out}", err=True)
 
 
 @click.command()
@@ -87,10 +108,7 @@ def plot(session, out, joints, compare, no_truth):
     if out == "-" and sys.stdout.isatty():
         raise click.UsageError("refusing to write a PNG image to the terminal; redirect "
                                "stdout or give -o FILE")
-    fmt = "png" if out == "-" else Path(out).suffix.lower().lstrip(".")
-    if fmt not in FORMATS:
-        raise click.BadParameter(f"cannot write '{Path(out).suffix}' files; give .png, .svg "
-                                 "or .pdf", param_hint="'-o'")
+    fmt = _file_output(out, tuple(f".{f}" for f in FORMATS)).replace("-", "png")
     names = [n.strip() for j in joints for n in j.split(",") if n.strip()]
     panels = select_panels(names)
     _refuse_inputs(out, session, compare)
@@ -99,8 +117,9 @@ def plot(session, out, joints, compare, no_truth):
         others = [compared_run(s, compare)] if compare else []
         truth = None if no_truth else truth_run(s)
         times = s.video_times
-    fig = angle_figure(times, run, truth, others, panels, title=Path(session).name)
-    _write_bytes(out, figure_bytes(fig, fmt))
+    with _signals_interrupt():
+        fig = angle_figure(times, run, truth, others, panels, title=Path(session).name)
+        _write_bytes(out, figure_bytes(fig, fmt))
 
 
 @click.command()
@@ -119,6 +138,8 @@ def report(session, out, compare, strip, quiet):
     is embedded; the page needs no server or internet."""
     from ..visualise.report import session_report
 
+    _file_output(out, (".html", ".htm"))
     _refuse_inputs(out, session, compare)
-    page = session_report(session, compare, strip, progress=not quiet)
-    _write_bytes(out, page.encode("utf-8"))
+    with _signals_interrupt():
+        page = session_report(session, compare, strip, progress=not quiet)
+        _write_bytes(out, page.encode("utf-8"))

@@ -25,12 +25,34 @@ def auto_scale(height: int) -> int:
     return max(1, -(-480 // max(int(height), 1)))
 
 
+def bar_layout(height: int) -> list[tuple[int, int, int, int, int]]:
+    """Where the confidence bars go in a frame ``height`` px tall: (part index in PARTS,
+    left x, bottom row, width, full height) px per bar, bottom left, grouped as
+    _BAR_GROUPS (left bar, then right)."""
+    bw, bh, pad = max(3, height // 80), height // 12, int(0.02 * height)
+    (_, th), _ = cv2.getTextSize("UA", _FONT, max(0.3, height / 1000.0) * 0.7, 1)
+    base = height - pad - th - 4  # bars stand on this row
+    out, x = [], pad
+    for _, parts in _BAR_GROUPS:
+        for k in parts:
+            out.append((k, x, base, bw, bh))
+            x += bw + 2
+        x += bw
+    return out
+
+
+def _bar_side(part: int) -> str:
+    return "centre" if part == 0 else ("left" if part % 2 else "right")
+
+
 class FrameComposer:
     """Turns camera frames into rendered frames.
 
     Args:
-        model: the subject's body model. camera: the session's camera.
-        runs: [(Run, Palette)] drawn in this order; the first one's confidence is shown.
+        camera: the session's camera.
+        runs: [(Run, Palette)]; the first is the tracking result shown (its confidence in
+            the bars, its silhouette in "fig6"), the others are drawn under it. Each is
+            drawn with its own subject's body model.
         layout: "overlay" or "fig6". scale: output px per camera px.
         draw: "both", "outline" (the model's projected shapes) or "wireframe".
         background: the session's background model (needed by "fig6").
@@ -38,8 +60,8 @@ class FrameComposer:
             see :func:`~taichitrack.visualise.draw.subject_box`).
     """
 
-    def __init__(self, model: BodyModel, camera, runs: list[tuple[Run, Palette]],
-                 layout: str = "overlay", scale: float = 1.0, draw: str = "both",
+    def __init__(self, camera, runs: list[tuple[Run, Palette]], layout: str = "overlay",
+                 scale: float = 1.0, draw: str = "both",
                  background: BackgroundModel | None = None, box=None):
         if layout not in LAYOUTS:
             raise ValueError(f"Expected a layout in {LAYOUTS}, got {layout!r}")
@@ -47,7 +69,12 @@ class FrameComposer:
             raise ValueError(f"Expected a draw mode in {DRAW_MODES}, got {draw!r}")
         if layout == "fig6" and background is None:
             raise ValueError("the fig6 layout needs the session's background model")
-        self.drawer = PoseDrawer(model, camera, scale, box)
+        models: dict[int, BodyModel] = {}
+        #: one PoseDrawer per run (runs of one subject share its model)
+        self.drawers = [PoseDrawer(models.setdefault(id(run.subject),
+                                                     BodyModel(run.subject)),
+                                   camera, scale, box) for run, _ in runs]
+        self.drawer = self.drawers[0]
         self.runs = runs
         self.layout = layout
         self.background = background
@@ -59,13 +86,9 @@ class FrameComposer:
         self._font = max(0.3, h / 1000.0)
         self._thick = max(1, int(round(h / 400)))
 
-    @property
-    def frames(self) -> int:
-        """Frames that can be rendered: those the first run covers."""
-        return self.runs[0][0].frames
-
     def compose(self, i: int, t_s: float, frame: np.ndarray) -> np.ndarray:
-        """Rendered frame ``i`` at session time ``t_s`` (s) from its camera image.
+        """Rendered frame ``i`` at session time ``t_s`` (s) from its camera image; a frame
+        beyond a run's end shows nothing of that run.
 
         Args:
             frame: (H, W, 3) uint8 BGR, the real camera image.
@@ -81,16 +104,17 @@ class FrameComposer:
         for k in [*range(1, len(self.runs)), 0]:
             run, palette = self.runs[k]
             if i < run.frames:
-                self.drawer.draw(over, run.states[i], run.joints[i], palette,
-                                 outline=self.outline, wireframe=self.wireframe,
-                                 fill=0.25 if k == 0 else 0.0)
+                self.drawers[k].draw(over, run.states[i], run.joints[i], palette,
+                                     outline=self.outline, wireframe=self.wireframe,
+                                     fill=0.25 if k == 0 else 0.0)
         self._caption(over, i, t_s)
         if self.layout == "overlay":
             return over
         sil = self.background.segment(frame)[y0:y0 + bh, x0:x0 + bw] * np.uint8(255)
         sil = cv2.resize(sil, (w, h), interpolation=cv2.INTER_NEAREST)
         run0 = self.runs[0][0]
-        model = self.drawer.model_mask(run0.states[i])
+        model = (self.drawer.model_mask(run0.states[i]) if i < run0.frames
+                 else np.zeros((h, w), np.uint8))
         panels = [image, cv2.cvtColor(sil, cv2.COLOR_GRAY2BGR),
                   cv2.cvtColor(model, cv2.COLOR_GRAY2BGR), over]
         for p, name in zip(panels[:3], FIG6_PANELS[:3]):
@@ -118,34 +142,32 @@ class FrameComposer:
         per-part confidence as bars bottom left."""
         h, w = img.shape[:2]
         pad = int(0.02 * h)
-        self._text(img, f"t {t_s:6.2f} s  frame {i}", (pad, int(0.06 * h)), (255, 255, 255))
+        run0 = self.runs[0][0]
+        note = "" if i < run0.frames else "  (not tracked)"
+        self._text(img, f"t {t_s:6.2f} s  frame {i}{note}", (pad, int(0.06 * h)),
+                   (255, 255, 255))
         if len(self.runs) > 1:
             y = int(0.06 * h)
-            for run, palette in self.runs:
+            for k, (run, palette) in enumerate(self.runs):
                 label = run.label if len(run.label) <= 28 else run.label[:25] + "..."
                 (tw, _), _ = cv2.getTextSize(label, _FONT, self._font, self._thick)
-                self._text(img, label, (w - pad - tw, y), palette.centre)
+                colour = (255, 255, 255) if k == 0 else palette.centre
+                self._text(img, label, (w - pad - tw, y), colour)
                 y += int(0.055 * h)
-        conf = self.runs[0][0].confidence
+        conf = run0.confidence
         if conf is not None and i < conf.shape[0]:
             self._bars(img, conf[i], self.runs[0][1])
 
     def _bars(self, img: np.ndarray, conf: np.ndarray, palette: Palette) -> None:
         h = img.shape[0]
-        bw, bh, pad = max(3, h // 80), h // 12, int(0.02 * h)
         fs = self._font * 0.7
-        (_, th), _ = cv2.getTextSize("UA", _FONT, fs, 1)
-        base = h - pad - th - 4  # bars stand on this row
-        x = pad
+        layout = bar_layout(h)
+        for k, x, base, bw, bh in layout:
+            top = base - int(round(float(np.clip(conf[k], 0, 1)) * bh))
+            cv2.rectangle(img, (x - 1, base - bh - 1), (x + bw, base + 1), (0, 0, 0), 1)
+            if top < base:
+                cv2.rectangle(img, (x, top), (x + bw - 1, base), palette.of(_bar_side(k)), -1)
+        first = {k: x for k, x, *_ in layout}
         for label, parts in _BAR_GROUPS:
-            x_start = x
-            for k in parts:
-                side = "centre" if k == 0 else ("left" if k % 2 else "right")
-                top = base - int(round(float(np.clip(conf[k], 0, 1)) * bh))
-                cv2.rectangle(img, (x - 1, base - bh - 1), (x + bw, base + 1), (0, 0, 0), 1)
-                if top < base:
-                    cv2.rectangle(img, (x, top), (x + bw - 1, base), palette.of(side), -1)
-                x += bw + 2
-            cv2.putText(img, label, (x_start, h - pad), _FONT, fs, (255, 255, 255), 1,
-                        cv2.LINE_AA)
-            x += bw
+            cv2.putText(img, label, (first[parts[0]], h - int(0.02 * h)), _FONT, fs,
+                        (255, 255, 255), 1, cv2.LINE_AA)

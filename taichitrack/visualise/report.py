@@ -15,7 +15,6 @@ import numpy as np
 from tqdm import tqdm
 
 from .. import __version__
-from ..body.model import BodyModel
 from ..evaluate import evaluate
 from ..session import Session
 from .draw import COMPARED, TRACKED, subject_box
@@ -82,7 +81,8 @@ def _table(rows, header=None) -> str:
 
 def _accuracy(accuracy: list[tuple[str, dict]]) -> str:
     labels = [label for label, _ in accuracy]
-    rows = [[_e(name)] + [f"{r[key]:.1f}" for _, r in accuracy] for name, key in (
+    rows = [["frames compared"] + [str(r["frames"]) for _, r in accuracy]]
+    rows += [[_e(name)] + [f"{r[key]:.1f}" for _, r in accuracy] for name, key in (
         ("MPJPE (mm)", "mpjpe_mm"), ("root-relative MPJPE (mm)", "root_relative_mpjpe_mm"),
         ("95th percentile of the frame MPJPE (mm)", "p95_frame_mpjpe_mm"),
         ("joint-angle error (deg)", "angle_error_deg"))]
@@ -126,7 +126,7 @@ def build_html(*, name: str, info: dict, runs: list[Run], accuracy, figures, str
                 if key in st]
         rows.append(["frames tracked", str(r.frames)])
         if elapsed:
-            rows.append(["time taken (s)", f"{elapsed:.2f} ({r.frames / elapsed:.0f} "
+            rows.append(["time taken (s)", f"{elapsed:.2f} ({r.frames / elapsed:.3g} "
                                            "frames/s)"])
         rows += [[_e(k.replace("_", " ")), _e(meta[k])] for k in ("completed_utc",
                                                                   "software_version")
@@ -176,12 +176,10 @@ def session_report(path, compare=None, strip: int = 8, progress: bool = True) ->
                    leave=False)
         accuracy = None
         figures = []
-        if truth is not None:
-            accuracy = []
-            for r in runs:
-                m = min(r.frames, truth.frames)
-                accuracy.append((r.label, evaluate(r.joints[:m], truth.joints[:m],
-                                                   r.states[:m], truth.states[:m])))
+        if truth is not None:  # every run over the frames all of them cover
+            m = min(truth.frames, *(r.frames for r in runs))
+            accuracy = [(r.label, evaluate(r.joints[:m], truth.joints[:m], r.states[:m],
+                                           truth.states[:m])) for r in runs]
             figures.append(("Error over time", "mean error of the 15 named joints in each "
                             "frame against the ground truth",
                             figure_bytes(error_figure(times, runs, truth))))
@@ -196,8 +194,8 @@ def session_report(path, compare=None, strip: int = 8, progress: bool = True) ->
         bar.update(1)
         palettes = [TRACKED, COMPARED]
         box = subject_box(s.camera, runs[0].joints)  # the strip shows the subject large
-        comp = FrameComposer(BodyModel(s.subject), s.camera, list(zip(runs, palettes)),
-                             "overlay", min(4.0, STRIP_HEIGHT / box[3]), box=box)
+        comp = FrameComposer(s.camera, list(zip(runs, palettes)), "overlay",
+                             min(4.0, STRIP_HEIGHT / box[3]), box=box)
         strip_imgs = []
         for i in idx:
             _, t, frame = next(s.iter_video_frames(i, i + 1))

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..body.subject import Subject
 from ..errors import InputError
 from ..session import Session
 
@@ -22,6 +23,8 @@ class Run:
         joints: (M, 15, 3) float64 named joints, metres, world frame.
         confidence: (M, 9) float64 in [0, 1] per body part (PARTS order), or None.
         settings: the tracker settings it was made with ({} for the ground truth).
+        subject: the subject the postures belong to (the session's subject file; the
+            true subject for the ground truth).
         meta: elapsed_s, completed_utc and software_version of a tracking run ({} else).
     """
 
@@ -30,6 +33,7 @@ class Run:
     joints: np.ndarray
     confidence: np.ndarray | None
     settings: dict
+    subject: Subject
     meta: dict = field(default_factory=dict)
 
     @property
@@ -47,7 +51,7 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
         raise InputError(session.path, "/tracking holds no frames")
     meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
     return Run(label or Path(session.path).name, tr["state"], tr["joints"],
-               tr["confidence"], tr.get("settings", {}), meta)
+               tr["confidence"], tr.get("settings", {}), session.subject, meta)
 
 
 def truth_run(session: Session) -> Run | None:
@@ -55,7 +59,7 @@ def truth_run(session: Session) -> Run | None:
     gt = session.ground_truth
     if gt is None:
         return None
-    return Run("ground truth", gt["state"], gt["joints"], None, {})
+    return Run("ground truth", gt["state"], gt["joints"], None, {}, gt["subject"])
 
 
 def compared_run(session: Session, other_path) -> Run:

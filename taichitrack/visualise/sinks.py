@@ -12,10 +12,13 @@ import cv2
 import numpy as np
 
 from ..atomic import _umask
+from ..capture.quiet import native_stderr_silenced
 from ..errors import OutputError
 
 #: video containers by suffix: (FourCC, what it is)
 VIDEO_CODECS = {".mp4": ("mp4v", "MPEG-4 Part 2 in MP4"), ".avi": ("MJPG", "Motion JPEG in AVI")}
+#: the longest side an MPEG-4 Part 2 frame may have, px
+MP4_MAX_SIDE = 8190
 
 
 def output_kind(path) -> str:
@@ -24,6 +27,11 @@ def output_kind(path) -> str:
     existing folder."""
     s = str(path)
     p = Path(s)
+    if s in ("", "-"):
+        raise ValueError(f"frames cannot go to {'stdout' if s else 'an empty path'}; give "
+                         "a .mp4 or .avi file, or a folder for PNG frames")
+    if p.name.lower() in VIDEO_CODECS:  # ".mp4": a hidden file with no name
+        raise ValueError(f"{s}: give the video a name, e.g. overlay{p.name}")
     if s.endswith(("/", os.sep)) or p.is_dir() or p.suffix == "":
         return "png"
     if p.suffix.lower() in VIDEO_CODECS:
@@ -48,6 +56,14 @@ class FrameSink:
         self.path = Path(str(path).rstrip("/" + os.sep) or str(path))
         self.kind = output_kind(path)
         self.size = (int(size[0]), int(size[1]))
+        # MPEG-4 needs even sides: such frames get a black column or row added
+        even = self.kind == "mp4"
+        #: (width, height) of the frames as written, px
+        self.frame_size = tuple(v + (v % 2 if even else 0) for v in self.size)
+        if even and max(self.frame_size) > MP4_MAX_SIDE:
+            raise OutputError(self.path, f"frames of {self.size[0]}x{self.size[1]} px are "
+                                         f"too large for MP4 (at most {MP4_MAX_SIDE} px a "
+                                         "side); use a smaller --scale, .avi or a folder")
         self.fps = float(fps)
         self.count = 0
         folder = self.path.parent
@@ -68,7 +84,9 @@ class FrameSink:
             os.close(fd)
             self._tmp = Path(tmp)
             fourcc = cv2.VideoWriter_fourcc(*VIDEO_CODECS["." + self.kind][0])
-            self._writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps, self.size)
+            with native_stderr_silenced():
+                self._writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps,
+                                               self.frame_size)
             if not self._writer.isOpened():
                 self._discard()
                 raise OutputError(self.path, f"OpenCV cannot write {self.kind} video here "
@@ -81,6 +99,10 @@ class FrameSink:
             raise ValueError(f"Expected a ({self.size[1]}, {self.size[0]}, 3) uint8 frame, "
                              f"got {frame.shape} {frame.dtype}")
         if self._writer is not None:
+            if self.frame_size != self.size:
+                frame = cv2.copyMakeBorder(frame, 0, self.frame_size[1] - self.size[1], 0,
+                                           self.frame_size[0] - self.size[0],
+                                           cv2.BORDER_CONSTANT, value=(0, 0, 0))
             self._writer.write(frame)
         else:
             name = self._tmp / f"frame_{self.count:05d}.png"

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from tqdm import tqdm
 
-from ..body.model import BodyModel
 from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
 from ..session import Session
-from ..session.format import median_rate
 from .draw import COMPARED, TRACKED, TRUTH
 from .panels import FrameComposer, auto_scale
 from .runs import compared_run, tracked_run, truth_run
@@ -53,24 +52,33 @@ def composer_for(session: Session, options: RenderOptions) -> FrameComposer:
                                            "layout cannot show the observed silhouette")
         background = BackgroundModel.fit(session.background_frames())
     scale = options.scale or auto_scale(session.camera.height)
-    return FrameComposer(BodyModel(session.subject), session.camera, runs, options.layout,
-                         scale, options.draw, background)
+    return FrameComposer(session.camera, runs, options.layout, scale, options.draw,
+                         background)
+
+
+def average_rate(times: np.ndarray) -> float:
+    """Frames per second over a whole recording, (N,) times in s: a video played at this
+    rate lasts as long as the session, dropped frames included; 10 below two frames."""
+    if times.size < 2 or not times[-1] > times[0]:
+        return 10.0
+    return float((times.size - 1) / (times[-1] - times[0]))
 
 
 def render_session(path, out, options: RenderOptions = RenderOptions(),
-                   progress: bool = True) -> tuple[int, tuple[int, int]]:
-    """Render a tracked session to ``out`` (.mp4, .avi or a folder of PNGs), atomically.
+                   progress: bool = True) -> tuple[int, int, tuple[int, int]]:
+    """Render every video frame of a tracked session (the first ``max_frames``) to
+    ``out`` (.mp4, .avi or a folder of PNGs), atomically. Frames after the end of a
+    partial tracking result show the camera image and the caption only.
 
-    Returns (frames written, (width, height) px)."""
+    Returns (frames written, of them tracked, (width, height) px as written)."""
     output_kind(out)  # an unsupported output fails before any work
     with Session.open(path) as s:
         comp = composer_for(s, options)
-        n = min(comp.frames, s.n_video_frames, options.max_frames or comp.frames)
-        fps = median_rate(s.video_times) or 10.0
-        with FrameSink(out, fps, comp.size) as sink, tqdm(
+        n = min(s.n_video_frames, options.max_frames or s.n_video_frames)
+        with FrameSink(out, average_rate(s.video_times), comp.size) as sink, tqdm(
                 total=n, desc="render", unit="frame", disable=not progress,
                 leave=False) as bar:
             for i, t, frame in s.iter_video_frames(0, n):
                 sink.write(comp.compose(i, t, frame))
                 bar.update(1)
-    return n, comp.size
+    return n, min(n, comp.runs[0][0].frames), sink.frame_size
