@@ -103,10 +103,10 @@ def _section(y, a, b, ra, rb, round_ends):
 
 
 def span_score(a, b, ra, rb, round_ends, mask, row_step, claims, claim_of, cover, cell_shift,
-               stamp, base, out):
+               stamp, base, out, censor=False):
     """(P, N) primitives: per particle, pixels outside the mask and all pixels on the rows
     y = c // 2 (mod row_step) (c the cell size), and the distinct claimable cells whose centre any
-    primitive covers."""
+    primitive covers. censor: a pixel beyond the image reads the nearest border pixel."""
     H, W = mask.shape
     P, n = ra.shape
     c = 1 << cell_shift
@@ -125,12 +125,18 @@ def span_score(a, b, ra, rb, round_ends, mask, row_step, claims, claim_of, cover
             for y in ys[ys % row_step == ((1 << cell_shift) // 2) % row_step]:
                 lo, hi = _section(y, *args)
                 xs = np.arange(np.ceil(lo), np.floor(hi) + 1) if lo <= hi else np.zeros(0)
-                inside = (xs >= 0) & (xs < W) & (0 <= y < H)
-                fg = (mask[int(y), xs[inside].astype(int)] != 0).sum() if 0 <= y < H else 0
+                if censor:  # beyond the border: the nearest border pixel
+                    fg = (mask[int(np.clip(y, 0, H - 1)),
+                               np.clip(xs, 0, W - 1).astype(int)] != 0).sum()
+                else:
+                    inside = (xs >= 0) & (xs < W) & (0 <= y < H)
+                    fg = (mask[int(y), xs[inside].astype(int)] != 0).sum() if 0 <= y < H else 0
                 cnt += xs.size
                 bad += xs.size - fg
             if cnt == 0:
                 m = np.floor(0.5 * (a[p, i] + b[p, i]) + 0.5).astype(int)
+                if censor:
+                    m = np.clip(m, 0, [W - 1, H - 1])
                 cnt = 1
                 bad = 0 if (0 <= m[0] < W and 0 <= m[1] < H and mask[m[1], m[0]]) else 1
             out[i, 0] += bad

@@ -174,6 +174,46 @@ def test_span_score(rng, height):
         np.testing.assert_array_equal(st1 > 0, st2 > 0)
 
 
+@pytest.mark.parametrize("height", [60, 62])
+def test_span_score_censored_border(rng, height):
+    """With a censoring border, a pixel beyond the image reads the border pixel nearest it
+    along its row or column, as the naive twin's clamped look-up does."""
+    mask = (rng.random((height, 80)) > 0.4).astype(np.uint8) * 255
+    mask[-3:, 20:50] = 255  # a body part that leaves the image at the bottom
+    hc = -(-height // 4)
+    claims = (rng.random((2, hc, 20)) > 0.3).astype(np.uint8)
+    P, n = 2, 60
+    claim_of = rng.integers(0, 2, n)
+    a = rng.uniform(-25, 105, (P, n, 2))
+    b = a + rng.normal(size=(P, n, 2)) * 20
+    b[1, 2] = a[1, 2] + 0.1  # smaller than one pixel row
+    a[1, 3] = b[1, 3] = [-5.2, height + 3.1]  # ... and beyond the corner
+    ra = rng.uniform(0.2, 8, (P, n))
+    rb = rng.uniform(0.2, 8, (P, n))
+    ra[1, 2:4] = rb[1, 2:4] = 0.3
+    rnd = np.array([True, False])
+    for row_step, cover in ((1, True), (2, True), (3, False)):
+        got, want = np.zeros((n, 3)), np.zeros((n, 3))
+        st1 = np.zeros((hc, 20), np.int64)
+        st2 = st1.copy()
+        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
+                    2, st1, 1, got, True)
+        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, st2, 1,
+                         want, censor=True)
+        np.testing.assert_allclose(got, want)
+        np.testing.assert_array_equal(st1 > 0, st2 > 0)
+    # a capsule hanging off the bottom below the full band counts as inside
+    out = np.zeros((1, 3))
+    seg = (np.array([[[35.0, height - 10.0]]]), np.array([[[35.0, height + 20.0]]]),
+           np.array([[3.0]]), np.array([[3.0]]), np.array([True]))
+    _span_score(*seg, _row_prefix(mask), 1, claims[:1], np.zeros(1, np.int64), False, 2,
+                np.zeros((hc, 20), np.int64), 1, out, True)
+    below = np.zeros((1, 3))
+    _span_score(*seg, _row_prefix(mask), 1, claims[:1], np.zeros(1, np.int64), False, 2,
+                np.zeros((hc, 20), np.int64), 1, below)
+    assert out[0, 1] == below[0, 1] and out[0, 0] < below[0, 0]
+
+
 def test_span_score_threads_match_the_serial_kernel(rng):
     mask = (rng.random((60, 80)) > 0.4).astype(np.uint8)
     claims = (rng.random((4, 15, 20)) > 0.3).astype(np.uint8)

@@ -77,7 +77,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         sil = extent = None
         if observer is not None:
             mask = observer.mask(frame)
-            sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell, row_step)
+            sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell, row_step,
+                                   settings.use_censor)
             extent = SilhouetteExtent(mask) if settings.use_extent else None
         t2 = time.perf_counter()
         timings["silhouette"] += t2 - t1

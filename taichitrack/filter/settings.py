@@ -41,6 +41,7 @@ class TrackSettings:
     robust_extent_px: float = 4.0   # Cauchy scale of the edges' misfit, px
     torso_drift: float | None = None  # share of the last frame's pelvis motion carried on
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
+    censor_border: bool | None = None  # eq 16 reads the mask as going on past the border
     silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
     init_iterations: int = 4
     passes: int | None = None       # most passes over a frame; None = the method's own
@@ -110,6 +111,12 @@ class TrackSettings:
     @property
     def use_stance(self) -> bool:
         return self._own(self.stance, True, False)
+
+    @property
+    def use_censor(self) -> bool:
+        """Eq 16 treats the image's border as censoring the silhouette, not ending it
+        (likelihoods.silhouette._span_score)."""
+        return self._own(self.censor_border, True, False)
 
     @property
     def use_extent(self) -> bool:

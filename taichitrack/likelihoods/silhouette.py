@@ -85,7 +85,7 @@ def _with_disc(y, cx, cy, r, lo, hi):
 
 @njit(**JIT)
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, stamp, base, out):
+                cell_shift, stamp, base, out, censor=False):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -114,6 +114,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         stamp: (Hc, Wc) int64 scratch, updated in place; callers pass a ``base`` larger
             than any stamp used before (particle i stamps base + i).
         out: (N, 3) float64, in place += (outside, covered, claimable cells covered).
+        censor: the image's border censors the silhouette, it does not end it: a pixel
+            beyond the border counts as the border pixel nearest it along its row or
+            column (the mask continues as it leaves the image). False: every pixel
+            beyond the border is outside the silhouette.
     """
     P, n = ra.shape
     H = prefix.shape[0]
@@ -172,12 +176,20 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 if x1 >= x0:
                     k = x1 - x0 + 1
                     cnt += k
-                    if y < 0 or y >= H:
+                    yy = min(max(y, 0), H - 1) if censor else y
+                    if yy < 0 or yy >= H:
                         bad += k
                     else:
                         c0 = max(x0, 0)
                         c1 = min(x1, W - 1)
-                        inside = prefix[y, c1 + 1] - prefix[y, c0] if c1 >= c0 else 0
+                        inside = prefix[yy, c1 + 1] - prefix[yy, c0] if c1 >= c0 else 0
+                        if censor:
+                            if x0 < 0:
+                                inside += (min(x1, -1) - x0 + 1) * (prefix[yy, 1]
+                                                                    - prefix[yy, 0])
+                            if x1 >= W:
+                                inside += (x1 - max(x0, W) + 1) * (prefix[yy, W]
+                                                                   - prefix[yy, W - 1])
                         bad += k - inside
                     if shared and ((y - half) & (cs - 1)) == 0:  # cell centres too
                         hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
@@ -187,6 +199,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
                 iy = int(np.floor(ay + 0.5 * dy + 0.5))
                 cnt = 1.0
+                if censor:
+                    ix = min(max(ix, 0), W - 1)
+                    iy = min(max(iy, 0), H - 1)
                 if ix < 0 or iy < 0 or ix >= W or iy >= H:
                     bad = 1.0
                 elif prefix[iy, ix + 1] == prefix[iy, ix]:
@@ -223,7 +238,7 @@ def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
 
 @njit(parallel=True, **JIT)
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                        cell_shift, stamps, base, out):
+                        cell_shift, stamps, base, out, censor=False):
     """``_span_score`` over T contiguous slices of the particles, one per thread, each with
     its own stamp array: stamps (T, Hc, Wc) int64. Every particle's result is that of the
     serial kernel, whatever T and the scheduling."""
@@ -234,7 +249,7 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, clai
         i1 = n * (c + 1) // T
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
                     row_step, claims, claim_of[i0:i1], cover, cell_shift, stamps[c], base + i0,
-                    out[i0:i1])
+                    out[i0:i1], censor)
 
 
 @njit(**JIT)
@@ -295,10 +310,14 @@ class SilhouetteScorer:
         fg_cells: (Hc, Wc) uint8, 1 = cell whose centre is inside the (eroded) silhouette.
         cell: cell size, pixels, a power of 2. row_step: rows counted by eq 16 (every
             row_step-th image row).
+        censor: eq 16 reads the mask as continuing beyond the image's border
+            (``_span_score``), so a body part that leaves the image is not penalised.
     """
 
-    def __init__(self, mask: np.ndarray, fg_cells: np.ndarray, cell: int, row_step: int):
+    def __init__(self, mask: np.ndarray, fg_cells: np.ndarray, cell: int, row_step: int,
+                 censor: bool = False):
         self.mask = mask
+        self.censor = bool(censor)
         self.prefix = _row_prefix(mask)
         self.fg = fg_cells
         self.shift = int(np.log2(cell))
@@ -340,9 +359,9 @@ class SilhouetteScorer:
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
         if n >= _THREADED_FROM and self.stamps.shape[0] > 1:
-            _span_score_threads(*args, self.stamps, self.base, out)
+            _span_score_threads(*args, self.stamps, self.base, out, self.censor)
         else:
-            _span_score(*args, self.stamp, self.base, out)
+            _span_score(*args, self.stamp, self.base, out, self.censor)
         self.base += n
         return out
 
