@@ -49,22 +49,25 @@ def _naive():
 
 # -- oracles: (kernel args) -> (oracle function, its args) ------------------------------------
 def _span_args(args, threads: bool):
-    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, stamp, base, out = args
+    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, stamp, base, out = \
+        args[:14]
     if threads:
         stamp = stamp[0]
     mask = np.diff(prefix, axis=1).astype(np.uint8)
-    return (a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, shift, stamp, base, out)
+    return (a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, shift, stamp, base,
+            out, *args[14:])  # the optional censor flag
 
 
 def _span_subset(args, idx, threads: bool):
     """The call restricted to hypotheses ``idx`` (the serial kernel's argument list)."""
-    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, stamp, base, out = args
+    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, stamp, base, out = \
+        args[:14]
     if threads:
         stamp = stamp[0]
     return (np.ascontiguousarray(a[:, idx]), np.ascontiguousarray(b[:, idx]),
             np.ascontiguousarray(ra[:, idx]), np.ascontiguousarray(rb[:, idx]), rnd, prefix,
             row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift, stamp.copy(),
-            base, np.zeros((len(idx), 3)))
+            base, np.zeros((len(idx), 3)), *args[14:])
 
 
 def _oracles(nv):
