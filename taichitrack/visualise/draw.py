@@ -133,6 +133,7 @@ class PoseDrawer:
         self.size = (int(round(self.box[2] * scale)), int(round(self.box[3] * scale)))
         self._geom = PartGeometry(model, camera)
         s = self.scale
+        self._last = None  # (state bytes, outlines) of the last posture projected
         self.line = max(1, int(round(1.0 * s)))
         self.dot = max(2.0, 2.2 * s)
 
@@ -160,7 +161,11 @@ class PoseDrawer:
             [(side, (M, 2) float64 canvas px)], one per shape in front of the camera, in
             slot order (torso, head, neck, then each limb's upper, lower, hand/foot).
         """
-        sh = self._geom.body_shapes(np.asarray(state, float)[None])
+        state = np.asarray(state, float)
+        key = state.tobytes()
+        if self._last is not None and self._last[0] == key:  # draw, then model_mask
+            return self._last[1]
+        sh = self._geom.body_shapes(state[None])
         out = []
         for p in range(sh.ra.shape[0]):
             ra, rb = float(sh.ra[p, 0]), float(sh.rb[p, 0])
@@ -168,6 +173,7 @@ class PoseDrawer:
                 continue  # behind the camera
             poly = primitive_outline(sh.a[p, 0], sh.b[p, 0], ra, rb, bool(ROUND_BODY[p]))
             out.append((SLOT_SIDES[p], self.to_canvas(self.camera.ideal_to_real(poly))))
+        self._last = (key, out)
         return out
 
     # -- drawing -------------------------------------------------------------------------
