@@ -1,5 +1,5 @@
-"""``render``: every tracked frame of a session drawn over its camera image, into a video or
-a folder of PNGs."""
+"""``render``: every video frame of a tracked session with the posture drawn over it, into
+a video or a folder of PNGs."""
 
 from __future__ import annotations
 
