@@ -423,8 +423,9 @@ def test_export_that_cannot_write_leaves_existing_outputs(tracked, tmp_path, mon
 def test_export_never_overwrites_the_session(tracked, copy_of):
     path = copy_of(tracked)
     before = sha256(path)
-    error_line(invoke("export", path, "--csv", path), path, "session file", code=3)
-    error_line(invoke("export", path, "--bvh", path.parent / "." / path.name), "session file")
+    error_line(invoke("export", path, "--csv", path), path, "is one of the inputs", code=3)
+    error_line(invoke("export", path, "--bvh", path.parent / "." / path.name),
+               "is one of the inputs")
     assert sha256(path) == before
 
 

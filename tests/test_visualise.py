@@ -205,7 +205,7 @@ def test_render_refuses_bad_requests(case, sessions, tmp_path):
     elif case == "missing-folder":
         args[3], words, code = tmp_path / "nope" / "o.mp4", ["does not exist"], 3
     elif case == "session-itself":
-        args[3], words, code = tracked, ["is an input file"], 3
+        args[3], words, code = tracked, ["is one of the inputs"], 3
     elif case in ("other-recording", "untracked-compare"):
         other = tmp_path / "other.h5"
         if case == "other-recording":

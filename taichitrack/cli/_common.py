@@ -80,7 +80,7 @@ def _refuse_inputs(output, *inputs) -> None:
         return
     for path in inputs:
         if path and os.path.exists(path) and os.path.samefile(output, path):
-            raise OutputError(output, "is an input file; refusing to overwrite it")
+            raise OutputError(output, "is one of the inputs; refusing to overwrite it")
 
 
 def _jsonable(v):

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from ._common import _friendly
+from ._common import _friendly, _refuse_inputs
 
 
 @click.group()
@@ -20,10 +20,7 @@ def _check_output(output, force, inputs):
     """Refuse an output that exists (unless --force), sits in no folder, or is an input."""
     from ..errors import OutputError
 
-    for path in inputs:
-        if path and os.path.exists(output) and os.path.exists(path) \
-                and os.path.samefile(output, path):
-            raise OutputError(output, "is one of the inputs; refusing to overwrite it")
+    _refuse_inputs(output, *inputs)
     if os.path.lexists(output) and not force:
         raise OutputError(output, "already exists; refusing to overwrite it (--force "
                                   "replaces it)")

@@ -9,7 +9,7 @@ import os
 
 import click
 
-from ._common import _friendly, _jsonable
+from ._common import _friendly, _jsonable, _refuse_inputs
 
 
 @click.command()
@@ -69,7 +69,7 @@ def export(session, csv_out, bvh_out):
     """
     from ..atomic import atomic_text
     from ..body.model import BodyModel
-    from ..errors import InputError, OutputError
+    from ..errors import InputError
     from ..export.bvh import write_bvh
     from ..export.csv import write_csv
     from ..session import Session
@@ -82,8 +82,7 @@ def export(session, csv_out, bvh_out):
     if len(outputs) == 2 and os.path.abspath(outputs[0]) == os.path.abspath(outputs[1]):
         raise click.UsageError("--csv and --bvh must be different files")
     for out in outputs:
-        if os.path.exists(out) and os.path.exists(session) and os.path.samefile(out, session):
-            raise OutputError(out, "is the session file itself; refusing to overwrite it")
+        _refuse_inputs(out, session)
     with Session.open(session) as s:
         tr = s.tracking
         if tr is None:

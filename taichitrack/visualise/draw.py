@@ -17,7 +17,7 @@ import numpy as np
 
 from ..body.camera import Camera
 from ..body.model import BodyModel
-from ..body.state import JOINTS
+from ..body.state import JOINTS, LIMBS, PARTS
 from ..filter.geometry import PartGeometry
 from ..likelihoods.shapes import ROUND_BODY
 
@@ -32,16 +32,19 @@ BONES = (("pelvis", "neck"), ("neck", "head"),
 _BONE_INDEX = np.array([(JOINTS.index(a), JOINTS.index(b)) for a, b in BONES])
 
 
-def side_of_joint(name: str) -> str:
-    """"left", "right" or "centre" for a named joint."""
-    return {"l": "left", "r": "right"}.get(name.split("_")[0], "centre")
+def side_of(name: str) -> str:
+    """"left", "right" or "centre" for a named joint ("l_elbow"), limb ("left_arm") or
+    body part ("right_shank")."""
+    return {"l": "left", "left": "left", "r": "right", "right": "right"}.get(
+        name.split("_")[0], "centre")
 
 
 #: side of each of the 15 silhouette slots (filter.geometry.shape_index): torso, head and
-#: neck, then per limb (left arm, right arm, left leg, right leg) upper, lower, hand/foot
-SLOT_SIDES = ("centre",) * 3 + tuple(s for s in ("left", "right") * 2 for _ in range(3))
-JOINT_SIDES = tuple(side_of_joint(j) for j in JOINTS)
-BONE_SIDES = tuple(side_of_joint(b) for _, b in BONES)
+#: neck, then each limb's upper, lower and hand/foot shapes
+SLOT_SIDES = ("centre",) * 3 + tuple(side_of(limb) for limb in LIMBS for _ in range(3))
+JOINT_SIDES = tuple(side_of(j) for j in JOINTS)
+BONE_SIDES = tuple(side_of(b) for _, b in BONES)
+PART_SIDES = tuple(side_of(p) for p in PARTS)
 
 
 @dataclass(frozen=True)
@@ -102,12 +105,11 @@ def primitive_outline(a: np.ndarray, b: np.ndarray, ra: float, rb: float, round_
 def _densify(poly: np.ndarray, step_px: float) -> np.ndarray:
     """Closed polygon (M, 2) with extra vertices so that no edge is longer than step_px
     (its edges then follow the lens distortion when the vertices are mapped)."""
-    nxt = np.roll(poly, -1, axis=0)
-    out = []
-    for p, q in zip(poly, nxt):
-        k = max(1, int(np.ceil(np.hypot(*(q - p)) / step_px)))
-        out.append(p + (q - p) * (np.arange(k) / k)[:, None])
-    return np.vstack(out)
+    edge = np.roll(poly, -1, axis=0) - poly
+    k = np.maximum(1, np.ceil(np.hypot(edge[:, 0], edge[:, 1]) / step_px)).astype(np.int64)
+    e = np.repeat(np.arange(poly.shape[0]), k)  # the edge of every output vertex
+    f = np.arange(e.size) - np.repeat(np.cumsum(k) - k, k)  # its step along the edge
+    return poly[e] + edge[e] * (f / k[e])[:, None]
 
 
 class PoseDrawer:
@@ -166,13 +168,19 @@ class PoseDrawer:
         if self._last is not None and self._last[0] == key:  # draw, then model_mask
             return self._last[1]
         sh = self._geom.body_shapes(state[None])
-        out = []
+        sides, polys = [], []
         for p in range(sh.ra.shape[0]):
             ra, rb = float(sh.ra[p, 0]), float(sh.rb[p, 0])
             if ra < 0 or rb < 0:
                 continue  # behind the camera
-            poly = primitive_outline(sh.a[p, 0], sh.b[p, 0], ra, rb, bool(ROUND_BODY[p]))
-            out.append((SLOT_SIDES[p], self.to_canvas(self.camera.ideal_to_real(poly))))
+            sides.append(SLOT_SIDES[p])
+            polys.append(primitive_outline(sh.a[p, 0], sh.b[p, 0], ra, rb,
+                                           bool(ROUND_BODY[p])))
+        out = []
+        if polys:  # through the lens all at once
+            real = self.to_canvas(self.camera.ideal_to_real(np.vstack(polys)))
+            ends = np.cumsum([len(q) for q in polys])[:-1]
+            out = list(zip(sides, np.split(real, ends)))
         self._last = (key, out)
         return out
 

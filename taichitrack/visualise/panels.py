@@ -9,7 +9,7 @@ import numpy as np
 
 from ..body.model import BodyModel
 from ..likelihoods.background import BackgroundModel
-from .draw import Palette, PoseDrawer
+from .draw import PART_SIDES, Palette, PoseDrawer
 from .runs import Run
 
 LAYOUTS = ("overlay", "fig6")
@@ -18,6 +18,11 @@ DRAW_MODES = ("both", "outline", "wireframe")
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 #: confidence bars: (group label, the PARTS indices of its bars)
 _BAR_GROUPS = (("T", (0,)), ("UA", (1, 2)), ("FA", (3, 4)), ("TH", (5, 6)), ("SH", (7, 8)))
+
+
+def _font_scale(height: int) -> float:
+    """OpenCV font scale of the captions on a frame ``height`` px tall."""
+    return max(0.3, height / 1000.0)
 
 
 def auto_scale(height: int) -> int:
@@ -30,7 +35,7 @@ def bar_layout(height: int) -> list[tuple[int, int, int, int, int]]:
     left x, bottom row, width, full height) px per bar, bottom left, grouped as
     _BAR_GROUPS (left bar, then right)."""
     bw, bh, pad = max(3, height // 80), height // 12, int(0.02 * height)
-    (_, th), _ = cv2.getTextSize("UA", _FONT, max(0.3, height / 1000.0) * 0.7, 1)
+    (_, th), _ = cv2.getTextSize("UA", _FONT, _font_scale(height) * 0.7, 1)
     base = height - pad - th - 4  # bars stand on this row
     out, x = [], pad
     for _, parts in _BAR_GROUPS:
@@ -39,10 +44,6 @@ def bar_layout(height: int) -> list[tuple[int, int, int, int, int]]:
             x += bw + 2
         x += bw
     return out
-
-
-def _bar_side(part: int) -> str:
-    return "centre" if part == 0 else ("left" if part % 2 else "right")
 
 
 class FrameComposer:
@@ -83,7 +84,7 @@ class FrameComposer:
         w, h = self.drawer.size
         #: (width, height) of every composed frame, px
         self.size = (4 * w, h) if layout == "fig6" else (w, h)
-        self._font = max(0.3, h / 1000.0)
+        self._font = _font_scale(h)
         self._thick = max(1, int(round(h / 400)))
 
     def compose(self, i: int, t_s: float, frame: np.ndarray) -> np.ndarray:
@@ -166,7 +167,7 @@ class FrameComposer:
             top = base - int(round(float(np.clip(conf[k], 0, 1)) * bh))
             cv2.rectangle(img, (x - 1, base - bh - 1), (x + bw, base + 1), (0, 0, 0), 1)
             if top < base:
-                cv2.rectangle(img, (x, top), (x + bw - 1, base), palette.of(_bar_side(k)), -1)
+                cv2.rectangle(img, (x, top), (x + bw - 1, base), palette.of(PART_SIDES[k]), -1)
         first = {k: x for k, x, *_ in layout}
         for label, parts in _BAR_GROUPS:
             cv2.putText(img, label, (first[parts[0]], h - int(0.02 * h)), _FONT, fs,
