@@ -147,6 +147,48 @@ def test_a_further_pass_tries_the_mirror_heading():
         TrackSettings(mirror_share=1.5)
 
 
+def test_a_big_mirror_jump_pays_on_the_first_pass_only():
+    """A hypothesis facing the camera mirrors onto itself and pays nothing, one 5 degrees
+    off jumps 10 degrees and pays 3.5 (1 - exp(-(10 / 15)^2)), a subject turned by 35
+    degrees mirrored to -35 pays nearly the whole 3.5 nats; further passes over the frame
+    mirror for free. The paper's method mirrors none, so pays none."""
+    t = _tracker(particles=3, mirror_share=1.0)
+    t.start(t.model.reference_state())
+    t.p_torso[:, :3] = [0.0, 0.0, 0.9]  # facing the camera is a heading of 0 from here
+    t.p_torso[:, 3] = np.radians([0.0, 5.0, 35.0])
+    t._mirror_headings()
+    np.testing.assert_allclose(t.p_torso[:, 3], np.radians([0.0, -5.0, -35.0]), atol=1e-12)
+    jump = np.array([0.0, 10.0, 70.0]) / 15.0
+    np.testing.assert_allclose(t.mirror_cost, 3.5 * (1 - np.exp(-jump**2)), rtol=1e-9)
+    assert t.mirror_cost[0] == 0.0 and t.mirror_cost[2] > 0.999 * 3.5
+    t.passes = 1
+    t._mirror_headings()
+    assert t.mirror_cost is None
+    assert TrackSettings().mirror_jump_cost == 3.5
+    assert TrackSettings(method="paper").mirror_jump_cost == 0.0
+    with pytest.raises(ValueError, match="mirror_cost_deg"):
+        TrackSettings(mirror_cost_deg=0.0)
+
+
+def test_the_mirror_cost_is_paid_in_the_torso_stage_and_settling_mirrors_none():
+    """Every hypothesis mirrored from a heading 35 degrees off the camera's: the torso's
+    best log-likelihood is the accelerometers' less the cost. Settling on the first frame
+    keeps every heading where it was."""
+    def torso_conf(cost):
+        t = _tracker(particles=50, use_video=False, mirror_share=1.0, mirror_cost=cost,
+                     passes=1)
+        start = t.model.reference_state(0.0, 0.0, np.radians(35.0))
+        t.start(start)
+        t.step(_gravity_frame(t.model))
+        return t.step(_gravity_frame(t.model))[1][0]
+    np.testing.assert_allclose(torso_conf(3.5) / torso_conf(0.0),
+                               np.exp(-3.5 * (1 - np.exp(-(70 / 15) ** 2))), rtol=0.02)
+    t = _tracker(particles=50, use_video=False, mirror_share=1.0)
+    t.start(t.model.reference_state(0.0, 0.0, np.radians(35.0)), spread=0.0)
+    t.settle(_gravity_frame(t.model), 3)  # mirroring all three times would end at -35
+    assert np.all(np.abs(t.p_torso[:, 3] - np.radians(35.0)) < np.radians(25.0))
+
+
 def test_mounting_calibration_recovers_a_sensor_tilted_on_its_segment():
     """A sensor strapped 6 degrees off: from the readings of the reference hold (segment z
     straight up) the calibration recovers where its segment's up points in the sensor's

@@ -129,17 +129,19 @@ def test_render_scales_the_drawing_with_the_frame(sessions, tmp_path):
 
 
 def test_render_compare_and_truth_add_their_colours(sessions, tmp_path):
-    def count(folder, colour):  # pixels of about that colour (lines are anti-aliased)
-        return sum(int((np.abs(cv2.imread(str(p)).astype(int) - colour).sum(2) < 60).sum())
-                   for p in sorted(folder.iterdir()))
+    """Both are drawn underneath the tracked result, so how much of them shows depends on
+    how far the results differ: each colour must show in every frame."""
+    def count(folder, colour):  # per frame, pixels of about that colour (anti-aliased lines)
+        return np.array([int((np.abs(cv2.imread(str(p)).astype(int) - colour).sum(2)
+                              < 60).sum()) for p in sorted(folder.iterdir())])
 
     alone, both = tmp_path / "alone", tmp_path / "both"
     ok("render", sessions["tracked"], "-o", alone, "--scale", 1, "--quiet")
     ok("render", sessions["tracked"], "-o", both, "--scale", 1, "--quiet",
        "--compare", sessions["no_accel"], "--truth")
     for palette in (draw.COMPARED, draw.TRUTH):
-        assert count(alone, palette.centre) < 20
-        assert count(both, palette.centre) > 500
+        assert count(alone, palette.centre).sum() < 20
+        assert count(both, palette.centre).min() >= 3
 
 
 def test_render_fig6_puts_four_panels_side_by_side(sessions, tmp_path):

@@ -63,11 +63,12 @@ def initial_state(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScorer
     cands = np.array(cands)
 
     def prior(states):
-        """Log-prior x 2 (the score's units): facing the camera (CONVENTIONS.md: within
-        about 30 degrees; sd 15), standing where the feet meet the floor (sd 4 cm)."""
-        dyaw = (states[:, 3] - face + np.pi) % (2 * np.pi) - np.pi
+        """Log-prior x 2 (the score's units): standing where the feet meet the floor (sd
+        4 cm along the line of sight). No prior on the heading within the searched range:
+        one of facing the camera (sd 15 degrees) held a subject turned by 20 degrees at
+        about 0, and the tracker kept the error (docs/method.md)."""
         dd = (states[:, 0:2] - fp) @ toward
-        return -((dyaw / np.radians(15.0)) ** 2 + (dd / 0.04) ** 2)
+        return -((dd / 0.04) ** 2)
 
     best = cands[int(np.argmax(_body_score(geom, cands, scorer, w) + prior(cands)))]
     fine = []  # finer pass around the best candidate

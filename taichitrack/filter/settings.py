@@ -47,6 +47,8 @@ class TrackSettings:
     passes: int | None = None       # most passes over a frame; None = the method's own
     retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
     mirror_share: float | None = None  # torso hypotheses mirrored in heading per pass
+    mirror_cost: float | None = None  # nats a big mirror jump pays on a frame's first pass
+    mirror_cost_deg: float = 15.0   # the jump (deg) at which it pays 63 % of that
     mount_calibration: bool | None = None  # sensors' tilts from the reference hold
     reference_hold_s: float = 1.0   # the hold at the start the calibration reads, s
     noise_torso_pos_m: float = 0.012
@@ -69,6 +71,8 @@ class TrackSettings:
             raise ValueError("sigma_extent_px and robust_extent_px must be positive")
         if self.mirror_share is not None and not 0 <= self.mirror_share <= 1:
             raise ValueError(f"mirror_share must be in [0, 1], got {self.mirror_share!r}")
+        if self.mirror_cost_deg <= 0:
+            raise ValueError(f"mirror_cost_deg must be positive, got {self.mirror_cost_deg!r}")
         if self.passes is not None and self.passes < 1:
             raise ValueError(f"passes must be at least 1, got {self.passes}")
         if self.silhouette_rows < 1:
@@ -138,6 +142,12 @@ class TrackSettings:
         """Share of the torso hypotheses turned to their mirror heading before each pass
         over a frame (Tracker._mirror_headings)."""
         return self._own(self.mirror_share, 0.1, 0.0)
+
+    @property
+    def mirror_jump_cost(self) -> float:
+        """Log-weight a torso hypothesis mirrored on a frame's first pass pays, times
+        1 - exp(-(jump / mirror_cost_deg)^2) (Tracker._mirror_headings)."""
+        return self._own(self.mirror_cost, 3.5, 0.0)
 
     @property
     def calibrate_mounting(self) -> bool:

@@ -95,6 +95,8 @@ class Tracker:
         #: a pass is repeated while the torso's confidence (best likelihood) is below this
         self.retry_conf = np.exp(-s.retry_fit)
         self.passes = 0  # passes over the last frame
+        #: (N,) log-weight the torso hypotheses mirrored before this pass pay, or None
+        self.mirror_cost = None
         self.cam_centre = geometry.cam.center_world  # (3,) m, world
         self.state = None  # (38,) the last estimate
         self.pose = None  # its forward kinematics
@@ -203,11 +205,13 @@ class Tracker:
         return uv, 1.1 * px + 4.0
 
     # -- one frame --------------------------------------------------------------------------
-    def step(self, obs: FrameInput, dynamics: bool | None = None, max_passes: int | None = None):
+    def step(self, obs: FrameInput, dynamics: bool | None = None, max_passes: int | None = None,
+             mirror: bool = True):
         """Track one frame; returns the (38,) estimate and (9,) per-part confidence.
 
-        Before each pass over the frame, a share of the torso hypotheses is turned to its
-        mirror heading (``_mirror_headings``). While the torso's best hypothesis fits
+        Before each pass over the frame (unless ``mirror`` is False), a share of the torso
+        hypotheses is turned to its mirror heading (``_mirror_headings``). While the torso's
+        best hypothesis fits
         poorly (log-likelihood below -retry_fit), the frame is passed over again, at most
         TrackSettings.n_passes times in all (``max_passes`` overrides it): each pass starts
         from the last one's resampled particles, steps them once more through the
@@ -221,7 +225,8 @@ class Tracker:
         ahead = self.pose  # forward kinematics of the previous estimate
         self.passes = 0
         while True:
-            self._mirror_headings()
+            if mirror:
+                self._mirror_headings()
             est, conf = self._pass(obs, dyn, ahead)
             self.passes += 1
             if self.passes >= (max_passes or s.n_passes) or conf[0] >= self.retry_conf:
@@ -237,7 +242,15 @@ class Tracker:
         """Turn a share (TrackSettings.mirror) of the torso hypotheses, drawn at random, to
         their mirror heading about the line of sight: yaw' = 2 yaw_c - yaw, yaw_c the
         heading that faces the camera from the hypothesis's pelvis, on the branch nearest
-        yaw. One camera sees a turn of +a from facing it much like one of -a."""
+        yaw. One camera sees a turn of +a from facing it much like one of -a.
+
+        On a frame's first pass a mirrored hypothesis pays
+        mirror_jump_cost (1 - exp(-(jump / mirror_cost_deg)^2)) of log-weight, jump = 2 |yaw -
+        yaw_c|: near facing the camera the jump is small and free; a subject who stands
+        turned is not flipped to the other side, which the silhouette barely tells apart,
+        unless the evidence outweighs the cost. Further passes over a frame (a poor fit)
+        mirror at no cost (``self.mirror_cost``, read by the torso stage)."""
+        self.mirror_cost = None
         p, k = self.p_torso, int(round(self.s.mirror * self.n))
         if k == 0:
             return
@@ -247,6 +260,11 @@ class Tracker:
         d = (d + np.pi) % (2 * np.pi) - np.pi  # the heading off the camera's, [-pi, pi)
         new = p[i, 3] - 2 * d
         p[i, 3] = new + 2 * np.pi * np.round((p[i, 3] - new) / (2 * np.pi))
+        cost = self.s.mirror_jump_cost
+        if self.passes == 0 and cost > 0:
+            jump = 2 * d / (self.s.mirror_cost_deg * _DEG)
+            self.mirror_cost = np.zeros(self.n)
+            self.mirror_cost[i] = cost * -np.expm1(-jump * jump)
 
     def _pass(self, obs: FrameInput, dyn: bool, prev_pose):
         """One pass of the three stages over a frame, the limbs carried at ``prev_pose``
@@ -263,7 +281,8 @@ class Tracker:
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
         R, o = g.torso_frames(X)
-        ll = np.zeros(n)
+        ll = np.zeros(n) if self.mirror_cost is None else -self.mirror_cost
+        self.mirror_cost = None
         if s.use_accel and obs.valid[0]:
             ll += self._acc(0, R, o, obs, dyn)
         if video:
@@ -353,9 +372,11 @@ class Tracker:
 
     def settle(self, obs: FrameInput, iterations: int):
         """Refine the start on one frame of a subject standing still: ``iterations`` steps
-        without body motion; the motion history then restarts at the result."""
+        without body motion and without mirror headings (the start's heading comes from the
+        silhouette's search, filter.init); the motion history then restarts at the
+        result."""
         for _ in range(iterations):
-            self.step(obs, dynamics=False, max_passes=1)
+            self.step(obs, dynamics=False, max_passes=1, mirror=False)
             self.velocity[:] = 0.0
         self.hist[:] = self.pose.sensor_p
 
