@@ -210,9 +210,9 @@ class Tracker:
         """Track one frame; returns the (38,) estimate and (9,) per-part confidence.
 
         Before each pass over the frame (unless ``mirror`` is False), a share of the torso
-        hypotheses is turned to its mirror heading (``_mirror_headings``). While the torso's
-        best hypothesis fits
-        poorly (log-likelihood below -retry_fit), the frame is passed over again, at most
+        hypotheses is turned to its mirror heading (``_mirror_headings``). While the
+        torso's best hypothesis fits poorly (log-likelihood below -retry_fit), the frame
+        is passed over again, at most
         TrackSettings.n_passes times in all (``max_passes`` overrides it): each pass starts
         from the last one's resampled particles, steps them once more through the
         transition, and carries the limbs (look-ahead, coverage, stance) at the last
@@ -245,11 +245,12 @@ class Tracker:
         yaw. One camera sees a turn of +a from facing it much like one of -a.
 
         On a frame's first pass a mirrored hypothesis pays
-        mirror_jump_cost (1 - exp(-(jump / mirror_cost_deg)^2)) of log-weight, jump = 2 |yaw -
-        yaw_c|: near facing the camera the jump is small and free; a subject who stands
-        turned is not flipped to the other side, which the silhouette barely tells apart,
-        unless the evidence outweighs the cost. Further passes over a frame (a poor fit)
-        mirror at no cost (``self.mirror_cost``, read by the torso stage)."""
+        mirror_jump_cost (1 - exp(-(jump / mirror_cost_deg)^2)) of log-weight, jump =
+        2 |yaw - yaw_c|: a hypothesis near facing the camera jumps little and pays little;
+        one of a subject who stands turned is not flipped to the other side, which the
+        silhouette barely tells apart, unless the evidence outweighs the cost. Further
+        passes over a frame (a poor fit) mirror at no cost (``self.mirror_cost``, read
+        and cleared by the torso stage)."""
         self.mirror_cost = None
         p, k = self.p_torso, int(round(self.s.mirror * self.n))
         if k == 0:
