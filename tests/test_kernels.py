@@ -145,63 +145,60 @@ def test_row_prefix(rng):
     np.testing.assert_array_equal(_row_prefix(mask), naive.row_prefix(mask))
 
 
-@pytest.mark.parametrize("height", [60, 62])  # 62: a last row of cells cut by the border
-def test_span_score(rng, height):
+def _random_primitives(rng, height, P, n, lo, hi, spread):
+    """A random (height, 80) mask, P x n random primitives with ends in [lo, hi) px and
+    lengths ~ spread px, and claims of P groups (cells of 4 px)."""
     mask = (rng.random((height, 80)) > 0.4).astype(np.uint8) * 255
-    hc = -(-height // 4)
-    claims = (rng.random((3, hc, 20)) > 0.3).astype(np.uint8)
-    P, n = 3, 40
-    claim_of = rng.integers(0, 3, n)
-    a = rng.uniform(-10, 90, (P, n, 2))
-    b = a + rng.normal(size=(P, n, 2)) * 15
-    b[0, 0] = a[0, 0]  # degenerate: a disc
-    b[1, 2] = a[1, 2] + 0.1  # smaller than one pixel row
+    claims = (rng.random((P, -(-height // 4), 20)) > 0.3).astype(np.uint8)
+    claim_of = rng.integers(0, P, n)
+    a = rng.uniform(lo, hi, (P, n, 2))
+    b = a + rng.normal(size=(P, n, 2)) * spread
     ra = rng.uniform(0.2, 8, (P, n))
     rb = rng.uniform(0.2, 8, (P, n))
+    return mask, claims, claim_of, a, b, ra, rb
+
+
+def _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of, cases, censor):
+    """The kernel against its naive twin for each (row_step, cover) of ``cases``."""
+    n, shape = ra.shape[1], claims.shape[1:]
+    for row_step, cover in cases:
+        got, want = np.zeros((n, 3)), np.zeros((n, 3))
+        st1 = np.zeros(shape, np.int64)
+        st2 = st1.copy()
+        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
+                    2, st1, 1, got, censor)
+        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, st2, 1,
+                         want, censor=censor)
+        np.testing.assert_allclose(got, want)
+        np.testing.assert_array_equal(st1 > 0, st2 > 0)
+
+
+@pytest.mark.parametrize("height", [60, 62])  # 62: a last row of cells cut by the border
+def test_span_score(rng, height):
+    mask, claims, claim_of, a, b, ra, rb = _random_primitives(rng, height, 3, 40, -10, 90, 15)
+    b[0, 0] = a[0, 0]  # degenerate: a disc
+    b[1, 2] = a[1, 2] + 0.1  # smaller than one pixel row
     ra[1, 2] = rb[1, 2] = 0.3
     ra[1, 3] = -1.0  # behind the camera
     rnd = np.array([True, False, True])
     # row steps 1, 2, 4 share the cells' rows; 3 does not (a pass of its own)
-    for row_step, cover in ((1, True), (2, True), (3, False), (3, True), (4, True)):
-        got, want = np.zeros((n, 3)), np.zeros((n, 3))
-        st1 = np.zeros((hc, 20), np.int64)
-        st2 = st1.copy()
-        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
-                    2, st1, 1, got)
-        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, st2, 1,
-                         want)
-        np.testing.assert_allclose(got, want)
-        np.testing.assert_array_equal(st1 > 0, st2 > 0)
+    _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of,
+                              ((1, True), (2, True), (3, False), (3, True), (4, True)), False)
 
 
 @pytest.mark.parametrize("height", [60, 62])
 def test_span_score_censored_border(rng, height):
     """With a censoring border, a pixel beyond the image reads the border pixel nearest it
     along its row or column, as the naive twin's clamped look-up does."""
-    mask = (rng.random((height, 80)) > 0.4).astype(np.uint8) * 255
+    mask, claims, claim_of, a, b, ra, rb = _random_primitives(rng, height, 2, 60, -25, 105, 20)
     mask[-3:, 20:50] = 255  # a body part that leaves the image at the bottom
-    hc = -(-height // 4)
-    claims = (rng.random((2, hc, 20)) > 0.3).astype(np.uint8)
-    P, n = 2, 60
-    claim_of = rng.integers(0, 2, n)
-    a = rng.uniform(-25, 105, (P, n, 2))
-    b = a + rng.normal(size=(P, n, 2)) * 20
+    hc = claims.shape[1]
     b[1, 2] = a[1, 2] + 0.1  # smaller than one pixel row
     a[1, 3] = b[1, 3] = [-5.2, height + 3.1]  # ... and beyond the corner
-    ra = rng.uniform(0.2, 8, (P, n))
-    rb = rng.uniform(0.2, 8, (P, n))
     ra[1, 2:4] = rb[1, 2:4] = 0.3
     rnd = np.array([True, False])
-    for row_step, cover in ((1, True), (2, True), (3, False)):
-        got, want = np.zeros((n, 3)), np.zeros((n, 3))
-        st1 = np.zeros((hc, 20), np.int64)
-        st2 = st1.copy()
-        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
-                    2, st1, 1, got, True)
-        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, st2, 1,
-                         want, censor=True)
-        np.testing.assert_allclose(got, want)
-        np.testing.assert_array_equal(st1 > 0, st2 > 0)
+    _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of,
+                              ((1, True), (2, True), (3, False)), True)
     # a capsule hanging off the bottom below the full band counts as inside
     out = np.zeros((1, 3))
     seg = (np.array([[[35.0, height - 10.0]]]), np.array([[[35.0, height + 20.0]]]),

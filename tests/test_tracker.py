@@ -156,14 +156,13 @@ def test_a_big_mirror_jump_pays_on_the_first_pass_only():
     t.start(t.model.reference_state())
     t.p_torso[:, :3] = [0.0, 0.0, 0.9]  # facing the camera is a heading of 0 from here
     t.p_torso[:, 3] = np.radians([0.0, 5.0, 35.0])
-    t._mirror_headings()
+    cost = t._mirror_headings()
     np.testing.assert_allclose(t.p_torso[:, 3], np.radians([0.0, -5.0, -35.0]), atol=1e-12)
     jump = np.array([0.0, 10.0, 70.0]) / 15.0
-    np.testing.assert_allclose(t.mirror_cost, 3.5 * (1 - np.exp(-jump**2)), rtol=1e-9)
-    assert t.mirror_cost[0] == 0.0 and t.mirror_cost[2] > 0.999 * 3.5
+    np.testing.assert_allclose(cost, 3.5 * (1 - np.exp(-jump**2)), rtol=1e-9)
+    assert cost[0] == 0.0 and cost[2] > 0.999 * 3.5
     t.passes = 1
-    t._mirror_headings()
-    assert t.mirror_cost is None
+    assert t._mirror_headings() is None
     assert TrackSettings().mirror_jump_cost == 3.5
     assert TrackSettings(method="paper").mirror_jump_cost == 0.0
     with pytest.raises(ValueError, match="mirror_cost_deg"):

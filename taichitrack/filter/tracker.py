@@ -95,8 +95,6 @@ class Tracker:
         #: a pass is repeated while the torso's confidence (best likelihood) is below this
         self.retry_conf = np.exp(-s.retry_fit)
         self.passes = 0  # passes over the last frame
-        #: (N,) log-weight the torso hypotheses mirrored before this pass pay, or None
-        self.mirror_cost = None
         self.cam_centre = geometry.cam.center_world  # (3,) m, world
         self.state = None  # (38,) the last estimate
         self.pose = None  # its forward kinematics
@@ -225,9 +223,8 @@ class Tracker:
         ahead = self.pose  # forward kinematics of the previous estimate
         self.passes = 0
         while True:
-            if mirror:
-                self._mirror_headings()
-            est, conf = self._pass(obs, dyn, ahead)
+            cost = self._mirror_headings() if mirror else None
+            est, conf = self._pass(obs, dyn, ahead, cost)
             self.passes += 1
             if self.passes >= (max_passes or s.n_passes) or conf[0] >= self.retry_conf:
                 break
@@ -238,7 +235,7 @@ class Tracker:
         self.hist = np.stack([self.pose.sensor_p, self.hist[0]])
         return est, conf
 
-    def _mirror_headings(self):
+    def _mirror_headings(self) -> np.ndarray | None:
         """Turn a share (TrackSettings.mirror) of the torso hypotheses, drawn at random, to
         their mirror heading about the line of sight: yaw' = 2 yaw_c - yaw, yaw_c the
         heading that faces the camera from the hypothesis's pelvis, on the branch nearest
@@ -249,12 +246,13 @@ class Tracker:
         2 |yaw - yaw_c|: a hypothesis near facing the camera jumps little and pays little;
         one of a subject who stands turned is not flipped to the other side, which the
         silhouette barely tells apart, unless the evidence outweighs the cost. Further
-        passes over a frame (a poor fit) mirror at no cost (``self.mirror_cost``, read
-        and cleared by the torso stage)."""
-        self.mirror_cost = None
+        passes over a frame (a poor fit) mirror at no cost.
+
+        Returns the (N,) log-weight each torso hypothesis pays for it, or None (none pays).
+        """
         p, k = self.p_torso, int(round(self.s.mirror * self.n))
         if k == 0:
-            return
+            return None
         i = self.rng.permutation(self.n)[:k]
         c = self.cam_centre
         d = p[i, 3] - np.arctan2(c[1] - p[i, 1], c[0] - p[i, 0])
@@ -262,14 +260,18 @@ class Tracker:
         new = p[i, 3] - 2 * d
         p[i, 3] = new + 2 * np.pi * np.round((p[i, 3] - new) / (2 * np.pi))
         cost = self.s.mirror_jump_cost
-        if self.passes == 0 and cost > 0:
-            jump = 2 * d / (self.s.mirror_cost_deg * _DEG)
-            self.mirror_cost = np.zeros(self.n)
-            self.mirror_cost[i] = cost * -np.expm1(-jump * jump)
+        if self.passes > 0 or cost == 0:
+            return None
+        jump = 2 * d / (self.s.mirror_cost_deg * _DEG)
+        out = np.zeros(self.n)
+        out[i] = cost * -np.expm1(-jump * jump)
+        return out
 
-    def _pass(self, obs: FrameInput, dyn: bool, prev_pose):
+    def _pass(self, obs: FrameInput, dyn: bool, prev_pose, mirror_cost=None):
         """One pass of the three stages over a frame, the limbs carried at ``prev_pose``
-        (a BodyModel.forward result); returns the (38,) estimate and (9,) confidence."""
+        (a BodyModel.forward result), the torso hypotheses paying ``mirror_cost`` (N,)
+        (``_mirror_headings``) or nothing; returns the (38,) estimate and (9,)
+        confidence."""
         s, g, n, rng = self.s, self.geom, self.n, self.rng
         video = s.use_video and obs.sil is not None
         cover = video and s.use_coverage
@@ -282,8 +284,7 @@ class Tracker:
         # -- torso --------------------------------------------------------------------
         X = propagate(self.p_torso, self.sig_torso, *self.lim_torso, rng)
         R, o = g.torso_frames(X)
-        ll = np.zeros(n) if self.mirror_cost is None else -self.mirror_cost
-        self.mirror_cost = None
+        ll = np.zeros(n) if mirror_cost is None else -mirror_cost
         if s.use_accel and obs.valid[0]:
             ll += self._acc(0, R, o, obs, dyn)
         if video:
