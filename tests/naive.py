@@ -341,3 +341,21 @@ def extent_cost(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipp
                 d = min(d, 0.0)
             out[i] += np.log1p(d * d / c2)
     return out
+
+
+def cover_distance(a, b, ra, rb, q):
+    """(N, Q) distance from each point q (Q, 2) to the union of each hypothesis's shapes
+    (ends a, b (P, N, 2), half-widths ra, rb (P, N); ra < 0 left out), clamped at 0."""
+    p_n, n = ra.shape
+    out = np.full((n, len(q)), 1e9)
+    for i in range(n):
+        for k, pt in enumerate(q):
+            for p in range(p_n):
+                if ra[p, i] < 0:
+                    continue
+                d = b[p, i] - a[p, i]
+                t = np.clip(np.dot(pt - a[p, i], d) / (np.dot(d, d) + 1e-9), 0, 1)
+                dist = np.linalg.norm(pt - (a[p, i] + t * d)) - (ra[p, i] + t * (rb[p, i]
+                                                                                 - ra[p, i]))
+                out[i, k] = min(out[i, k], dist)
+    return np.maximum(out, 0.0)

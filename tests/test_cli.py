@@ -344,6 +344,7 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--seed", "-2"], ["--seed"]),
     (["--method", "best"], ["--method"]),
     (["--max-frames", "0"], ["--max-frames"]),
+    (["--refine", "--no-video"], ["--refine", "--no-video"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
@@ -359,6 +360,21 @@ def test_track_max_frames_stores_a_prefix(session, copy_of):
     assert len(rows) == 1 + 10
     assert json.loads(ok("evaluate", path, "--json").stdout)["frames"] == 10
     assert json.loads(ok("info", path, "--json").stdout)["tracked"] is True
+
+
+def test_track_refine_stores_a_refined_result(session, copy_of):
+    path = copy_of(session)
+    want = recorded(path)
+    ok("track", path, "--particles", "20", "--max-frames", "12", "--quiet")
+    plain = tracking_state(path)
+    ok("track", path, "--particles", "20", "--max-frames", "12", "--refine", "--quiet")
+    refined = tracking_state(path)
+    assert refined.shape == plain.shape and np.all(np.isfinite(refined))
+    assert not np.array_equal(refined[:, :26], plain[:, :26])
+    np.testing.assert_array_equal(refined[:, 26:], plain[:, 26:])  # one skeleton, kept
+    settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
+    assert settings["refine"] is True
+    assert recorded(path) == want
 
 
 # -- export --------------------------------------------------------------------------------

@@ -24,11 +24,15 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               help="estimate per part: eq 18 MAP particle or the weighted mean")
 @click.option("--no-accel", is_flag=True, help="ablation: ignore the accelerometers")
 @click.option("--no-video", is_flag=True, help="ablation: ignore the camera")
+@click.option("--refine", is_flag=True,
+              help="then refine the whole trajectory against the recording (slower, more "
+                   "accurate in fast movements; docs/method.md)")
 @click.option("--max-frames", type=click.IntRange(min=3),
               help="track only the first N frames (the result covers those frames)")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
-def track(session, particles, seed, method, estimate, no_accel, no_video, max_frames, quiet):
+def track(session, particles, seed, method, estimate, no_accel, no_video, refine, max_frames,
+          quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
     from ..filter.run import track_session
     from ..filter.settings import TrackSettings
@@ -37,9 +41,11 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, max_fr
     if no_accel and no_video:
         raise click.UsageError("--no-accel and --no-video together leave nothing to track "
                                "with; give at most one of them")
+    if refine and no_video:
+        raise click.UsageError("--refine needs the camera; it cannot be used with --no-video")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
-                             use_video=not no_video)
+                             use_video=not no_video, refine=refine)
     with Session.open(session) as s:
         res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
     write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),

@@ -15,6 +15,7 @@ from ..likelihoods.background import BackgroundModel
 from ..likelihoods.extent import SilhouetteExtent
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from ..likelihoods.silhouette import SilhouetteScorer
+from ..refine.run import refine_states, session_readings
 from .geometry import PartGeometry
 from .init import calibrate_mounting, initial_state
 from .settings import TrackSettings
@@ -98,10 +99,30 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         bar.update(1)
     bar.close()
     states = smooth_states(session_wide_params(states), settings.smoothing)
+    if settings.refine:
+        t_r = time.perf_counter()
+        states = _refine(session, states, model, geom, observer, acc, settings, dt, progress)
+        timings["refine"] = time.perf_counter() - t_r
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
                        timings)
+
+
+def _refine(session, states, model, geom, observer, acc, settings, dt, progress):
+    """``--refine``: the filter's trajectory refined against the whole recording."""
+    n = states.shape[0]
+    vt = session.video_times[:n]
+    if settings.use_accel:
+        fm, ok = session_readings(session, vt, acc.valid[:n, 0], dt)
+    else:
+        fm, ok = np.zeros((n, 9, 3)), np.zeros((n, 9), bool)
+
+    def masks(start, stop):
+        return [observer.mask(f) for _i, _t, f in session.iter_video_frames(start, stop)]
+
+    return refine_states(states, masks, model, geom, fm, ok, observer, dt,
+                         progress=progress)
 
 
 def _start_state(model, geom, sil, settings):

@@ -57,6 +57,7 @@ class TrackSettings:
     noise_lower_deg: float = 7.0
     noise_param_m: float = 0.0015
     param_prior: float = 0.05       # sd of the subject parameters around the subject file
+    refine: bool = False            # refine the trajectory against the whole recording
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -65,6 +66,8 @@ class TrackSettings:
             raise ValueError(f"particles must be at least 2, got {self.particles}")
         if not (self.use_accel or self.use_video):
             raise ValueError("--no-accel and --no-video together leave nothing to track with")
+        if self.refine and not self.use_video:
+            raise ValueError("--refine needs the camera (it cannot be used with --no-video)")
         if self.torso_drift is not None and not 0 <= self.torso_drift < 1:
             raise ValueError(f"torso_drift must be in [0, 1), got {self.torso_drift!r}")
         if self.robust_extent_px <= 0 or self.sigma_extent_px <= 0:

@@ -1,0 +1,1 @@
+"""Batch refinement of a tracked trajectory (``track --refine``, docs/method.md)."""

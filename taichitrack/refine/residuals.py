@@ -1,0 +1,168 @@
+"""The refinement's residuals: one frame's silhouette (both ways), vertical extent and stance
+for a batch of states; the accelerometers' body-motion term over three frames; the prior
+around the filter's estimate. Each residual is scaled by its standard deviation, so the
+objective is the sum of their squares.
+
+States are (N, 38) float64 (taichitrack.body.state); the refinement moves the first 26
+components (torso and joint angles) and keeps the subject parameters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..body.model import BodyModel
+from ..filter.geometry import PartGeometry, Shapes
+from ..jit import JIT
+from ..likelihoods.accel import G
+from .observations import FrameObs
+from .settings import RefineSettings
+
+#: state components the refinement moves: pelvis, torso rotation, the 20 joint angles
+MOVED = 26
+_ALONG = np.linspace(0.0, 1.0, 7)
+_ACROSS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+_L_ANKLE, _R_ANKLE = 11, 14
+
+
+@njit(**JIT)
+def _cover_distance(a, b, ra, rb, q, out):
+    """Distance from each point to the union of each hypothesis's shapes.
+
+    Args:
+        a, b: (P, N, 2) float64 shape ends, px; ra, rb: (P, N) half-widths at them, px
+            (ra < 0: behind the camera, left out).
+        q: (Q, 2) float64 points, px.
+        out: (N, Q) float64, written: max(0, min over shapes of the distance to the
+            shape's axis minus its half-width there), px.
+    """
+    p_n, n = ra.shape
+    for i in range(n):
+        for k in range(q.shape[0]):
+            best = 1e9
+            for p in range(p_n):
+                if ra[p, i] < 0:
+                    continue
+                dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
+                wx, wy = q[k, 0] - a[p, i, 0], q[k, 1] - a[p, i, 1]
+                t = (wx * dx + wy * dy) / (dx * dx + dy * dy + 1e-9)
+                t = min(max(t, 0.0), 1.0)
+                ex, ey = wx - t * dx, wy - t * dy
+                d = np.sqrt(ex * ex + ey * ey) - (ra[p, i] + t * (rb[p, i] - ra[p, i]))
+                if d < best:
+                    best = d
+            out[i, k] = max(best, 0.0)
+
+
+def shape_points(sh: Shapes):
+    """Sample points over every shape: 7 along its axis times 5 across (rims included).
+
+    Returns (N, M, 2) float64 px and (N, M) bool (False: the shape is behind the camera).
+    """
+    a, b, ra, rb = sh.a, sh.b, sh.ra, sh.rb
+    d = b - a
+    length = np.linalg.norm(d, axis=-1, keepdims=True) + 1e-9
+    normal = np.stack([-d[..., 1], d[..., 0]], -1) / length
+    half = ra[..., None] + _ALONG * (rb - ra)[..., None]  # (P, N, S)
+    p = (a[:, :, None, None, :] + _ALONG[None, None, :, None, None] * d[:, :, None, None, :]
+         + (_ACROSS * half[..., None])[..., None] * normal[:, :, None, None, :])
+    valid = np.broadcast_to((ra > 0)[:, :, None, None], p.shape[:-1])
+    n = ra.shape[1]
+    return (p.transpose(1, 0, 2, 3, 4).reshape(n, -1, 2),
+            valid.transpose(1, 0, 2, 3).reshape(n, -1))
+
+
+def bilinear(img: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """img (H, W) sampled at p (..., 2) (u, v) px, clamped to the image."""
+    h, w = img.shape
+    x = np.clip(p[..., 0], 0.0, w - 1.001)
+    y = np.clip(p[..., 1], 0.0, h - 1.001)
+    x0, y0 = x.astype(np.intp), y.astype(np.intp)
+    fx, fy = x - x0, y - y0
+    return (img[y0, x0] * (1 - fx) * (1 - fy) + img[y0, x0 + 1] * fx * (1 - fy)
+            + img[y0 + 1, x0] * (1 - fx) * fy + img[y0 + 1, x0 + 1] * fx * fy)
+
+
+def cauchy(r: np.ndarray, c: float) -> np.ndarray:
+    """A residual whose square is the Cauchy loss c^2 log(1 + r^2 / c^2), sign kept."""
+    return np.sign(r) * np.sqrt(c * c * np.log1p((r / c) ** 2))
+
+
+class Residuals:
+    """Residuals of a subject's trajectory against a session's observations."""
+
+    def __init__(self, model: BodyModel, geom: PartGeometry, settings: RefineSettings,
+                 dt: float):
+        self.model, self.geom, self.s, self.dt = model, geom, settings, dt
+        self.sigma_px = settings.sigmas_px[0]
+        pos, ang = settings.prior_pos_m, settings.prior_angle_rad
+        #: (26,) prior sd per moved component (m for the pelvis, rad for the angles)
+        self.prior_sd = np.r_[np.full(3, pos), np.full(MOVED - 3, ang)]
+
+    # -- one frame -------------------------------------------------------------------------
+    def frame(self, obs: FrameObs, states: np.ndarray) -> np.ndarray:
+        """(N, M) residuals of N states (N, 38) against one frame's silhouette: the model's
+        points outside it (distance map), the silhouette's cells the model leaves
+        uncovered, the head top and soles against its edges, and the stance ankle."""
+        sh = self.geom.body_shapes(states)
+        pts, valid = shape_points(sh)
+        outside = bilinear(obs.dist_out, pts) * valid
+        cover = np.empty((states.shape[0], obs.points.shape[0]))
+        _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
+        sil = cauchy(np.concatenate([outside, cover], axis=1) / self.sigma_px, self.s.robust)
+        seg_R, seg_o, seg_end = self.model.segments(states)
+        ext = self._extent(obs, sh, seg_R, seg_end)
+        joints = self.model._named(seg_R, seg_o, seg_end)
+        stance = (np.minimum(joints[:, _L_ANKLE, 2], joints[:, _R_ANKLE, 2])
+                  - self.model.m.ankle_height) / self.s.sigma_stance_m
+        return np.concatenate([sil, ext, stance[:, None]], axis=1)
+
+    def _extent(self, obs: FrameObs, sh: Shapes, seg_R, seg_end) -> np.ndarray:
+        """(N, 2): the head disc's top against the silhouette's upper edge over the
+        columns within half its radius, and the lowest sole corner against the lower edge
+        (likelihoods.extent: an edge the image cuts off counts one way only)."""
+        ob = obs.extent
+        u, v, r = sh.a[1, :, 0], sh.a[1, :, 1], sh.rb[1]
+        w, h = ob.col_top.shape[0], ob.height
+        top = np.full(u.shape[0], h + 0.5)
+        uc = np.rint(u).astype(np.intp)
+        for j in range(-int(np.ceil(0.5 * r.max())), int(np.ceil(0.5 * r.max())) + 1):
+            c = uc + j
+            near = (abs(j) <= 0.5 * r) & (c >= 0) & (c < w)
+            top = np.minimum(top, np.where(near, ob.col_top[np.clip(c, 0, w - 1)], h + 0.5))
+        d_top = np.where(top <= h, v - r - top, 0.0)
+        d_top = np.where((top <= -0.5) & (d_top < 0), 0.0, d_top)
+        if np.isnan(ob.bottom):
+            d_bot = np.zeros_like(d_top)
+        else:
+            d_bot = self.geom.sole_bottom(seg_R, seg_end) - ob.bottom
+            if ob.bottom_clipped:
+                d_bot = np.minimum(d_bot, 0.0)
+        c = self.s.robust_extent_px
+        return cauchy(np.stack([d_top, d_bot], 1), c) / self.s.sigma_extent_px
+
+    # -- the accelerometers over three frames ----------------------------------------------
+    def sensors(self, states: np.ndarray):
+        """(N, 38) states -> sensor positions (N, 9, 3) m and frames (N, 9, 3, 3), world."""
+        seg_R, seg_o, _ = self.model.segments(states)
+        p = seg_o + np.einsum("nsij,sj->nsi", seg_R, self.model.mount_p)
+        return p, seg_R @ self.model.mount_R
+
+    def accel(self, p3: np.ndarray, R: np.ndarray, fm: np.ndarray, ok: np.ndarray):
+        """(N, 27) residuals of the readings at a frame t.
+
+        Args:
+            p3: (3, N, 9, 3) sensor positions at t - 1, t, t + 1, m, world.
+            R: (N, 9, 3, 3) sensor frames at t.
+            fm: (9, 3) triangle-weighted readings at t, m/s^2, sensor axes.
+            ok: (9,) bool, the sensors that count.
+        """
+        a = (p3[2] - 2.0 * p3[1] + p3[0]) / self.dt ** 2
+        a[..., 2] += G
+        r = (np.einsum("nsji,nsj->nsi", R, a) - fm) * (ok[:, None] / self.s.sigma_accel)
+        return r.reshape(r.shape[0], -1)
+
+    def prior(self, states: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(N, 26) the moved components around the filter's estimate ``start`` (26+,)."""
+        return (states[:, :MOVED] - start[:MOVED]) / self.prior_sd

@@ -1,0 +1,74 @@
+"""Refine a tracked trajectory window by window (memory stays flat in session length)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from tqdm import tqdm
+
+from ..body.model import BodyModel
+from ..capture.protocol import AccelCalibration, counts_to_mps2, saturation
+from ..filter.geometry import PartGeometry
+from .observations import FrameObs, triangle_readings
+from .residuals import Residuals
+from .settings import RefineSettings
+from .solver import Window
+
+
+def windows(n: int, size: int, overlap: int):
+    """(start, stop, keep_start, keep_stop) of the windows over n frames: each refines
+    [start, stop) and keeps [keep_start, keep_stop); the kept parts tile [0, n)."""
+    out, keep = [], 0
+    while keep < n:
+        start = max(0, keep - overlap)
+        stop = min(n, start + size)
+        keep_stop = stop if stop == n else stop - overlap
+        out.append((start, stop, keep, keep_stop))
+        keep = keep_stop
+    return out
+
+
+def session_readings(session, video_t: np.ndarray, valid: np.ndarray, dt: float):
+    """The session's readings in m/s^2, triangle-weighted at the video times:
+    fm (T, 9, 3), ok (T, 9) (observations.triangle_readings)."""
+    offset, cpg = session.accel_calibration
+    counts = session.accel_counts
+    f = counts_to_mps2(counts, AccelCalibration(offset=offset, counts_per_g=cpg))
+    return triangle_readings(video_t, session.accel_t_s, f, saturation(counts) != 0, valid, dt)
+
+
+def refine_states(states: np.ndarray, masks: Callable[[int, int], list],
+                  model: BodyModel, geom: PartGeometry, fm: np.ndarray, ok: np.ndarray,
+                  observer, dt: float, settings: RefineSettings | None = None,
+                  progress: bool = True) -> np.ndarray:
+    """The filter's trajectory refined against the whole recording.
+
+    Args:
+        states: (T, 38) float64 the filter's estimate (session-wide subject parameters).
+        masks: masks(start, stop) -> the (H, W) uint8 silhouettes (ideal image) of video
+            frames [start, stop).
+        model, geom: the subject's body model (with the session's mounting calibration)
+            and its projection.
+        fm, ok: (T, 9, 3) readings m/s^2 and (T, 9) bool (session_readings); ok all False
+            leaves the accelerometers out.
+        observer: the session's SilhouetteObserver.
+        dt: video frame period, s.
+    Returns:
+        (T, 38) float64 refined states (subject parameters unchanged).
+    """
+    settings = settings or RefineSettings()
+    res = Residuals(model, geom, settings, dt)
+    out = states.copy()
+    n = states.shape[0]
+    bar = tqdm(total=n, desc="refine", unit="frame", disable=not progress, leave=False)
+    for start, stop, keep, keep_stop in windows(n, settings.window, settings.overlap):
+        obs = [FrameObs.from_mask(m, observer) for m in masks(start, stop)]
+        win = Window(res, obs, fm[start:stop], ok[start:stop], states[start:stop])
+        X = states[start:stop].copy()
+        X[: keep - start] = out[start:keep]  # the part the last window refined
+        X = win.refine(X)
+        out[keep:keep_stop] = X[keep - start:keep_stop - start]
+        bar.update(keep_stop - keep)
+    bar.close()
+    return out

@@ -1,0 +1,45 @@
+"""Settings of the batch refinement (``track --refine``); docs/method.md has the measurements
+behind each default."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    """How the refinement weighs a trajectory (standard deviations of each residual).
+
+    sigmas_px: the silhouette residuals' sd per stage, px; a wide first stage reaches a
+        limb the filter left a few pixels away, the narrower one fits it.
+    """
+
+    sigmas_px: tuple = (6.0, 4.0)
+    iterations: int = 5             # Gauss-Newton steps per stage
+    hop_sweeps: int = 4             # sweeps of block moves from neighbouring frames per stage
+    robust: float = 3.0             # Cauchy scale of a silhouette residual, in its sds
+    sigma_accel: float = 1.0        # m/s^2, second-difference model against the readings
+    sigma_extent_px: float = 2.0    # head top and soles against the silhouette's edges
+    robust_extent_px: float = 4.0
+    sigma_stance_m: float = 0.015   # the lower ankle at its standing height
+    prior_pos_m: float = 0.1        # the pelvis around the filter's estimate
+    prior_angle_rad: float = 0.5    # every angle around the filter's estimate
+    window: int = 120               # frames refined together (memory stays flat)
+    overlap: int = 10               # frames shared with the neighbouring window, each side
+    step: float = 1e-4              # finite-difference step, m or rad
+
+    def __post_init__(self):
+        if not self.sigmas_px or min(self.sigmas_px) <= 0:
+            raise ValueError(f"sigmas_px must be positive, got {self.sigmas_px!r}")
+        if self.iterations < 0 or self.hop_sweeps < 0:
+            raise ValueError("iterations and hop_sweeps must be at least 0")
+        if self.window < 3 or not 0 <= self.overlap < self.window // 2:
+            raise ValueError(f"window {self.window} must be at least 3 and overlap "
+                             f"{self.overlap} under half of it")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{f.name} must be a positive number, got {v!r}")

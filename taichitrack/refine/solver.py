@@ -1,0 +1,208 @@
+"""Levenberg-Marquardt over a window of frames, and block moves between neighbouring frames.
+
+The unknowns are the 26 moved components of T frames. A frame's silhouette residuals
+depend on that frame alone and the body-motion term at t on frames t - 1, t and t + 1, so
+the normal equations are block-pentadiagonal: stored as H[t, k] = the (26, 26) block
+between frames t and t + k (k = 0, 1, 2) and solved by pairing frames into a
+block-tridiagonal system (``band_solve``). Jacobians are forward differences.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .observations import FrameObs
+from .residuals import MOVED, Residuals
+
+ND = MOVED
+
+
+def band_solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Solve the symmetric block-pentadiagonal system H x = g.
+
+    Args:
+        H: (T, 3, 26, 26) float64, H[t, k] the block between frames t and t + k (blocks
+            past the last frame are ignored).
+        g: (T, 26) float64.
+    Returns:
+        (T, 26) float64 x.
+    """
+    t_n = g.shape[0]
+    pairs = -(-t_n // 2)
+    b = 2 * ND
+    D = np.zeros((pairs, b, b))
+    U = np.zeros((pairs, b, b))
+    rhs = np.zeros((pairs, b))
+    full = np.zeros((2 * pairs + 2, 2 * pairs + 2, ND, ND))
+    for t in range(t_n):
+        for k in range(3):
+            if t + k < t_n:
+                full[t, t + k] = H[t, k]
+                full[t + k, t] = H[t, k].T
+    for t in range(t_n, 2 * pairs):
+        full[t, t] = np.eye(ND)
+    for p in range(pairs):
+        i = 2 * p
+        D[p] = np.block([[full[i, i], full[i, i + 1]], [full[i + 1, i], full[i + 1, i + 1]]])
+        U[p] = np.block([[full[i, i + 2], full[i, i + 3]],
+                         [full[i + 1, i + 2], full[i + 1, i + 3]]])
+        rhs[p, :ND] = g[i]
+        if i + 1 < t_n:
+            rhs[p, ND:] = g[i + 1]
+    C, y = [D[0]], [rhs[0]]
+    for p in range(1, pairs):
+        L = np.linalg.solve(C[-1], U[p - 1]).T  # U^T C^-1 (C symmetric)
+        C.append(D[p] - L @ U[p - 1])
+        y.append(rhs[p] - L @ y[-1])
+    x = [None] * pairs
+    x[-1] = np.linalg.solve(C[-1], y[-1])
+    for p in range(pairs - 2, -1, -1):
+        x[p] = np.linalg.solve(C[p], y[p] - U[p] @ x[p + 1])
+    return np.concatenate(x).reshape(-1, ND)[:t_n]
+
+
+class Window:
+    """The objective over T consecutive frames.
+
+    Args:
+        res: the residuals. obs: T FrameObs. fm (T, 9, 3), ok (T, 9): the readings
+        (observations.triangle_readings). start: (T, 38) the filter's estimate (the
+        prior's centre; the subject parameters are kept from it).
+    """
+
+    def __init__(self, res: Residuals, obs: list[FrameObs], fm, ok, start: np.ndarray):
+        self.res, self.obs, self.fm, self.ok = res, obs, fm, ok
+        self.start = start
+        self.limits = res.model.limits  # (4, 5, 2)
+
+    @property
+    def n(self) -> int:
+        return len(self.obs)
+
+    def clip(self, X: np.ndarray) -> np.ndarray:
+        """States (..., 38) with every joint angle inside its limits."""
+        X = X.copy()
+        for li in range(4):
+            k = slice(6 + 5 * li, 11 + 5 * li)
+            X[..., k] = np.clip(X[..., k], self.limits[li, :, 0], self.limits[li, :, 1])
+        return X
+
+    def cost(self, X: np.ndarray) -> float:
+        """Sum of squared residuals of the trajectory X (T, 38)."""
+        c = sum(float((self.res.frame(o, X[t:t + 1]) ** 2).sum())
+                for t, o in enumerate(self.obs))
+        p, R = self.res.sensors(X)
+        for t in range(1, self.n - 1):
+            c += float((self.res.accel(p[t - 1:t + 2, None], R[t:t + 1], self.fm[t],
+                                       self.ok[t]) ** 2).sum())
+        for t in range(self.n):
+            c += float((self.res.prior(X[t:t + 1], self.start[t]) ** 2).sum())
+        return c
+
+    def normal_equations(self, X: np.ndarray):
+        """H (T, 3, 26, 26) and g (T, 26) of the Gauss-Newton step at X (T, 38)."""
+        t_n, h = self.n, self.res.s.step
+        H = np.zeros((t_n, 3, ND, ND))
+        g = np.zeros((t_n, ND))
+        P = np.repeat(X[:, None, :], ND + 1, axis=1)  # (T, 27, 38): X, then X + h e_j
+        P[:, np.arange(1, ND + 1), np.arange(ND)] += h
+        for t, o in enumerate(self.obs):
+            r = self.res.frame(o, P[t])
+            J = (r[1:] - r[0]).T / h
+            H[t, 0] += J.T @ J
+            g[t] += J.T @ r[0]
+        sp, sR = self.res.sensors(P.reshape(-1, 38))
+        sp, sR = sp.reshape(t_n, ND + 1, 9, 3), sR.reshape(t_n, ND + 1, 9, 3, 3)
+        for t in range(1, t_n - 1):
+            base = sp[t - 1:t + 2, 0]  # (3, 9, 3)
+            r0 = self.res.accel(base[:, None], sR[t, :1], self.fm[t], self.ok[t])[0]
+            Js = []
+            for k in (-1, 0, 1):
+                p3 = np.repeat(base[:, None], ND, axis=1)
+                p3[k + 1] = sp[t + k, 1:]
+                R = sR[t, 1:] if k == 0 else np.repeat(sR[t, :1], ND, axis=0)
+                Js.append((self.res.accel(p3, R, self.fm[t], self.ok[t]) - r0).T / h)
+            for i in range(3):
+                g[t - 1 + i] += Js[i].T @ r0
+                for j in range(i, 3):
+                    H[t - 1 + i, j - i] += Js[i].T @ Js[j]
+        w = 1.0 / self.res.prior_sd
+        for t in range(t_n):
+            H[t, 0] += np.diag(w * w)
+            g[t] += w * self.res.prior(X[t:t + 1], self.start[t])[0]
+        return H, g
+
+    def levenberg_marquardt(self, X: np.ndarray, iterations: int, lam: float = 1e-2):
+        """``iterations`` accepted-or-refused damped Gauss-Newton steps from X (T, 38)."""
+        c = self.cost(X)
+        for _ in range(iterations):
+            H, g = self.normal_equations(X)
+            diag = np.einsum("tii->ti", H[:, 0]).copy() + 1e-6
+            while lam <= 1e4:
+                Hd = H.copy()
+                Hd[:, 0] += lam * np.einsum("ti,ij->tij", diag, np.eye(ND))
+                Xn = X.copy()
+                Xn[:, :ND] -= band_solve(Hd, g)
+                Xn = self.clip(Xn)
+                cn = self.cost(Xn)
+                if cn < c:
+                    X, c, lam = Xn, cn, max(lam / 3, 1e-4)
+                    break
+                lam *= 4
+        return X
+
+    # -- block moves --------------------------------------------------------------------
+    def local_cost(self, X: np.ndarray, t: int, C: np.ndarray, sp, sR) -> np.ndarray:
+        """(K,) the cost terms that touch frame t, for K candidate states C (K, 38) there;
+        sp (T, 9, 3), sR (T, 9, 3, 3) the sensors of X."""
+        k_n = C.shape[0]
+        c = (self.res.frame(self.obs[t], C) ** 2).sum(1)
+        spc, sRc = self.res.sensors(C)
+        for tt in (t - 1, t, t + 1):
+            if 1 <= tt <= self.n - 2:
+                p3 = np.repeat(sp[tt - 1:tt + 2, None], k_n, axis=1)
+                p3[t - tt + 1] = spc
+                R = sRc if tt == t else np.repeat(sR[tt:tt + 1], k_n, axis=0)
+                c += (self.res.accel(p3, R, self.fm[tt], self.ok[tt]) ** 2).sum(1)
+        return c + (self.res.prior(C, self.start[t]) ** 2).sum(1)
+
+    def hop(self, X: np.ndarray, sweeps: int) -> np.ndarray:
+        """Sweeps (forward, backward, ...) that try, at each frame, the torso, each limb,
+        the limbs and the whole body copied from the previous and next frame, their mean
+        and the constant-velocity extrapolations from either side; the best candidate is
+        kept when it lowers the cost."""
+        X = X.copy()
+        blocks = ([slice(0, 6)] + [slice(6 + 5 * i, 11 + 5 * i) for i in range(4)]
+                  + [slice(0, ND), slice(6, ND)])
+        for sweep in range(sweeps):
+            sp, sR = self.res.sensors(X)
+            order = range(self.n) if sweep % 2 == 0 else range(self.n - 1, -1, -1)
+            for t in order:
+                srcs = [X[t + d] for d in (-1, 1) if 0 <= t + d < self.n]
+                if 0 < t < self.n - 1:
+                    srcs.append(0.5 * (X[t - 1] + X[t + 1]))
+                srcs += [2 * X[t + d] - X[t + 2 * d] for d in (-1, 1)
+                         if 0 <= t + 2 * d < self.n]
+                C = [X[t]]
+                for src in srcs:
+                    for b in blocks:
+                        c = X[t].copy()
+                        c[b] = src[b]
+                        C.append(c)
+                C = self.clip(np.array(C))
+                cost = self.local_cost(X, t, C, sp, sR)
+                k = int(np.argmin(cost))
+                if k > 0 and cost[k] < cost[0]:
+                    X[t] = C[k]
+                    p, R = self.res.sensors(C[k:k + 1])
+                    sp[t], sR[t] = p[0], R[0]
+        return X
+
+    def refine(self, X: np.ndarray) -> np.ndarray:
+        """Every stage of the settings' schedule: block moves, then Levenberg-Marquardt."""
+        s = self.res.s
+        for sigma in s.sigmas_px:
+            self.res.sigma_px = sigma
+            X = self.hop(X, s.hop_sweeps)
+            X = self.levenberg_marquardt(X, s.iterations)
+        return X

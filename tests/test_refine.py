@@ -1,0 +1,162 @@
+"""The batch refinement (``track --refine``): its kernel and solver against plain NumPy, the
+readings it compares with, and what it does to a trajectory on a simulated session."""
+
+from __future__ import annotations
+
+import naive
+import numpy as np
+import pytest
+
+from taichitrack.body.model import BodyModel
+from taichitrack.filter.geometry import PartGeometry
+from taichitrack.filter.init import calibrate_mounting
+from taichitrack.likelihoods.background import BackgroundModel
+from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
+from taichitrack.refine.observations import FrameObs, triangle_readings
+from taichitrack.refine.residuals import Residuals, _cover_distance
+from taichitrack.refine.run import refine_states, session_readings, windows
+from taichitrack.refine.settings import RefineSettings
+from taichitrack.refine.solver import ND, Window, band_solve
+from taichitrack.session import Session
+from taichitrack.simulate.session import SimOptions, simulate_session
+
+SECONDS = 4
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    """A 4 s simulated circling session, opened, with what the refinement needs."""
+    path = tmp_path_factory.mktemp("refine") / "circling.h5"
+    simulate_session(path, motion_name="circling", seed=0,
+                     options=SimOptions(seconds=SECONDS), progress=False)
+    with Session.open(path) as s:
+        model = BodyModel(s.subject)
+        geom = PartGeometry(model, s.camera)
+        vt = s.video_times
+        dt = float(np.median(np.diff(vt)))
+        offset, cpg = s.accel_calibration
+        acc = accel_at_video_times(vt, s.accel_t_s, s.accel_counts, offset, cpg)
+        model.mount_R = calibrate_mounting(model.mount_R, acc.f[:10], acc.valid[:10],
+                                           acc.sat[:10])
+        observer = SilhouetteObserver(s.camera, BackgroundModel.fit(s.background_frames()))
+        masks = [observer.mask(f) for _i, _t, f in s.iter_video_frames()]
+        fm, ok = session_readings(s, vt, acc.valid[:, 0], dt)
+        truth = s.ground_truth["state"]
+        true_joints = s.ground_truth["joints"]
+    return dict(model=model, geom=geom, dt=dt, observer=observer, masks=masks, fm=fm, ok=ok,
+                truth=truth, true_joints=true_joints)
+
+
+def _mpjpe_mm(model, states, joints):
+    return float(np.linalg.norm(model.joints(states) - joints, axis=-1).mean() * 1000)
+
+
+# -- kernel and solver ---------------------------------------------------------------------
+def test_cover_distance_matches_its_numpy_twin():
+    rng = np.random.default_rng(4)
+    p, n, q = 5, 7, 40
+    a = rng.uniform(0, 100, (p, n, 2))
+    b = a + rng.normal(0, 20, (p, n, 2))
+    b[0, 0] = a[0, 0]  # a disc
+    ra = rng.uniform(1, 8, (p, n))
+    rb = rng.uniform(1, 8, (p, n))
+    ra[2, 3] = -1.0  # behind the camera: left out
+    pts = rng.uniform(-10, 110, (q, 2))
+    out = np.empty((n, q))
+    _cover_distance(a, b, ra, rb, pts, out)
+    np.testing.assert_allclose(out, naive.cover_distance(a, b, ra, rb, pts), atol=1e-9)
+    assert (out == 0).any() and (out > 0).any()
+
+
+def test_band_solve_matches_a_dense_solve():
+    rng = np.random.default_rng(5)
+    for t_n in (1, 2, 5, 8):
+        H = rng.normal(0, 1, (t_n, 3, ND, ND))
+        dense = np.zeros((t_n * ND, t_n * ND))
+        for t in range(t_n):
+            for k in range(3):
+                if t + k < t_n:
+                    blk = H[t, k] if k else H[t, 0] @ H[t, 0].T + 30 * np.eye(ND)
+                    H[t, k] = blk
+                    dense[t * ND:(t + 1) * ND, (t + k) * ND:(t + k + 1) * ND] = blk
+                    dense[(t + k) * ND:(t + k + 1) * ND, t * ND:(t + 1) * ND] = blk.T
+        g = rng.normal(0, 1, (t_n, ND))
+        want = np.linalg.solve(dense, g.ravel()).reshape(t_n, ND)
+        np.testing.assert_allclose(band_solve(H, g), want, atol=1e-9)
+
+
+def test_windows_tile_the_session():
+    for n, size, overlap in ((5, 120, 10), (120, 120, 10), (121, 120, 10), (500, 50, 7)):
+        ws = windows(n, size, overlap)
+        assert ws[0][2] == 0 and ws[-1][3] == n
+        for (_s0, e0, _k0, ke0), (s1, _e1, k1, _ke1) in zip(ws, ws[1:]):
+            assert ke0 == k1  # the kept parts tile [0, n)
+            assert s1 == k1 - overlap and e0 - ke0 == overlap  # shared frames on both sides
+        assert all(e - s <= size and s <= k < ke <= e for s, e, k, ke in ws)
+
+
+# -- readings ------------------------------------------------------------------------------
+def test_triangle_readings_of_a_ramp_and_a_saturated_sample():
+    accel_t = np.arange(30) / 30.0
+    f = np.zeros((30, 9, 3))
+    f[:, :, 0] = 2.0 * accel_t[:, None]  # a ramp: its triangle mean is its middle value
+    f[:, :, 2] = 9.8
+    sat = np.zeros((30, 9, 3), bool)
+    sat[15, 4, 1] = True  # t = 0.5 s, sensor 4
+    video_t = np.array([0.2, 0.5, 0.8])
+    fm, ok = triangle_readings(video_t, accel_t, f, sat, np.array([True, True, False]), 0.1)
+    np.testing.assert_allclose(fm[:2, :, 0], [[0.4] * 9, [1.0] * 9], atol=1e-12)
+    np.testing.assert_allclose(fm[:2, :, 2], 9.8, atol=1e-12)
+    assert ok[0].all() and not ok[1, 4] and ok[1, [0, 1, 2, 3, 5, 6, 7, 8]].all()
+    assert not ok[2].any()  # no readings at that video frame: nothing counts
+
+
+def test_second_difference_of_the_true_motion_matches_the_readings(sim):
+    """Sign of gravity, sensor frames and the triangle weights together: the true
+    trajectory's predicted readings lie within the simulator's noise of the recorded
+    ones, a trajectory with 1 cm of jitter does not (measured RMS 0.30 and 2.36 m/s^2)."""
+    res = Residuals(sim["model"], sim["geom"], RefineSettings(), sim["dt"])
+    truth = sim["truth"]
+    rng = np.random.default_rng(0)
+    jitter = truth.copy()
+    jitter[:, :3] += rng.normal(0, 0.01, (truth.shape[0], 3))
+
+    def rms(states):
+        p, R = res.sensors(states)
+        r = [res.accel(p[t - 1:t + 2, None], R[t:t + 1], sim["fm"][t], sim["ok"][t])
+             for t in range(1, states.shape[0] - 1)]
+        return float(np.sqrt(np.mean(np.concatenate(r) ** 2)))
+
+    assert rms(truth) < 0.6
+    assert rms(jitter) > 2 * rms(truth)
+
+
+# -- the refinement ------------------------------------------------------------------------
+def test_refinement_pulls_a_perturbed_trajectory_back(sim):
+    """The truth with every frame's pelvis moved by 3 cm (sd) and every angle turned by
+    10 degrees (sd): measured 133.8 mm MPJPE, refined 19.7 mm."""
+    model, truth = sim["model"], sim["truth"]
+    rng = np.random.default_rng(1)
+    start = truth.copy()
+    n = truth.shape[0]
+    start[:, :3] += rng.normal(0, 0.03, (n, 3))
+    start[:, 3:ND] += np.radians(rng.normal(0, 10, (n, ND - 3)))
+    before = _mpjpe_mm(model, start, sim["true_joints"])
+    out = refine_states(start, lambda a, b: sim["masks"][a:b], model, sim["geom"], sim["fm"],
+                        sim["ok"], sim["observer"], sim["dt"], progress=False)
+    after = _mpjpe_mm(model, out, sim["true_joints"])
+    np.testing.assert_array_equal(out[:, ND:], start[:, ND:])
+    assert after < 30.0 and after < 0.3 * before, (before, after)
+
+
+def test_a_better_fit_costs_less(sim):
+    """The objective ranks the truth far above a trajectory with its limbs turned by 10
+    degrees (sd) in every frame (measured 265 against 157516)."""
+    model, truth = sim["model"], sim["truth"]
+    res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
+    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
+    rng = np.random.default_rng(2)
+    start = truth.copy()
+    start[:, 6:ND] += np.radians(rng.normal(0, 10, (truth.shape[0], ND - 6)))
+    win = Window(res, obs, sim["fm"], sim["ok"], start)
+    assert win.cost(truth) < 0.1 * win.cost(start)
