@@ -359,3 +359,47 @@ def cover_distance(a, b, ra, rb, q):
                                                                                  - ra[p, i]))
                 out[i, k] = min(out[i, k], dist)
     return np.maximum(out, 0.0)
+
+
+def outside_distance(a, b, ra, rb, dist):
+    """(N, P * 35) the distance map (H, W) bilinearly sampled at 7 x 5 points over every
+    shape (along the axis from a to b, across from rim to rim), clamped to the image; 0 for
+    a shape behind the camera (ra <= 0)."""
+    along, across = np.linspace(0.0, 1.0, 7), np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
+    p_n, n = ra.shape
+    h, w = dist.shape
+    out = np.zeros((n, p_n * 35))
+    for i in range(n):
+        for p in range(p_n):
+            if ra[p, i] <= 0:
+                continue
+            d = b[p, i] - a[p, i]
+            normal = np.array([-d[1], d[0]]) / (np.linalg.norm(d) + 1e-9)
+            for si, s in enumerate(along):
+                half = ra[p, i] + s * (rb[p, i] - ra[p, i])
+                for ui, u in enumerate(across):
+                    x, y = a[p, i] + s * d + u * half * normal
+                    x, y = np.clip(x, 0, w - 1.001), np.clip(y, 0, h - 1.001)
+                    x0, y0 = int(x), int(y)
+                    fx, fy = x - x0, y - y0
+                    out[i, (p * 7 + si) * 5 + ui] = (
+                        dist[y0, x0] * (1 - fx) * (1 - fy) + dist[y0, x0 + 1] * fx * (1 - fy)
+                        + dist[y0 + 1, x0] * (1 - fx) * fy + dist[y0 + 1, x0 + 1] * fx * fy)
+    return out
+
+
+def edge_misfits(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped):
+    """(N, 2) head top and sole misfits against the silhouette's edges, px."""
+    out = np.zeros((len(head_r), 2))
+    w = len(col_top)
+    for i, ((u, v), r) in enumerate(zip(head, head_r)):
+        cols = [c for c in range(w) if abs(c - np.rint(u)) <= 0.5 * r]
+        top = min([col_top[c] for c in cols], default=height + 0.5)
+        top = min(top, height + 0.5)
+        if top <= height:
+            d = v - r - top
+            out[i, 0] = 0.0 if (top <= -0.5 and d < 0) else d
+        if not np.isnan(bottom):
+            d = sole_bottom[i] - bottom
+            out[i, 1] = 0.0 if (bottom_clipped and d > 0) else d
+    return out

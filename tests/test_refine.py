@@ -13,7 +13,12 @@ from taichitrack.filter.init import calibrate_mounting
 from taichitrack.likelihoods.background import BackgroundModel
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
-from taichitrack.refine.residuals import Residuals, _cover_distance
+from taichitrack.refine.residuals import (
+    Residuals,
+    _cover_distance,
+    _edge_misfits,
+    _outside_distance,
+)
 from taichitrack.refine.run import refine_states, session_readings, windows
 from taichitrack.refine.settings import RefineSettings
 from taichitrack.refine.solver import ND, Window, band_solve
@@ -66,6 +71,38 @@ def test_cover_distance_matches_its_numpy_twin():
     _cover_distance(a, b, ra, rb, pts, out)
     np.testing.assert_allclose(out, naive.cover_distance(a, b, ra, rb, pts), atol=1e-9)
     assert (out == 0).any() and (out > 0).any()
+
+
+def test_outside_distance_matches_its_numpy_twin():
+    rng = np.random.default_rng(6)
+    p, n = 4, 6
+    a = rng.uniform(-20, 120, (p, n, 2))  # some points fall off the 100 x 80 image
+    b = a + rng.normal(0, 25, (p, n, 2))
+    b[1, 2] = a[1, 2]  # a disc
+    ra, rb = rng.uniform(1, 9, (p, n)), rng.uniform(1, 9, (p, n))
+    ra[3, 0] = -1.0
+    dist = rng.uniform(0, 30, (80, 100)).astype(np.float32)
+    out = np.empty((n, p * 35))
+    _outside_distance(a, b, ra, rb, dist, out)
+    np.testing.assert_allclose(out, naive.outside_distance(a, b, ra, rb, dist), atol=1e-9)
+    assert (out[0, 3 * 35:] == 0).all() and (out > 0).mean() > 0.9
+
+
+@pytest.mark.parametrize("bottom, clipped", [(70.5, False), (79.5, True), (np.nan, False)])
+def test_edge_misfits_match_their_numpy_twin(bottom, clipped):
+    rng = np.random.default_rng(7)
+    n, w, h = 30, 50, 80
+    col_top = rng.uniform(-0.5, h + 0.5, w)
+    col_top[:5] = h + 0.5  # empty columns
+    col_top[20:23] = -0.5  # cut off at the top
+    head = np.stack([rng.uniform(-5, w + 5, n), rng.uniform(-10, 40, n)], 1)
+    head_r = rng.uniform(2, 9, n)
+    sole = rng.uniform(60, 90, n)
+    out = np.empty((n, 2))
+    _edge_misfits(head, head_r, sole, col_top, float(h), bottom, clipped, out)
+    want = naive.edge_misfits(head, head_r, sole, col_top, float(h), bottom, clipped)
+    np.testing.assert_allclose(out, want, atol=1e-12)
+    assert (out[:, 0] != 0).any()
 
 
 def test_band_solve_matches_a_dense_solve():

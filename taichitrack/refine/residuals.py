@@ -55,33 +55,72 @@ def _cover_distance(a, b, ra, rb, q, out):
             out[i, k] = max(best, 0.0)
 
 
-def shape_points(sh: Shapes):
-    """Sample points over every shape: 7 along its axis times 5 across (rims included).
+@njit(**JIT)
+def _outside_distance(a, b, ra, rb, dist, out):
+    """The distance map at 7 x 5 sample points over every shape (along its axis, across
+    it from rim to rim), bilinearly interpolated and clamped to the image.
 
-    Returns (N, M, 2) float64 px and (N, M) bool (False: the shape is behind the camera).
+    Args:
+        a, b: (P, N, 2) float64 shape ends, px; ra, rb: (P, N) half-widths, px (ra <= 0:
+            behind the camera, its points read 0).
+        dist: (H, W) float32 distance to the silhouette, px.
+        out: (N, P * 35) float64, written, shape by shape, along-major.
     """
-    a, b, ra, rb = sh.a, sh.b, sh.ra, sh.rb
-    d = b - a
-    length = np.linalg.norm(d, axis=-1, keepdims=True) + 1e-9
-    normal = np.stack([-d[..., 1], d[..., 0]], -1) / length
-    half = ra[..., None] + _ALONG * (rb - ra)[..., None]  # (P, N, S)
-    p = (a[:, :, None, None, :] + _ALONG[None, None, :, None, None] * d[:, :, None, None, :]
-         + (_ACROSS * half[..., None])[..., None] * normal[:, :, None, None, :])
-    valid = np.broadcast_to((ra > 0)[:, :, None, None], p.shape[:-1])
-    n = ra.shape[1]
-    return (p.transpose(1, 0, 2, 3, 4).reshape(n, -1, 2),
-            valid.transpose(1, 0, 2, 3).reshape(n, -1))
+    p_n, n = ra.shape
+    h, w = dist.shape
+    s_n, u_n = _ALONG.shape[0], _ACROSS.shape[0]
+    for i in range(n):
+        for p in range(p_n):
+            dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
+            length = np.sqrt(dx * dx + dy * dy) + 1e-9
+            nx, ny = -dy / length, dx / length
+            for si in range(s_n):
+                s = _ALONG[si]
+                half = ra[p, i] + s * (rb[p, i] - ra[p, i])
+                for ui in range(u_n):
+                    k = (p * s_n + si) * u_n + ui
+                    if ra[p, i] <= 0:
+                        out[i, k] = 0.0
+                        continue
+                    x = a[p, i, 0] + s * dx + _ACROSS[ui] * half * nx
+                    y = a[p, i, 1] + s * dy + _ACROSS[ui] * half * ny
+                    x = min(max(x, 0.0), w - 1.001)
+                    y = min(max(y, 0.0), h - 1.001)
+                    x0, y0 = int(x), int(y)
+                    fx, fy = x - x0, y - y0
+                    out[i, k] = (dist[y0, x0] * (1 - fx) * (1 - fy)
+                                 + dist[y0, x0 + 1] * fx * (1 - fy)
+                                 + dist[y0 + 1, x0] * (1 - fx) * fy
+                                 + dist[y0 + 1, x0 + 1] * fx * fy)
 
 
-def bilinear(img: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """img (H, W) sampled at p (..., 2) (u, v) px, clamped to the image."""
-    h, w = img.shape
-    x = np.clip(p[..., 0], 0.0, w - 1.001)
-    y = np.clip(p[..., 1], 0.0, h - 1.001)
-    x0, y0 = x.astype(np.intp), y.astype(np.intp)
-    fx, fy = x - x0, y - y0
-    return (img[y0, x0] * (1 - fx) * (1 - fy) + img[y0, x0 + 1] * fx * (1 - fy)
-            + img[y0 + 1, x0] * (1 - fx) * fy + img[y0 + 1, x0 + 1] * fx * fy)
+@njit(**JIT)
+def _edge_misfits(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, out):
+    """out (N, 2): the head disc's top (centre head (N, 2), radius head_r (N,), px) less
+    the silhouette's upper edge highest over the columns within half the radius, and the
+    lowest sole point sole_bottom (N,) less the lower edge ``bottom``, px; an edge the
+    image cuts off counts one way only and a missing one counts 0 (likelihoods.extent)."""
+    w = col_top.shape[0]
+    for i in range(head_r.shape[0]):
+        u, half = np.rint(head[i, 0]), 0.5 * head_r[i]
+        top = height + 0.5
+        k = int(np.ceil(half))
+        for j in range(-k, k + 1):
+            c = int(u) + j
+            if abs(j) <= half and 0 <= c < w and col_top[c] < top:
+                top = col_top[c]
+        d = 0.0
+        if top <= height:
+            d = head[i, 1] - head_r[i] - top
+            if top <= -0.5 and d < 0.0:
+                d = 0.0
+        out[i, 0] = d
+        d = 0.0
+        if not np.isnan(bottom):
+            d = sole_bottom[i] - bottom
+            if bottom_clipped and d > 0.0:
+                d = 0.0
+        out[i, 1] = d
 
 
 def cauchy(r: np.ndarray, c: float) -> np.ndarray:
@@ -106,9 +145,10 @@ class Residuals:
         points outside it (distance map), the silhouette's cells the model leaves
         uncovered, the head top and soles against its edges, and the stance ankle."""
         sh = self.geom.body_shapes(states)
-        pts, valid = shape_points(sh)
-        outside = bilinear(obs.dist_out, pts) * valid
-        cover = np.empty((states.shape[0], obs.points.shape[0]))
+        n = states.shape[0]
+        outside = np.empty((n, sh.ra.shape[0] * _ALONG.size * _ACROSS.size))
+        _outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
+        cover = np.empty((n, obs.points.shape[0]))
         _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
         sil = cauchy(np.concatenate([outside, cover], axis=1) / self.sigma_px, self.s.robust)
         seg_R, seg_o, seg_end = self.model.segments(states)
@@ -123,24 +163,13 @@ class Residuals:
         columns within half its radius, and the lowest sole corner against the lower edge
         (likelihoods.extent: an edge the image cuts off counts one way only)."""
         ob = obs.extent
-        u, v, r = sh.a[1, :, 0], sh.a[1, :, 1], sh.rb[1]
-        w, h = ob.col_top.shape[0], ob.height
-        top = np.full(u.shape[0], h + 0.5)
-        uc = np.rint(u).astype(np.intp)
-        for j in range(-int(np.ceil(0.5 * r.max())), int(np.ceil(0.5 * r.max())) + 1):
-            c = uc + j
-            near = (abs(j) <= 0.5 * r) & (c >= 0) & (c < w)
-            top = np.minimum(top, np.where(near, ob.col_top[np.clip(c, 0, w - 1)], h + 0.5))
-        d_top = np.where(top <= h, v - r - top, 0.0)
-        d_top = np.where((top <= -0.5) & (d_top < 0), 0.0, d_top)
-        if np.isnan(ob.bottom):
-            d_bot = np.zeros_like(d_top)
-        else:
-            d_bot = self.geom.sole_bottom(seg_R, seg_end) - ob.bottom
-            if ob.bottom_clipped:
-                d_bot = np.minimum(d_bot, 0.0)
-        c = self.s.robust_extent_px
-        return cauchy(np.stack([d_top, d_bot], 1), c) / self.s.sigma_extent_px
+        d = np.empty((sh.ra.shape[1], 2))
+        bottom = float(ob.bottom)
+        sole = (self.geom.sole_bottom(seg_R, seg_end) if not np.isnan(bottom)
+                else np.zeros(d.shape[0]))
+        _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]), sole,
+                      ob.col_top, float(ob.height), bottom, bool(ob.bottom_clipped), d)
+        return cauchy(d, self.s.robust_extent_px) / self.s.sigma_extent_px
 
     # -- the accelerometers over three frames ----------------------------------------------
     def sensors(self, states: np.ndarray):

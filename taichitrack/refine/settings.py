@@ -21,7 +21,7 @@ class RefineSettings:
     iterations: int = 5             # Gauss-Newton steps per stage
     hop_sweeps: int = 4             # sweeps of block moves from neighbouring frames per stage
     robust: float = 3.0             # Cauchy scale of a silhouette residual, in its sds
-    sigma_accel: float = 1.0        # m/s^2, second-difference model against the readings
+    sigma_accel: float = 0.5        # m/s^2, second-difference model against the readings
     sigma_extent_px: float = 2.0    # head top and soles against the silhouette's edges
     robust_extent_px: float = 4.0
     sigma_stance_m: float = 0.015   # the lower ankle at its standing height
