@@ -11,14 +11,10 @@ from taichitrack.body.model import BodyModel
 from taichitrack.filter.geometry import PartGeometry
 from taichitrack.filter.init import calibrate_mounting
 from taichitrack.likelihoods.background import BackgroundModel
+from taichitrack.likelihoods.extent import _edge_misfits
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
-from taichitrack.refine.residuals import (
-    Residuals,
-    _cover_distance,
-    _edge_misfits,
-    _outside_distance,
-)
+from taichitrack.refine.residuals import Residuals, _cover_distance, _outside_distance
 from taichitrack.refine.run import refine_states, session_readings, windows
 from taichitrack.refine.settings import RefineSettings
 from taichitrack.refine.solver import ND, Window, band_solve

@@ -158,14 +158,15 @@ class BodyModel:
         seg_R, seg_o, seg_end = (v[0] for v in self.segments(state))
         sensor_p = seg_o + np.einsum("sij,sj->si", seg_R, self.mount_p)
         sensor_R = seg_R @ self.mount_R
-        return Pose(seg_R, seg_o, seg_end, self._named(seg_R, seg_o, seg_end), sensor_p,
+        return Pose(seg_R, seg_o, seg_end, self.named_joints(seg_R, seg_o, seg_end), sensor_p,
                     sensor_R)
 
     def joints(self, states: np.ndarray) -> np.ndarray:
         """(N, 38) states -> (N, 15, 3) named joint positions, metres, world."""
-        return self._named(*self.segments(states))
+        return self.named_joints(*self.segments(states))
 
-    def _named(self, seg_R: np.ndarray, seg_o: np.ndarray, seg_end: np.ndarray) -> np.ndarray:
+    def named_joints(self, seg_R: np.ndarray, seg_o: np.ndarray,
+                     seg_end: np.ndarray) -> np.ndarray:
         """(..., 15, 3) named joints (JOINTS order) from segment frames (..., 9, 3, 3) and
         origins and ends (..., 9, 3), metres; the head centre is above the neck."""
         o, e = seg_o, seg_end

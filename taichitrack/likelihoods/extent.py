@@ -89,27 +89,46 @@ def _column_edges(mask, col_top):
 
 
 @njit(**JIT)
+def _misfits(u, v, r, sole_bottom, col_top, height, bottom, bottom_clipped):
+    """One hypothesis's edge misfits, px: the head disc's top (centre u, v, radius r) less
+    the observed upper edge highest over the columns within r / 2 of u, and the lowest
+    sole point less the observed lower edge. An edge the image cuts off counts one way
+    only; an empty head window or an empty silhouette (bottom nan) gives 0."""
+    w = col_top.shape[0]
+    uc, half = np.rint(u), 0.5 * r
+    top = height + 0.5
+    k = int(np.ceil(half))
+    for j in range(-k, k + 1):
+        c = int(uc) + j
+        if abs(j) <= half and 0 <= c < w and col_top[c] < top:
+            top = col_top[c]
+    d_top = 0.0
+    if top <= height:
+        d_top = v - r - top
+        if top <= -0.5 and d_top < 0.0:  # cut off at the top: only too low counts
+            d_top = 0.0
+    d_bottom = 0.0
+    if not np.isnan(bottom):
+        d_bottom = sole_bottom - bottom
+        if bottom_clipped and d_bottom > 0.0:  # cut off at the bottom: only too high counts
+            d_bottom = 0.0
+    return d_top, d_bottom
+
+
+@njit(**JIT)
 def _extent_cost(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, c2,
                  out):
     """out (N,): log1p(d_top^2 / c2) + log1p(d_bottom^2 / c2) (see extent_loglik)."""
-    w = col_top.shape[0]
     for i in range(head_r.shape[0]):
-        u, half = np.rint(head[i, 0]), 0.5 * head_r[i]
-        top = height + 0.5
-        k = int(np.ceil(half))
-        for j in range(-k, k + 1):
-            c = int(u) + j
-            if abs(j) <= half and 0 <= c < w and col_top[c] < top:
-                top = col_top[c]
-        d = 0.0
-        if top <= height:
-            d = head[i, 1] - head_r[i] - top
-            if top <= -0.5 and d < 0.0:  # cut off at the top: only too low counts
-                d = 0.0
-        cost = np.log1p(d * d / c2)
-        if not np.isnan(bottom):
-            d = sole_bottom[i] - bottom
-            if bottom_clipped and d > 0.0:  # cut off at the bottom: only too high counts
-                d = 0.0
-            cost += np.log1p(d * d / c2)
-        out[i] = cost
+        d_top, d_bottom = _misfits(head[i, 0], head[i, 1], head_r[i], sole_bottom[i],
+                                   col_top, height, bottom, bottom_clipped)
+        out[i] = np.log1p(d_top * d_top / c2) + np.log1p(d_bottom * d_bottom / c2)
+
+
+@njit(**JIT)
+def _edge_misfits(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, out):
+    """out (N, 2): the misfits (``_misfits``) of N hypotheses, px: head disc centres head
+    (N, 2) and radii head_r (N,), lowest sole points sole_bottom (N,)."""
+    for i in range(head_r.shape[0]):
+        out[i, 0], out[i, 1] = _misfits(head[i, 0], head[i, 1], head_r[i], sole_bottom[i],
+                                        col_top, height, bottom, bottom_clipped)

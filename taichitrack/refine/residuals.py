@@ -16,6 +16,7 @@ from ..body.model import BodyModel
 from ..filter.geometry import PartGeometry, Shapes
 from ..jit import JIT
 from ..likelihoods.accel import G
+from ..likelihoods.extent import _edge_misfits
 from .observations import FrameObs
 from .settings import RefineSettings
 
@@ -94,35 +95,6 @@ def _outside_distance(a, b, ra, rb, dist, out):
                                  + dist[y0 + 1, x0 + 1] * fx * fy)
 
 
-@njit(**JIT)
-def _edge_misfits(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, out):
-    """out (N, 2): the head disc's top (centre head (N, 2), radius head_r (N,), px) less
-    the silhouette's upper edge highest over the columns within half the radius, and the
-    lowest sole point sole_bottom (N,) less the lower edge ``bottom``, px; an edge the
-    image cuts off counts one way only and a missing one counts 0 (likelihoods.extent)."""
-    w = col_top.shape[0]
-    for i in range(head_r.shape[0]):
-        u, half = np.rint(head[i, 0]), 0.5 * head_r[i]
-        top = height + 0.5
-        k = int(np.ceil(half))
-        for j in range(-k, k + 1):
-            c = int(u) + j
-            if abs(j) <= half and 0 <= c < w and col_top[c] < top:
-                top = col_top[c]
-        d = 0.0
-        if top <= height:
-            d = head[i, 1] - head_r[i] - top
-            if top <= -0.5 and d < 0.0:
-                d = 0.0
-        out[i, 0] = d
-        d = 0.0
-        if not np.isnan(bottom):
-            d = sole_bottom[i] - bottom
-            if bottom_clipped and d > 0.0:
-                d = 0.0
-        out[i, 1] = d
-
-
 def cauchy(r: np.ndarray, c: float) -> np.ndarray:
     """A residual whose square is the Cauchy loss c^2 log(1 + r^2 / c^2), sign kept."""
     return np.sign(r) * np.sqrt(c * c * np.log1p((r / c) ** 2))
@@ -153,7 +125,7 @@ class Residuals:
         sil = cauchy(np.concatenate([outside, cover], axis=1) / self.sigma_px, self.s.robust)
         seg_R, seg_o, seg_end = self.model.segments(states)
         ext = self._extent(obs, sh, seg_R, seg_end)
-        joints = self.model._named(seg_R, seg_o, seg_end)
+        joints = self.model.named_joints(seg_R, seg_o, seg_end)
         stance = (np.minimum(joints[:, _L_ANKLE, 2], joints[:, _R_ANKLE, 2])
                   - self.model.m.ankle_height) / self.s.sigma_stance_m
         return np.concatenate([sil, ext, stance[:, None]], axis=1)

@@ -30,22 +30,24 @@ def band_solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
     t_n = g.shape[0]
     pairs = -(-t_n // 2)
     b = 2 * ND
-    D = np.zeros((pairs, b, b))
-    U = np.zeros((pairs, b, b))
+
+    def block(i, j):
+        if i >= t_n or j >= t_n:  # the padding frame of an odd T: x = 0 there
+            return np.eye(ND) if i == j else np.zeros((ND, ND))
+        if 0 <= j - i <= 2:
+            return H[i, j - i]
+        if 0 <= i - j <= 2:
+            return H[j, i - j].T
+        return np.zeros((ND, ND))
+
+    D = np.empty((pairs, b, b))
+    U = np.empty((pairs, b, b))
     rhs = np.zeros((pairs, b))
-    full = np.zeros((2 * pairs + 2, 2 * pairs + 2, ND, ND))
-    for t in range(t_n):
-        for k in range(3):
-            if t + k < t_n:
-                full[t, t + k] = H[t, k]
-                full[t + k, t] = H[t, k].T
-    for t in range(t_n, 2 * pairs):
-        full[t, t] = np.eye(ND)
     for p in range(pairs):
         i = 2 * p
-        D[p] = np.block([[full[i, i], full[i, i + 1]], [full[i + 1, i], full[i + 1, i + 1]]])
-        U[p] = np.block([[full[i, i + 2], full[i, i + 3]],
-                         [full[i + 1, i + 2], full[i + 1, i + 3]]])
+        D[p] = np.block([[block(i, i), block(i, i + 1)], [block(i + 1, i), block(i + 1, i + 1)]])
+        U[p] = np.block([[block(i, i + 2), block(i, i + 3)],
+                         [block(i + 1, i + 2), block(i + 1, i + 3)]])
         rhs[p, :ND] = g[i]
         if i + 1 < t_n:
             rhs[p, ND:] = g[i + 1]
