@@ -20,7 +20,10 @@ CONFIGS = {
     "no-video": {"method": "default", "use_video": False},
     "paper": {"method": "paper", "use_accel": True},
     "refine": {"method": "default", "use_accel": True, "refine": True},
+    "refine-3": {"method": "default", "use_accel": True, "refine": True, "starts": 3},
 }
+#: The refined configurations, each with a verdict line.
+REFINED = ("refine", "refine-3")
 #: Issue 4's target for the suite's mean MPJPE, mm.
 SUITE_GOAL_MM = 30.0
 #: Particles per part of the error-against-cost sweep (default method; the section's own
@@ -143,9 +146,10 @@ def summarize(rows: list[dict]) -> dict:
                                 for g, m in means.items()}
         nv = [r["runs"]["no-video"]["mpjpe_mm"] for r in ok]
         out["novideo_worse"] = sum(b > a for a, b in zip(d, nv))
-        rf = [r["runs"]["refine"]["mpjpe_mm"] for r in ok]
-        out["refine_fail"] = [r["label"] for r, v in zip(ok, rf) if v > GOAL_MM]
-        out["refine_better"] = sum(b < a for a, b in zip(d, rf))
+        for c in REFINED:
+            rf = [r["runs"][c]["mpjpe_mm"] for r in ok]
+            out[f"{c}_fail"] = [r["label"] for r, v in zip(ok, rf) if v > GOAL_MM]
+            out[f"{c}_better"] = sum(b < a for a, b in zip(d, rf))
     return out
 
 
@@ -329,16 +333,19 @@ def _verdicts(summ) -> list[str]:
     out.append(f"- **Paper's method** vs default: mean MPJPE ratio paper ÷ default = "
                f"{p['all']:.2f} (" + ", ".join(f"{g} {p[g]:.2f}" for g in shown if g != "all")
                + ").")
-    rf = summ["refine_fail"]
-    suite = means["all"]["refine"]["mpjpe_mm"]
-    out.append("- **`--refine`** (the default method, then the trajectory refined against the "
-               "whole recording): mean MPJPE " + "; ".join(
-                   f"{g} {num(means[g]['refine']['mpjpe_mm'])} mm" for g in shown)
-               + f" (suite goal ≤ {SUITE_GOAL_MM:.0f} mm "
-               + ("holds" if suite <= SUITE_GOAL_MM else "does not hold")
-               + f"); ≤ {GOAL_MM:.0f} mm on {n - len(rf)} of {n} motions"
-               + (f" (not on {', '.join(rf)})" if rf else "")
-               + f"; better than the default method on {summ['refine_better']} of {n}.")
+    what = {"refine": "`--refine` (the default method, then the trajectory refined against "
+                      "the whole recording)",
+            "refine-3": "`--refine --starts 3` (three filter runs refined, window by window "
+                        "the best fit kept)"}
+    for c in REFINED:
+        rf, suite = summ[f"{c}_fail"], means["all"][c]["mpjpe_mm"]
+        out.append(f"- **{what[c]}**: mean MPJPE " + "; ".join(
+                       f"{g} {num(means[g][c]['mpjpe_mm'])} mm" for g in shown)
+                   + f" (suite goal ≤ {SUITE_GOAL_MM:.0f} mm "
+                   + ("holds" if suite <= SUITE_GOAL_MM else "does not hold")
+                   + f"); ≤ {GOAL_MM:.0f} mm on {n - len(rf)} of {n} motions"
+                   + (f" (not on {', '.join(rf)})" if rf else "")
+                   + f"; better than the default method on {summ[f'{c}_better']} of {n}.")
     if summ["incomplete"]:
         out.append(f"- Left out of the means (a configuration failed): "
                    f"{', '.join(summ['incomplete'])}.")

@@ -27,12 +27,15 @@ from ._common import _friendly, _jsonable, _refuse_inputs
 @click.option("--refine", is_flag=True,
               help="then refine the whole trajectory against the recording (slower, more "
                    "accurate in fast movements; docs/method.md)")
+@click.option("--starts", default=1, show_default=True, type=click.IntRange(min=1),
+              help="with --refine: track N times (seeds SEED, SEED+1, ...) and keep, window "
+                   "by window, the refined trajectory that fits the recording best")
 @click.option("--max-frames", type=click.IntRange(min=3),
               help="track only the first N frames (the result covers those frames)")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
-def track(session, particles, seed, method, estimate, no_accel, no_video, refine, max_frames,
-          quiet):
+def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
+          max_frames, quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
     from ..filter.run import track_session
     from ..filter.settings import TrackSettings
@@ -43,9 +46,11 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
                                "with; give at most one of them")
     if refine and no_video:
         raise click.UsageError("--refine needs the camera; it cannot be used with --no-video")
+    if starts > 1 and not refine:
+        raise click.UsageError("--starts needs --refine (it chooses between refined runs)")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
-                             use_video=not no_video, refine=refine)
+                             use_video=not no_video, refine=refine, starts=starts)
     with Session.open(session) as s:
         res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
     write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),

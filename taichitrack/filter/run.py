@@ -4,7 +4,7 @@ parameters, named joints. Nothing is written here (see session.results)."""
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from tqdm import tqdm
@@ -64,12 +64,34 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         k = max(3, int(round(settings.reference_hold_s / dt)))
         model.mount_R = calibrate_mounting(model.mount_R, acc.f[:k], acc.valid[:k],
                                            acc.sat[:k])
+    starts = settings.starts if settings.refine else 1
+    runs = [_filter(session, replace(settings, seed=settings.seed + k), model, geom, observer,
+                    acc, dt, n, timings, progress, "track" if starts == 1 else
+                    f"track {k + 1}/{starts}") for k in range(starts)]
+    states, conf, passes, tracker = runs[0]
+    states = smooth_states(session_wide_params(states), settings.smoothing)
+    if settings.refine:
+        t_r = time.perf_counter()
+        others = [smooth_states(session_wide_params(r[0]), settings.smoothing)
+                  for r in runs[1:]]
+        states = _refine(session, [states, *others], model, geom, observer, acc, settings, dt,
+                         progress)
+        timings["refine"] = time.perf_counter() - t_r
+    joints = model.joints(states)
+    timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
+    return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
+                       timings)
+
+
+def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc):
+    """One particle-filter run over the first n frames: states (n, 38), confidence (n, 9),
+    passes (n,) and the Tracker (its timing). Adds its stage times to ``timings``."""
     tracker = Tracker(model, geom, settings, dt)
     row_step = settings.row_step(session.camera.height)
     states = np.zeros((n, 38))
     conf = np.zeros((n, 9))
     passes = np.zeros(n, np.int64)
-    bar = tqdm(total=n, desc="track", unit="frame", disable=not progress, leave=False)
+    bar = tqdm(total=n, desc=desc, unit="frame", disable=not progress, leave=False)
     centres = observer.cell_centres if observer is not None else None
     t0 = time.perf_counter()
     for i, _t, frame in session.iter_video_frames(0, n):
@@ -98,20 +120,16 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         timings["filter"] += t0 - t2
         bar.update(1)
     bar.close()
-    states = smooth_states(session_wide_params(states), settings.smoothing)
-    if settings.refine:
-        t_r = time.perf_counter()
-        states = _refine(session, states, model, geom, observer, acc, settings, dt, progress)
-        timings["refine"] = time.perf_counter() - t_r
-    joints = model.joints(states)
-    timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})
-    return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
-                       timings)
+    return states, conf, passes, tracker
 
 
-def _refine(session, states, model, geom, observer, acc, settings, dt, progress):
-    """``--refine``: the filter's trajectory refined against the whole recording."""
-    n = states.shape[0]
+def _refine(session, starts, model, geom, observer, acc, settings, dt, progress):
+    """``--refine``: the filter's trajectories (each (n, 38), the first the result's seed)
+    refined against the whole recording, window by window the best fit kept; all share
+    the median of their session-wide subject parameters (one skeleton)."""
+    n = starts[0].shape[0]
+    params = np.median([s[0, 26:] for s in starts], axis=0)
+    starts = [np.concatenate([s[:, :26], np.broadcast_to(params, (n, 12))], 1) for s in starts]
     vt = session.video_times[:n]
     if settings.use_accel:
         fm, ok = session_readings(session, vt, acc.valid[:n, 0], dt)
@@ -121,8 +139,7 @@ def _refine(session, states, model, geom, observer, acc, settings, dt, progress)
     def masks(start, stop):
         return [observer.mask(f) for _i, _t, f in session.iter_video_frames(start, stop)]
 
-    return refine_states(states, masks, model, geom, fm, ok, observer, dt,
-                         progress=progress)
+    return refine_states(starts, masks, model, geom, fm, ok, observer, dt, progress=progress)
 
 
 def _start_state(model, geom, sil, settings):

@@ -58,6 +58,7 @@ class TrackSettings:
     noise_param_m: float = 0.0015
     param_prior: float = 0.05       # sd of the subject parameters around the subject file
     refine: bool = False            # refine the trajectory against the whole recording
+    starts: int = 1                 # with refine: filter runs (seeds seed, seed + 1, ...)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -66,6 +67,9 @@ class TrackSettings:
             raise ValueError(f"particles must be at least 2, got {self.particles}")
         if not (self.use_accel or self.use_video):
             raise ValueError("--no-accel and --no-video together leave nothing to track with")
+        if self.starts < 1 or (self.starts > 1 and not self.refine):
+            raise ValueError(f"starts must be at least 1, and more than 1 only with refine; "
+                             f"got {self.starts}")
         if self.refine and not self.use_video:
             raise ValueError("--refine needs the camera (it cannot be used with --no-video)")
         if self.torso_drift is not None and not 0 <= self.torso_drift < 1:

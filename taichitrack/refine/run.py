@@ -38,14 +38,16 @@ def session_readings(session, video_t: np.ndarray, valid: np.ndarray, dt: float)
     return triangle_readings(video_t, session.accel_t_s, f, saturation(counts) != 0, valid, dt)
 
 
-def refine_states(states: np.ndarray, masks: Callable[[int, int], list],
+def refine_states(starts, masks: Callable[[int, int], list],
                   model: BodyModel, geom: PartGeometry, fm: np.ndarray, ok: np.ndarray,
                   observer, dt: float, settings: RefineSettings | None = None,
                   progress: bool = True) -> np.ndarray:
     """The filter's trajectory refined against the whole recording.
 
     Args:
-        states: (T, 38) float64 the filter's estimate (session-wide subject parameters).
+        starts: (T, 38) float64 the filter's estimate (session-wide subject parameters), or
+            a list of such estimates (filter runs with other seeds, the same subject
+            parameters): each window refines every one and keeps the lowest cost.
         masks: masks(start, stop) -> the (H, W) uint8 silhouettes (ideal image) of video
             frames [start, stop).
         model, geom: the subject's body model (with the session's mounting calibration)
@@ -58,17 +60,23 @@ def refine_states(states: np.ndarray, masks: Callable[[int, int], list],
         (T, 38) float64 refined states (subject parameters unchanged).
     """
     settings = settings or RefineSettings()
+    starts = [starts] if isinstance(starts, np.ndarray) else list(starts)
     res = Residuals(model, geom, settings, dt)
-    out = states.copy()
-    n = states.shape[0]
+    out = starts[0].copy()
+    n = out.shape[0]
     bar = tqdm(total=n, desc="refine", unit="frame", disable=not progress, leave=False)
     for start, stop, keep, keep_stop in windows(n, settings.window, settings.overlap):
         obs = [FrameObs.from_mask(m, observer) for m in masks(start, stop)]
-        win = Window(res, obs, fm[start:stop], ok[start:stop], states[start:stop])
-        X = states[start:stop].copy()
-        X[: keep - start] = out[start:keep]  # the part the last window refined
-        X = win.refine(X)
-        out[keep:keep_stop] = X[keep - start:keep_stop - start]
+        best = None
+        for states in starts:
+            win = Window(res, obs, fm[start:stop], ok[start:stop], states[start:stop])
+            X = states[start:stop].copy()
+            X[: keep - start] = out[start:keep]  # the part the last window refined
+            X = win.refine(X)
+            cost = win.cost(X) if len(starts) > 1 else 0.0
+            if best is None or cost < best[0]:
+                best = (cost, X)
+        out[keep:keep_stop] = best[1][keep - start:keep_stop - start]
         bar.update(keep_stop - keep)
     bar.close()
     return out
