@@ -345,6 +345,8 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--method", "best"], ["--method"]),
     (["--max-frames", "0"], ["--max-frames"]),
     (["--refine", "--no-video"], ["--refine", "--no-video"]),
+    (["--starts", "2"], ["--starts", "--refine"]),
+    (["--refine", "--starts", "0"], ["--starts"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
@@ -373,8 +375,12 @@ def test_track_refine_stores_a_refined_result(session, copy_of):
     assert not np.array_equal(refined[:, :26], plain[:, :26])
     np.testing.assert_array_equal(refined[:, 26:], plain[:, 26:])  # one skeleton, kept
     settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
-    assert settings["refine"] is True
+    assert settings["refine"] is True and settings["starts"] == 1
     assert recorded(path) == want
+    ok("track", path, "--particles", "20", "--max-frames", "12", "--refine", "--starts", "2",
+       "--quiet")
+    assert json.loads(ok("evaluate", path, "--json").stdout)["settings"]["starts"] == 2
+    assert np.all(np.isfinite(tracking_state(path)))
 
 
 # -- export --------------------------------------------------------------------------------

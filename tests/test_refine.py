@@ -182,6 +182,29 @@ def test_refinement_pulls_a_perturbed_trajectory_back(sim):
     assert after < 30.0 and after < 0.3 * before, (before, after)
 
 
+def test_each_window_keeps_the_start_that_refines_best(sim):
+    """Two starts, one much further off: the result is the refinement of whichever ends
+    with the lower cost (one window here), whatever their order, and that is the better
+    one; the result never mixes in the other start's subject parameters."""
+    model, truth = sim["model"], sim["truth"]
+    rng = np.random.default_rng(3)
+    n = truth.shape[0]
+    near, far = truth.copy(), truth.copy()
+    near[:, 6:ND] += np.radians(rng.normal(0, 5, (n, ND - 6)))
+    far[:, 6:ND] += np.radians(rng.normal(0, 40, (n, ND - 6)))
+
+    def refine(starts):
+        return refine_states(starts, lambda a, b: sim["masks"][a:b], model, sim["geom"],
+                             sim["fm"], sim["ok"], sim["observer"], sim["dt"], progress=False)
+
+    alone = {k: refine(x) for k, x in (("near", near), ("far", far))}
+    both = refine([far, near])
+    np.testing.assert_array_equal(both, refine([near, far]))
+    np.testing.assert_array_equal(both, alone["near"])
+    err = {k: _mpjpe_mm(model, x, sim["true_joints"]) for k, x in alone.items()}
+    assert err["near"] < err["far"], err
+
+
 def test_a_better_fit_costs_less(sim):
     """The objective ranks the truth far above a trajectory with its limbs turned by 10
     degrees (sd) in every frame (measured 265 against 157516)."""
@@ -193,3 +216,19 @@ def test_a_better_fit_costs_less(sim):
     start[:, 6:ND] += np.radians(rng.normal(0, 10, (truth.shape[0], ND - 6)))
     win = Window(res, obs, sim["fm"], sim["ok"], start)
     assert win.cost(truth) < 0.1 * win.cost(start)
+
+
+def test_settings_refuse_what_cannot_run():
+    from taichitrack.filter.settings import TrackSettings
+
+    with pytest.raises(ValueError, match="starts"):
+        TrackSettings(starts=2)  # more than one start without refining
+    with pytest.raises(ValueError, match="starts"):
+        TrackSettings(refine=True, starts=0)
+    with pytest.raises(ValueError, match="camera"):
+        TrackSettings(refine=True, use_video=False)
+    for bad in ({"sigmas_px": ()}, {"sigmas_px": (4.0, 0.0)}, {"iterations": -1},
+                {"window": 20, "overlap": 10}, {"sigma_accel": 0.0}, {"step": float("nan")}):
+        with pytest.raises(ValueError):
+            RefineSettings(**bad)
+    assert TrackSettings(refine=True, starts=3).starts == 3
