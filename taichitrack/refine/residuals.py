@@ -116,14 +116,14 @@ class Residuals:
         """(N, M) residuals of N states (N, 38) against one frame's silhouette: the model's
         points outside it (distance map), the silhouette's cells the model leaves
         uncovered, the head top and soles against its edges, and the stance ankle."""
-        sh = self.geom.body_shapes(states)
+        seg_R, seg_o, seg_end = self.model.segments(states)
+        sh = self.geom.segment_shapes(seg_R, seg_o, seg_end)
         n = states.shape[0]
         outside = np.empty((n, sh.ra.shape[0] * _ALONG.size * _ACROSS.size))
         _outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
         cover = np.empty((n, obs.points.shape[0]))
         _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
         sil = cauchy(np.concatenate([outside, cover], axis=1) / self.sigma_px, self.s.robust)
-        seg_R, seg_o, seg_end = self.model.segments(states)
         ext = self._extent(obs, sh, seg_R, seg_end)
         joints = self.model.named_joints(seg_R, seg_o, seg_end)
         stance = (np.minimum(joints[:, _L_ANKLE, 2], joints[:, _R_ANKLE, 2])
