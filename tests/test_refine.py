@@ -215,7 +215,8 @@ def test_a_better_fit_costs_less(sim):
     start = truth.copy()
     start[:, 6:ND] += np.radians(rng.normal(0, 10, (truth.shape[0], ND - 6)))
     win = Window(res, obs, sim["fm"], sim["ok"], start)
-    assert win.cost(truth) < 0.1 * win.cost(start)
+    sigma = RefineSettings().sigmas_px[-1]
+    assert win.cost(truth, sigma) < 0.1 * win.cost(start, sigma)
 
 
 def test_settings_refuse_what_cannot_run():

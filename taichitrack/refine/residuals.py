@@ -106,16 +106,16 @@ class Residuals:
     def __init__(self, model: BodyModel, geom: PartGeometry, settings: RefineSettings,
                  dt: float):
         self.model, self.geom, self.s, self.dt = model, geom, settings, dt
-        self.sigma_px = settings.sigmas_px[0]
         pos, ang = settings.prior_pos_m, settings.prior_angle_rad
         #: (26,) prior sd per moved component (m for the pelvis, rad for the angles)
         self.prior_sd = np.r_[np.full(3, pos), np.full(MOVED - 3, ang)]
 
     # -- one frame -------------------------------------------------------------------------
-    def frame(self, obs: FrameObs, states: np.ndarray) -> np.ndarray:
+    def frame(self, obs: FrameObs, states: np.ndarray, sigma_px: float) -> np.ndarray:
         """(N, M) residuals of N states (N, 38) against one frame's silhouette: the model's
-        points outside it (distance map), the silhouette's cells the model leaves
-        uncovered, the head top and soles against its edges, and the stance ankle."""
+        points outside it (distance map) and the silhouette's cells the model leaves
+        uncovered, both with sd ``sigma_px`` (px), the head top and soles against its
+        edges, and the stance ankle."""
         seg_R, seg_o, seg_end = self.model.segments(states)
         sh = self.geom.segment_shapes(seg_R, seg_o, seg_end)
         n = states.shape[0]
@@ -123,7 +123,7 @@ class Residuals:
         _outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
         cover = np.empty((n, obs.points.shape[0]))
         _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
-        sil = cauchy(np.concatenate([outside, cover], axis=1) / self.sigma_px, self.s.robust)
+        sil = cauchy(np.concatenate([outside, cover], axis=1) / sigma_px, self.s.robust)
         ext = self._extent(obs, sh, seg_R, seg_end)
         joints = self.model.named_joints(seg_R, seg_o, seg_end)
         stance = (np.minimum(joints[:, _L_ANKLE, 2], joints[:, _R_ANKLE, 2])

@@ -73,7 +73,7 @@ def refine_states(starts, masks: Callable[[int, int], list],
             X = states[start:stop].copy()
             X[: keep - start] = out[start:keep]  # the part the last window refined
             X = win.refine(X)
-            cost = win.cost(X) if len(starts) > 1 else 0.0
+            cost = win.cost(X, settings.sigmas_px[-1]) if len(starts) > 1 else 0.0
             if best is None or cost < best[0]:
                 best = (cost, X)
         out[keep:keep_stop] = best[1][keep - start:keep_stop - start]

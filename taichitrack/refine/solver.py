@@ -89,9 +89,10 @@ class Window:
             X[..., k] = np.clip(X[..., k], self.limits[li, :, 0], self.limits[li, :, 1])
         return X
 
-    def cost(self, X: np.ndarray) -> float:
-        """Sum of squared residuals of the trajectory X (T, 38)."""
-        c = sum(float((self.res.frame(o, X[t:t + 1]) ** 2).sum())
+    def cost(self, X: np.ndarray, sigma_px: float) -> float:
+        """Sum of squared residuals of the trajectory X (T, 38), the silhouette's at sd
+        ``sigma_px`` (px)."""
+        c = sum(float((self.res.frame(o, X[t:t + 1], sigma_px) ** 2).sum())
                 for t, o in enumerate(self.obs))
         p, R = self.res.sensors(X)
         for t in range(1, self.n - 1):
@@ -101,7 +102,7 @@ class Window:
             c += float((self.res.prior(X[t:t + 1], self.start[t]) ** 2).sum())
         return c
 
-    def normal_equations(self, X: np.ndarray):
+    def normal_equations(self, X: np.ndarray, sigma_px: float):
         """H (T, 3, 26, 26) and g (T, 26) of the Gauss-Newton step at X (T, 38)."""
         t_n, h = self.n, self.res.s.step
         H = np.zeros((t_n, 3, ND, ND))
@@ -109,7 +110,7 @@ class Window:
         P = np.repeat(X[:, None, :], ND + 1, axis=1)  # (T, 27, 38): X, then X + h e_j
         P[:, np.arange(1, ND + 1), np.arange(ND)] += h
         for t, o in enumerate(self.obs):
-            r = self.res.frame(o, P[t])
+            r = self.res.frame(o, P[t], sigma_px)
             J = (r[1:] - r[0]).T / h
             H[t, 0] += J.T @ J
             g[t] += J.T @ r[0]
@@ -134,11 +135,13 @@ class Window:
             g[t] += w * self.res.prior(X[t:t + 1], self.start[t])[0]
         return H, g
 
-    def levenberg_marquardt(self, X: np.ndarray, iterations: int, lam: float = 1e-2):
-        """``iterations`` accepted-or-refused damped Gauss-Newton steps from X (T, 38)."""
-        c = self.cost(X)
+    def levenberg_marquardt(self, X: np.ndarray, iterations: int, sigma_px: float,
+                            lam: float = 1e-2):
+        """Up to ``iterations`` damped Gauss-Newton steps from X (T, 38); stops when no
+        damping up to 1e4 lowers the cost."""
+        c = self.cost(X, sigma_px)
         for _ in range(iterations):
-            H, g = self.normal_equations(X)
+            H, g = self.normal_equations(X, sigma_px)
             diag = np.einsum("tii->ti", H[:, 0]).copy() + 1e-6
             while lam <= 1e4:
                 Hd = H.copy()
@@ -146,19 +149,22 @@ class Window:
                 Xn = X.copy()
                 Xn[:, :ND] -= band_solve(Hd, g)
                 Xn = self.clip(Xn)
-                cn = self.cost(Xn)
+                cn = self.cost(Xn, sigma_px)
                 if cn < c:
                     X, c, lam = Xn, cn, max(lam / 3, 1e-4)
                     break
                 lam *= 4
+            else:  # no step lowered the cost: the next would be the same
+                break
         return X
 
     # -- block moves --------------------------------------------------------------------
-    def local_cost(self, X: np.ndarray, t: int, C: np.ndarray, sp, sR) -> np.ndarray:
+    def local_cost(self, X: np.ndarray, t: int, C: np.ndarray, sp, sR,
+                   sigma_px: float) -> np.ndarray:
         """(K,) the cost terms that touch frame t, for K candidate states C (K, 38) there;
         sp (T, 9, 3), sR (T, 9, 3, 3) the sensors of X."""
         k_n = C.shape[0]
-        c = (self.res.frame(self.obs[t], C) ** 2).sum(1)
+        c = (self.res.frame(self.obs[t], C, sigma_px) ** 2).sum(1)
         spc, sRc = self.res.sensors(C)
         for tt in (t - 1, t, t + 1):
             if 1 <= tt <= self.n - 2:
@@ -168,7 +174,7 @@ class Window:
                 c += (self.res.accel(p3, R, self.fm[tt], self.ok[tt]) ** 2).sum(1)
         return c + (self.res.prior(C, self.start[t]) ** 2).sum(1)
 
-    def hop(self, X: np.ndarray, sweeps: int) -> np.ndarray:
+    def hop(self, X: np.ndarray, sweeps: int, sigma_px: float) -> np.ndarray:
         """Sweeps (forward, backward, ...) that try, at each frame, the torso, each limb,
         the limbs and the whole body copied from the previous and next frame, their mean
         and the constant-velocity extrapolations from either side; the best candidate is
@@ -192,7 +198,7 @@ class Window:
                         c[b] = src[b]
                         C.append(c)
                 C = self.clip(np.array(C))
-                cost = self.local_cost(X, t, C, sp, sR)
+                cost = self.local_cost(X, t, C, sp, sR, sigma_px)
                 k = int(np.argmin(cost))
                 if k > 0 and cost[k] < cost[0]:
                     X[t] = C[k]
@@ -204,7 +210,6 @@ class Window:
         """Every stage of the settings' schedule: block moves, then Levenberg-Marquardt."""
         s = self.res.s
         for sigma in s.sigmas_px:
-            self.res.sigma_px = sigma
-            X = self.hop(X, s.hop_sweeps)
-            X = self.levenberg_marquardt(X, s.iterations)
+            X = self.hop(X, s.hop_sweeps, sigma)
+            X = self.levenberg_marquardt(X, s.iterations, sigma)
         return X
