@@ -3,6 +3,8 @@ readings it compares with, and what it does to a trajectory on a simulated sessi
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import naive
 import numpy as np
 import pytest
@@ -10,12 +12,15 @@ import pytest
 from taichitrack.body.model import BodyModel
 from taichitrack.filter.geometry import PartGeometry
 from taichitrack.filter.init import calibrate_mounting
+from taichitrack.filter.run import track_session
+from taichitrack.filter.settings import TrackSettings
 from taichitrack.likelihoods.background import BackgroundModel
 from taichitrack.likelihoods.extent import _edge_misfits
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
 from taichitrack.refine.residuals import Residuals, _cover_distance, _outside_distance
-from taichitrack.refine.run import refine_states, session_readings, windows
+from taichitrack.refine.run import Refined, refine_states, session_readings, windows
+from taichitrack.refine.run import refine as refine_with_source
 from taichitrack.refine.settings import RefineSettings
 from taichitrack.refine.solver import ND, Window, band_solve
 from taichitrack.session import Session
@@ -45,7 +50,7 @@ def sim(tmp_path_factory):
         truth = s.ground_truth["state"]
         true_joints = s.ground_truth["joints"]
     return dict(model=model, geom=geom, dt=dt, observer=observer, masks=masks, fm=fm, ok=ok,
-                truth=truth, true_joints=true_joints)
+                truth=truth, true_joints=true_joints, path=path)
 
 
 def _mpjpe_mm(model, states, joints):
@@ -201,8 +206,36 @@ def test_each_window_keeps_the_start_that_refines_best(sim):
     both = refine([far, near])
     np.testing.assert_array_equal(both, refine([near, far]))
     np.testing.assert_array_equal(both, alone["near"])
+    kept = refine_with_source([far, near], lambda a, b: sim["masks"][a:b], model,
+                              sim["geom"], sim["fm"], sim["ok"], sim["observer"], sim["dt"],
+                              progress=False).kept
+    np.testing.assert_array_equal(kept, np.ones(n, np.int64))  # the near one, every frame
     err = {k: _mpjpe_mm(model, x, sim["true_joints"]) for k, x in alone.items()}
     assert err["near"] < err["far"], err
+
+
+def test_with_starts_each_frame_reports_the_filter_run_its_window_kept(sim, monkeypatch):
+    """--starts: a frame's confidence and passes are those of the filter run whose
+    refinement its window kept (a stand-in refinement keeps run 1 for the first 5 frames
+    and run 0 after), not the first run's throughout."""
+    from taichitrack.filter import run as filter_run
+
+    def stand_in(session, starts, *args, **kwargs):
+        kept = np.where(np.arange(starts[0].shape[0]) < 5, 1, 0)
+        return Refined(starts[0], kept)
+
+    settings = TrackSettings(particles=20, seed=0)
+    with Session.open(sim["path"]) as s:
+        runs = [track_session(s, replace(settings, seed=k), progress=False, max_frames=12)
+                for k in (0, 1)]
+        monkeypatch.setattr(filter_run, "_refine", stand_in)
+        out = track_session(s, replace(settings, refine=True, starts=2), progress=False,
+                            max_frames=12)
+    assert not np.array_equal(runs[0].confidence[:5], runs[1].confidence[:5])
+    for field in ("confidence", "passes"):
+        got, want = getattr(out, field), [getattr(r, field) for r in runs]
+        np.testing.assert_array_equal(got[:5], want[1][:5])
+        np.testing.assert_array_equal(got[5:], want[0][5:])
 
 
 def test_a_better_fit_costs_less(sim):

@@ -15,7 +15,7 @@ from ..likelihoods.background import BackgroundModel
 from ..likelihoods.extent import SilhouetteExtent
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from ..likelihoods.silhouette import SilhouetteScorer
-from ..refine.run import refine_states, session_readings
+from ..refine.run import refine, session_readings
 from .geometry import PartGeometry
 from .init import calibrate_mounting, initial_state
 from .settings import TrackSettings
@@ -74,8 +74,12 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         t_r = time.perf_counter()
         others = [smooth_states(session_wide_params(r[0]), settings.smoothing)
                   for r in runs[1:]]
-        states = _refine(session, [states, *others], model, geom, observer, acc, settings, dt,
-                         progress)
+        refined = _refine(session, [states, *others], model, geom, observer, acc, settings,
+                          dt, progress)
+        states, frames = refined.states, np.arange(n)
+        # each frame reports the filter run its window's refinement started from
+        conf = np.stack([r[1] for r in runs])[refined.kept, frames]
+        passes = np.stack([r[2] for r in runs])[refined.kept, frames]
         timings["refine"] = time.perf_counter() - t_r
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
@@ -126,7 +130,8 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
 def _refine(session, starts, model, geom, observer, acc, settings, dt, progress):
     """``--refine``: the filter's trajectories (each (n, 38), the first the result's seed)
     refined against the whole recording, window by window the best fit kept; all share
-    the median of their session-wide subject parameters (one skeleton)."""
+    the median of their session-wide subject parameters (one skeleton). Returns
+    refine.run.Refined (the states and the run each frame comes from)."""
     n = starts[0].shape[0]
     params = np.median([s[0, 26:] for s in starts], axis=0)
     starts = [np.concatenate([s[:, :26], np.broadcast_to(params, (n, 12))], 1) for s in starts]
@@ -139,7 +144,7 @@ def _refine(session, starts, model, geom, observer, acc, settings, dt, progress)
     def masks(start, stop):
         return [observer.mask(f) for _i, _t, f in session.iter_video_frames(start, stop)]
 
-    return refine_states(starts, masks, model, geom, fm, ok, observer, dt, progress=progress)
+    return refine(starts, masks, model, geom, fm, ok, observer, dt, progress=progress)
 
 
 def _start_state(model, geom, sil, settings):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from tqdm import tqdm
@@ -38,10 +39,25 @@ def session_readings(session, video_t: np.ndarray, valid: np.ndarray, dt: float)
     return triangle_readings(video_t, session.accel_t_s, f, saturation(counts) != 0, valid, dt)
 
 
-def refine_states(starts, masks: Callable[[int, int], list],
-                  model: BodyModel, geom: PartGeometry, fm: np.ndarray, ok: np.ndarray,
-                  observer, dt: float, settings: RefineSettings | None = None,
-                  progress: bool = True) -> np.ndarray:
+@dataclass(frozen=True)
+class Refined:
+    """states: (T, 38) float64 the refined trajectory; kept: (T,) int64 the start (index
+    into ``refine``'s starts) whose refinement each frame's window kept."""
+
+    states: np.ndarray
+    kept: np.ndarray
+
+
+def refine_states(starts, masks: Callable[[int, int], list], model: BodyModel,
+                  geom: PartGeometry, fm: np.ndarray, ok: np.ndarray, observer, dt: float,
+                  settings: RefineSettings | None = None, progress: bool = True) -> np.ndarray:
+    """``refine(...).states``: the (T, 38) refined trajectory alone."""
+    return refine(starts, masks, model, geom, fm, ok, observer, dt, settings, progress).states
+
+
+def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: PartGeometry,
+           fm: np.ndarray, ok: np.ndarray, observer, dt: float,
+           settings: RefineSettings | None = None, progress: bool = True) -> Refined:
     """The filter's trajectory refined against the whole recording.
 
     Args:
@@ -57,26 +73,29 @@ def refine_states(starts, masks: Callable[[int, int], list],
         observer: the session's SilhouetteObserver.
         dt: video frame period, s.
     Returns:
-        (T, 38) float64 refined states (subject parameters unchanged).
+        Refined: the (T, 38) float64 refined states (subject parameters unchanged) and
+        which start each frame comes from.
     """
     settings = settings or RefineSettings()
     starts = [starts] if isinstance(starts, np.ndarray) else list(starts)
     res = Residuals(model, geom, settings, dt)
     out = starts[0].copy()
     n = out.shape[0]
+    kept = np.zeros(n, np.int64)
     bar = tqdm(total=n, desc="refine", unit="frame", disable=not progress, leave=False)
     for start, stop, keep, keep_stop in windows(n, settings.window, settings.overlap):
         obs = [FrameObs.from_mask(m, observer) for m in masks(start, stop)]
         best = None
-        for states in starts:
+        for k, states in enumerate(starts):
             win = Window(res, obs, fm[start:stop], ok[start:stop], states[start:stop])
             X = states[start:stop].copy()
             X[: keep - start] = out[start:keep]  # the part the last window refined
             X = win.refine(X)
             cost = win.cost(X, settings.sigmas_px[-1]) if len(starts) > 1 else 0.0
             if best is None or cost < best[0]:
-                best = (cost, X)
+                best = (cost, X, k)
         out[keep:keep_stop] = best[1][keep - start:keep_stop - start]
+        kept[keep:keep_stop] = best[2]
         bar.update(keep_stop - keep)
     bar.close()
-    return out
+    return Refined(out, kept)
