@@ -18,6 +18,7 @@ from taichitrack.likelihoods.background import BackgroundModel
 from taichitrack.likelihoods.extent import _edge_misfits
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
+from taichitrack.refine.reseed import Reseeder, viterbi2
 from taichitrack.refine.residuals import Residuals, _cover_distance, _outside_distance
 from taichitrack.refine.run import Refined, refine_states, session_readings, windows
 from taichitrack.refine.run import refine as refine_with_source
@@ -266,3 +267,60 @@ def test_settings_refuse_what_cannot_run():
         with pytest.raises(ValueError):
             RefineSettings(**bad)
     assert TrackSettings(refine=True, starts=3).starts == 3
+
+
+# -- reseeding -----------------------------------------------------------------------------
+def _brute_force(U, A):
+    """The exhaustive twin of viterbi2: every choice sequence, lowest cost (first wins)."""
+    import itertools
+
+    t_n, k_n = U.shape
+    best = None
+    for c in itertools.product(range(k_n), repeat=t_n):
+        cost = sum(U[t, c[t]] for t in range(t_n))
+        cost += sum(A[t, c[t - 1], c[t], c[t + 1]] for t in range(1, t_n - 1))
+        if best is None or cost < best[0]:
+            best = (cost, c)
+    return np.array(best[1])
+
+
+@pytest.mark.parametrize("t_n, k_n, seed", [(1, 3, 0), (2, 3, 1), (5, 3, 2), (6, 4, 3)])
+def test_viterbi2_finds_the_exhaustive_optimum(t_n, k_n, seed):
+    rng = np.random.default_rng(seed)
+    U = rng.uniform(0, 10, (t_n, k_n))
+    U[min(1, t_n - 1), k_n - 1] = np.inf  # a frame with a candidate fewer
+    A = rng.uniform(0, 10, (t_n, k_n, k_n, k_n))
+    np.testing.assert_array_equal(viterbi2(U, A), _brute_force(U, A))
+
+
+def test_viterbi2_keeps_the_current_state_on_a_tie():
+    U = np.zeros((4, 3))
+    A = np.zeros((4, 3, 3, 3))
+    np.testing.assert_array_equal(viterbi2(U, A), np.zeros(4, np.int64))
+
+
+def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
+    """The truth with the right arm swung to another pose over frames 10-29 (shoulder
+    abduction and flexion +60 degrees, elbow bent 60 more), as a filter that lost it
+    would leave it. Measured: the wrist 741 mm off there before and 157 mm after one
+    reseeding, the window's cost from 91308 to 6310 (the truth's: 510). Reseeding the
+    truth itself changes nothing."""
+    model, truth = sim["model"], sim["truth"]
+    res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
+    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
+    sigma = RefineSettings().sigmas_px[-1]
+    win = Window(res, obs, sim["fm"], sim["ok"], truth)
+    lost = truth.copy()
+    lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])  # the right arm
+    lost = win.clip(lost)
+    out = Reseeder(win, np.random.default_rng(0)).run(lost, sigma)
+
+    def wrist_mm(X):
+        return np.linalg.norm(model.joints(X)[10:30, 8] - sim["true_joints"][10:30, 8],
+                              axis=-1).mean() * 1000
+
+    assert wrist_mm(lost) > 500 and wrist_mm(out) < 0.4 * wrist_mm(lost), (
+        wrist_mm(lost), wrist_mm(out))
+    assert win.cost(out, sigma) < 0.1 * win.cost(lost, sigma)
+    np.testing.assert_array_equal(Reseeder(win, np.random.default_rng(0)).run(truth, sigma),
+                                  truth)

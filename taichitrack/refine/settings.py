@@ -15,6 +15,8 @@ class RefineSettings:
 
     sigmas_px: the silhouette residuals' sd per stage, px; a wide first stage reaches a
         limb the filter left a few pixels away, the narrower one fits it.
+    reseed_*: the global search for each limb over a window that follows the stages
+        (refine.reseed): it finds what the stages cannot reach, a limb the filter lost.
     """
 
     sigmas_px: tuple = (6.0, 4.0)
@@ -27,6 +29,12 @@ class RefineSettings:
     sigma_stance_m: float = 0.015   # the lower ankle at its standing height
     prior_pos_m: float = 0.1        # the pelvis around the filter's estimate
     prior_angle_rad: float = 0.5    # every angle around the filter's estimate
+    reseed: bool = True             # reseed every limb after the stages (refine.reseed)
+    reseed_uniform: int = 256       # candidates per limb and frame, uniform in the limits
+    reseed_local: int = 256         # and around the best 16 of those
+    reseed_local_deg: float = 12.0  # sd of the latter, degrees
+    reseed_keep: int = 5            # candidates kept per limb and frame (and the current)
+    reseed_distinct_m: float = 0.08  # a kept candidate's elbow or wrist this far from others
     window: int = 120               # frames refined together (memory stays flat)
     overlap: int = 10               # frames shared with the neighbouring window, each side
     step: float = 1e-4              # finite-difference step, m or rad
@@ -36,6 +44,8 @@ class RefineSettings:
             raise ValueError(f"sigmas_px must be positive, got {self.sigmas_px!r}")
         if self.iterations < 0 or self.hop_sweeps < 0:
             raise ValueError("iterations and hop_sweeps must be at least 0")
+        if min(self.reseed_uniform, self.reseed_local, self.reseed_keep) < 1:
+            raise ValueError("reseed_uniform, reseed_local and reseed_keep must be at least 1")
         if self.window < 3 or not 0 <= self.overlap < self.window // 2:
             raise ValueError(f"window {self.window} must be at least 3 and overlap "
                              f"{self.overlap} under half of it")

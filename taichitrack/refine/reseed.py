@@ -1,0 +1,177 @@
+"""Reseeding: a global search for one limb over a window, from candidates found frame by frame.
+
+Levenberg-Marquardt only reaches the minimum nearest its start. When the filter left a
+limb in the wrong place (an arm swung out that it never followed, an elbow bent where
+the silhouette shows it straight), every nearby step makes the fit worse and the limb
+stays. Here, for one limb at a time:
+
+1. each frame gets candidate joint angles for that limb, the rest of the body kept:
+   drawn uniformly within the joint limits, then around the best of those and the
+   previous frame's kept candidates (so a candidate carries on through frames whose
+   silhouette cannot tell), ranked by that frame's silhouette alone, and kept when their
+   elbow or wrist (knee or ankle) lies apart from every better one;
+2. one choice per frame among the candidates and the current angles is made for the
+   whole window by dynamic programming over pairs of frames, on the exact objective:
+   each frame's residuals and prior (Residuals.frame, Residuals.prior) and the limb's two
+   accelerometers over every three frames (Residuals.accel; the other sensors do not
+   change). The current angles are always a choice, so the window's cost never rises.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..body.model import LOWER_PART, UPPER_PART
+from ..filter.geometry import shape_index
+from ..likelihoods.accel import G
+from .residuals import _ACROSS, _ALONG, _cover_distance, _outside_distance
+
+
+def _limb(li: int) -> slice:
+    return slice(6 + 5 * li, 11 + 5 * li)
+
+
+class Reseeder:
+    """Candidates and the window-wide choice for one solver.Window, as its settings
+    (RefineSettings.reseed_*) say; ``rng`` draws the candidates."""
+
+    def __init__(self, win, rng: np.random.Generator):
+        s = win.res.s
+        self.win, self.rng = win, rng
+        self.uniform, self.local, self.keep = s.reseed_uniform, s.reseed_local, s.reseed_keep
+        self.local_sd = np.radians(s.reseed_local_deg)
+        self.distinct_m = s.reseed_distinct_m
+
+    # -- step 1: candidates of one frame ------------------------------------------------------
+    def _rough_cost(self, t: int, x: np.ndarray, li: int, C: np.ndarray,
+                    sigma_px: float) -> np.ndarray:
+        """(N,) frame t's silhouette residuals that limb li's shapes change, for N
+        candidates C (N, 38) that differ from x (38,) in that limb only, plus the limb's
+        prior: the limb's points outside the silhouette and every coverage cell's
+        distance to the nearest shape (the rest of the body's at x)."""
+        res, obs = self.win.res, self.win.obs[t]
+        mine = [shape_index(li, w) for w in ("upper", "lower", "extra")]
+        rest = [k for k in range(3 + 12) if k not in mine]
+        sh0 = res.geom.segment_shapes(*res.model.segments(x[None]))
+        q = obs.points.shape[0]
+        d_rest = np.empty((1, q))
+        _cover_distance(*(np.ascontiguousarray(v[rest]) for v in (sh0.a, sh0.b, sh0.ra, sh0.rb)),
+                        obs.points, d_rest)
+        sh = res.geom.segment_shapes(*res.model.segments(C))
+        a, b, ra, rb = (np.ascontiguousarray(v[mine]) for v in (sh.a, sh.b, sh.ra, sh.rb))
+        n = C.shape[0]
+        out = np.empty((n, len(mine) * _ALONG.size * _ACROSS.size))
+        _outside_distance(a, b, ra, rb, obs.dist_out, out)
+        cov = np.empty((n, q))
+        _cover_distance(a, b, ra, rb, obs.points, cov)
+        np.minimum(cov, d_rest, out=cov)
+        c = res.s.robust  # the Cauchy loss of cauchy(), summed directly
+        z = np.concatenate([out, cov], axis=1) / (sigma_px * c)
+        p = (C[:, _limb(li)] - self.win.start[t, _limb(li)]) / res.prior_sd[_limb(li)]
+        return c * c * np.log1p(z * z).sum(1) + (p * p).sum(1)
+
+    def candidates(self, t: int, x: np.ndarray, li: int, sigma_px: float,
+                   prev: np.ndarray | None = None) -> np.ndarray:
+        """(K, 38), K <= keep + 1: x (38,) first, then limb li's kept candidates at frame
+        t, best first. prev: (P, 5) rad the limb's angles kept at frame t - 1: each is a
+        candidate here too and a centre of the search around the best, so a candidate
+        carries on from frame to frame where one frame's silhouette cannot tell."""
+        lim = self.win.limits[li]  # (5, 2)
+        rng = self.rng
+        C = np.repeat(x[None], self.uniform, axis=0)
+        C[:, _limb(li)] = lim[:, 0] + rng.random((self.uniform, 5)) * (lim[:, 1] - lim[:, 0])
+        if prev is not None:
+            P = np.repeat(x[None], prev.shape[0], axis=0)
+            P[:, _limb(li)] = prev
+            C = np.concatenate([C, P])
+        cost = self._rough_cost(t, x, li, C, sigma_px)
+        best = C[np.argsort(cost[:self.uniform], kind="stable")[:16]]  # and around the best
+        if prev is not None:
+            best = np.concatenate([best, C[self.uniform:]])
+        L = best[rng.integers(0, best.shape[0], self.local)]
+        L[:, _limb(li)] += rng.normal(0.0, self.local_sd, (self.local, 5))
+        L = self.win.clip(L)
+        C = np.concatenate([C, L])
+        cost = np.concatenate([cost, self._rough_cost(t, x, li, L, sigma_px)])
+        _, seg_o, seg_end = self.win.res.model.segments(np.concatenate([x[None], C]))
+        ends = np.concatenate([seg_o[:, LOWER_PART[li]], seg_end[:, LOWER_PART[li]]], axis=1)
+        chosen = [0]  # x itself
+        for k in np.argsort(cost, kind="stable"):
+            e = ends[k + 1]
+            if all(np.abs(e - ends[c]).max() > self.distinct_m for c in chosen):
+                chosen.append(k + 1)
+                if len(chosen) > self.keep:
+                    break
+        return np.concatenate([x[None], C])[chosen]
+
+    # -- step 2: the window-wide choice ------------------------------------------------------
+    def limb(self, X: np.ndarray, li: int, sigma_px: float) -> np.ndarray:
+        """X (T, 38) with limb li's angles chosen per frame among its candidates."""
+        win, res = self.win, self.win.res
+        t_n = win.n
+        cands, prev = [], None
+        for t in range(t_n):
+            cands.append(self.candidates(t, X[t], li, sigma_px, prev))
+            prev = cands[-1][:, _limb(li)]
+        k_n = max(c.shape[0] for c in cands)
+        S = np.repeat(X[:, None], k_n, axis=1)  # (T, K, 38); missing candidates: x again
+        U = np.full((t_n, k_n), np.inf)
+        for t, c in enumerate(cands):
+            S[t, :c.shape[0]] = c
+            r = res.frame(win.obs[t], c, sigma_px)
+            p = res.prior(c, win.start[t])
+            U[t, :c.shape[0]] = (r * r).sum(1) + (p * p).sum(1)
+        A = self._accel(S, li)
+        choice = viterbi2(U, A)
+        return S[np.arange(t_n), choice]
+
+    def _accel(self, S: np.ndarray, li: int) -> np.ndarray:
+        """(T, K, K, K) the limb's accelerometer cost at frame t (1 <= t <= T - 2; 0 at
+        the ends) for candidates i at t - 1, j at t and k at t + 1."""
+        win, res = self.win, self.win.res
+        t_n, k_n = S.shape[:2]
+        sens = [UPPER_PART[li], LOWER_PART[li]]
+        p, R = res.sensors(S.reshape(-1, 38))
+        p = p.reshape(t_n, k_n, 9, 3)[:, :, sens]
+        R = R.reshape(t_n, k_n, 9, 3, 3)[:, :, sens]
+        A = np.zeros((t_n, k_n, k_n, k_n))
+        w = 1.0 / (res.dt ** 2)
+        for t in range(1, t_n - 1):
+            a = (p[t + 1][None, None] - 2.0 * p[t][None, :, None] + p[t - 1][:, None, None]) * w
+            a[..., 2] += G
+            f = np.einsum("jsba,ijksb->ijksa", R[t], a) - win.fm[t, sens]
+            f *= (win.ok[t, sens] / res.s.sigma_accel)[:, None]
+            A[t] = (f * f).sum(axis=(3, 4))
+        return A
+
+    def run(self, X: np.ndarray, sigma_px: float) -> np.ndarray:
+        """Every limb in turn (arms, then legs)."""
+        for li in range(4):
+            X = self.limb(X, li, sigma_px)
+        return X
+
+
+def viterbi2(U: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """The choice (T,) int64 minimising sum_t U[t, c_t] + sum_t A[t, c_t-1, c_t, c_t+1].
+
+    Args:
+        U: (T, K) float64 unary costs (inf: no such candidate).
+        A: (T, K, K, K) float64, A[t, i, j, k] the cost at frame t of i at t - 1, j at t
+            and k at t + 1 (rows 0 and T - 1 unused).
+    Ties go to the lower index (candidate 0 is the current state).
+    """
+    t_n, k_n = U.shape
+    if t_n == 1:
+        return np.array([int(np.argmin(U[0]))])
+    D = U[0][:, None] + U[1][None, :]  # D[i, j]: best cost of frames ..t with (i, j) at t-1, t
+    back = np.zeros((t_n, k_n, k_n), np.int64)
+    for t in range(2, t_n):
+        tot = D[:, :, None] + A[t - 1]  # (i, j, k)
+        back[t] = np.argmin(tot, axis=0)  # best i for (j, k)
+        D = np.min(tot, axis=0) + U[t][None, :]
+    j, k = np.unravel_index(int(np.argmin(D)), D.shape)
+    out = np.zeros(t_n, np.int64)
+    out[-2], out[-1] = j, k
+    for t in range(t_n - 1, 1, -1):
+        out[t - 2] = back[t, out[t - 1], out[t]]
+    return out
