@@ -302,9 +302,9 @@ def test_viterbi2_keeps_the_current_state_on_a_tie():
 def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
     """The truth with the right arm swung to another pose over frames 10-29 (shoulder
     abduction and flexion +60 degrees, elbow bent 60 more), as a filter that lost it
-    would leave it. Measured: the wrist 741 mm off there before and 157 mm after one
-    reseeding, the window's cost from 91308 to 6310 (the truth's: 510). Reseeding the
-    truth itself changes nothing."""
+    would leave it. Measured: the wrist 741 mm off there before and 181 mm after one
+    reseeding, the window's cost from 91308 to 6843 (the truth's: 510). Reseeding the
+    truth itself changes nothing (its silhouette fits: no frame is searched)."""
     model, truth = sim["model"], sim["truth"]
     res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
     obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
@@ -324,3 +324,21 @@ def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
     assert win.cost(out, sigma) < 0.1 * win.cost(lost, sigma)
     np.testing.assert_array_equal(Reseeder(win, np.random.default_rng(0)).run(truth, sigma),
                                   truth)
+
+
+def test_reseeding_searches_only_around_frames_the_silhouette_does_not_fit(sim):
+    """A frame is searched when its silhouette residuals sum to more than reseed_fit, and
+    so are reseed_margin frames either side; the truth's frames fit (none searched)."""
+    model, truth = sim["model"], sim["truth"]
+    settings = RefineSettings()
+    res = Residuals(model, sim["geom"], settings, sim["dt"])
+    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
+    win = Window(res, obs, sim["fm"], sim["ok"], truth)
+    lost = truth.copy()
+    lost[20, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])
+    rs = Reseeder(win, np.random.default_rng(0))
+    sigma = settings.sigmas_px[-1]
+    assert not rs.poorly_fit(truth, sigma).any()
+    m = settings.reseed_margin
+    np.testing.assert_array_equal(np.flatnonzero(rs.poorly_fit(lost, sigma)),
+                                  np.arange(20 - m, 21 + m))

@@ -5,11 +5,13 @@ limb in the wrong place (an arm swung out that it never followed, an elbow bent 
 the silhouette shows it straight), every nearby step makes the fit worse and the limb
 stays. Here, for one limb at a time:
 
-1. each frame gets candidate joint angles for that limb, the rest of the body kept:
-   drawn uniformly within the joint limits, then around the best of those and the
-   previous frame's kept candidates (so a candidate carries on through frames whose
-   silhouette cannot tell), ranked by that frame's silhouette alone, and kept when their
-   elbow or wrist (knee or ankle) lies apart from every better one;
+1. each frame whose silhouette the window fits poorly (and its neighbours) gets
+   candidate joint angles for that limb, the rest of the body kept: drawn uniformly
+   within the joint limits, then around the best of those and the previous frame's kept
+   candidates, as they were and moved as the estimate's limb moved since (so a candidate
+   carries on through frames whose silhouette cannot tell), ranked by that frame's
+   silhouette alone, and kept when their elbow or wrist (knee or ankle) lies apart from
+   every better one;
 2. one choice per frame among the candidates and the current angles is made for the
    whole window by dynamic programming over pairs of frames, on the exact objective:
    each frame's residuals and prior (Residuals.frame, Residuals.prior) and the limb's two
@@ -83,7 +85,7 @@ class Reseeder:
         if prev is not None:
             P = np.repeat(x[None], prev.shape[0], axis=0)
             P[:, _limb(li)] = prev
-            C = np.concatenate([C, P])
+            C = np.concatenate([C, self.win.clip(P)])
         cost = self._rough_cost(t, x, li, C, sigma_px)
         best = C[np.argsort(cost[:self.uniform], kind="stable")[:16]]  # and around the best
         if prev is not None:
@@ -110,7 +112,14 @@ class Reseeder:
         win, res = self.win, self.win.res
         t_n = win.n
         cands, prev = [], None
+        active = self.poorly_fit(X, sigma_px)
         for t in range(t_n):
+            if not active[t]:  # the silhouette fits: nothing there to find
+                cands.append(X[t:t + 1])
+                prev = None
+                continue
+            if prev is not None:  # also carried along with the estimate's own motion
+                prev = np.concatenate([prev, prev + (X[t, _limb(li)] - X[t - 1, _limb(li)])])
             cands.append(self.candidates(t, X[t], li, sigma_px, prev))
             prev = cands[-1][:, _limb(li)]
         k_n = max(c.shape[0] for c in cands)
@@ -124,6 +133,20 @@ class Reseeder:
         A = self._accel(S, li)
         choice = viterbi2(U, A)
         return S[np.arange(t_n), choice]
+
+    def poorly_fit(self, X: np.ndarray, sigma_px: float) -> np.ndarray:
+        """(T,) bool the frames within ``reseed_margin`` of one whose silhouette residuals
+        (points outside, cells uncovered) sum to more than ``reseed_fit`` squared sds."""
+        win, s = self.win, self.win.res.s
+        bad = np.zeros(win.n, bool)
+        for t, o in enumerate(win.obs):
+            r = win.res.silhouette(o, X[t:t + 1], sigma_px)
+            bad[t] = float((r * r).sum()) > s.reseed_fit
+        out = bad.copy()
+        for k in range(1, s.reseed_margin + 1):
+            out[k:] |= bad[:-k]
+            out[:-k] |= bad[k:]
+        return out
 
     def _accel(self, S: np.ndarray, li: int) -> np.ndarray:
         """(T, K, K, K) the limb's accelerometer cost at frame t (1 <= t <= T - 2; 0 at

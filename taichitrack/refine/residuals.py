@@ -118,17 +118,25 @@ class Residuals:
         edges, and the stance ankle."""
         seg_R, seg_o, seg_end = self.model.segments(states)
         sh = self.geom.segment_shapes(seg_R, seg_o, seg_end)
-        n = states.shape[0]
-        outside = np.empty((n, sh.ra.shape[0] * _ALONG.size * _ACROSS.size))
-        _outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
-        cover = np.empty((n, obs.points.shape[0]))
-        _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
-        sil = cauchy(np.concatenate([outside, cover], axis=1) / sigma_px, self.s.robust)
+        sil = self._silhouette(obs, sh, sigma_px)
         ext = self._extent(obs, sh, seg_R, seg_end)
         joints = self.model.named_joints(seg_R, seg_o, seg_end)
         stance = (np.minimum(joints[:, _L_ANKLE, 2], joints[:, _R_ANKLE, 2])
                   - self.model.m.ankle_height) / self.s.sigma_stance_m
         return np.concatenate([sil, ext, stance[:, None]], axis=1)
+
+    def silhouette(self, obs: FrameObs, states: np.ndarray, sigma_px: float) -> np.ndarray:
+        """(N, M) the silhouette residuals alone of ``frame`` (the first M of its)."""
+        sh = self.geom.segment_shapes(*self.model.segments(states))
+        return self._silhouette(obs, sh, sigma_px)
+
+    def _silhouette(self, obs: FrameObs, sh: Shapes, sigma_px: float) -> np.ndarray:
+        n = sh.ra.shape[1]
+        outside = np.empty((n, sh.ra.shape[0] * _ALONG.size * _ACROSS.size))
+        _outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
+        cover = np.empty((n, obs.points.shape[0]))
+        _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
+        return cauchy(np.concatenate([outside, cover], axis=1) / sigma_px, self.s.robust)
 
     def _extent(self, obs: FrameObs, sh: Shapes, seg_R, seg_end) -> np.ndarray:
         """(N, 2): the head disc's top against the silhouette's upper edge over the

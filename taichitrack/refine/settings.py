@@ -35,6 +35,8 @@ class RefineSettings:
     reseed_local_deg: float = 12.0  # sd of the latter, degrees
     reseed_keep: int = 5            # candidates kept per limb and frame (and the current)
     reseed_distinct_m: float = 0.08  # a kept candidate's elbow or wrist this far from others
+    reseed_fit: float = 20.0        # frames whose silhouette residuals sum to more are searched
+    reseed_margin: int = 2          # and this many frames either side of them
     window: int = 120               # frames refined together (memory stays flat)
     overlap: int = 10               # frames shared with the neighbouring window, each side
     step: float = 1e-4              # finite-difference step, m or rad

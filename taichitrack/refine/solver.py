@@ -209,15 +209,16 @@ class Window:
 
     def refine(self, X: np.ndarray) -> np.ndarray:
         """Every stage of the settings' schedule (block moves, then Levenberg-Marquardt),
-        then reseeding (refine.reseed) at the last stage's sd, followed by block moves and
-        Levenberg-Marquardt again. Every step only ever lowers the
+        then reseeding (refine.reseed) at the last stage's sd, followed, where it changed
+        anything, by block moves and Levenberg-Marquardt again. Every step only ever lowers the
         cost; the draws are seeded, so the result is deterministic."""
         s = self.res.s
         for sigma in s.sigmas_px:
             X = self.hop(X, s.hop_sweeps, sigma)
             X = self.levenberg_marquardt(X, s.iterations, sigma)
         if s.reseed:
-            X = Reseeder(self, np.random.default_rng(0)).run(X, sigma)
-            X = self.hop(X, s.hop_sweeps, sigma)
-            X = self.levenberg_marquardt(X, s.iterations, sigma)
+            Xr = Reseeder(self, np.random.default_rng(0)).run(X, sigma)
+            if not np.array_equal(Xr, X):  # it found something: fit the rest to it
+                X = self.hop(Xr, s.hop_sweeps, sigma)
+                X = self.levenberg_marquardt(X, s.iterations, sigma)
         return X
