@@ -263,7 +263,9 @@ def test_settings_refuse_what_cannot_run():
     with pytest.raises(ValueError, match="camera"):
         TrackSettings(refine=True, use_video=False)
     for bad in ({"sigmas_px": ()}, {"sigmas_px": (4.0, 0.0)}, {"iterations": -1},
-                {"window": 20, "overlap": 10}, {"sigma_accel": 0.0}, {"step": float("nan")}):
+                {"window": 20, "overlap": 10}, {"sigma_accel": 0.0}, {"step": float("nan")},
+                {"reseed_keep": 0}, {"reseed_uniform": 0}, {"reseed_margin": -1},
+                {"reseed_fit": 0.0}):
         with pytest.raises(ValueError):
             RefineSettings(**bad)
     assert TrackSettings(refine=True, starts=3).starts == 3

@@ -24,13 +24,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..body.model import LOWER_PART, UPPER_PART
+from ..body.state import limb_angles as _limb
 from ..filter.geometry import shape_index
 from ..likelihoods.accel import G
 from .residuals import _ACROSS, _ALONG, _cover_distance, _outside_distance
 
 
-def _limb(li: int) -> slice:
-    return slice(6 + 5 * li, 11 + 5 * li)
+def _shapes(li: int) -> list:
+    """Limb li's three slots in PartGeometry.segment_shapes."""
+    return [shape_index(li, w) for w in ("upper", "lower", "extra")]
 
 
 class Reseeder:
@@ -45,20 +47,26 @@ class Reseeder:
         self.distinct_m = s.reseed_distinct_m
 
     # -- step 1: candidates of one frame ------------------------------------------------------
-    def _rough_cost(self, t: int, x: np.ndarray, li: int, C: np.ndarray,
+    def _rest_cover(self, t: int, x: np.ndarray, li: int) -> np.ndarray:
+        """(1, Q) px every coverage cell of frame t's distance to the nearest shape of the
+        body x (38,) other than limb li's."""
+        res, obs = self.win.res, self.win.obs[t]
+        rest = [k for k in range(3 + 12) if k not in _shapes(li)]
+        sh = res.geom.segment_shapes(*res.model.segments(x[None]))
+        out = np.empty((1, obs.points.shape[0]))
+        _cover_distance(*(np.ascontiguousarray(v[rest]) for v in (sh.a, sh.b, sh.ra, sh.rb)),
+                        obs.points, out)
+        return out
+
+    def _rough_cost(self, t: int, li: int, C: np.ndarray, d_rest: np.ndarray,
                     sigma_px: float) -> np.ndarray:
         """(N,) frame t's silhouette residuals that limb li's shapes change, for N
-        candidates C (N, 38) that differ from x (38,) in that limb only, plus the limb's
-        prior: the limb's points outside the silhouette and every coverage cell's
-        distance to the nearest shape (the rest of the body's at x)."""
+        candidates C (N, 38) that differ in that limb only, plus the limb's prior: the
+        limb's points outside the silhouette and every coverage cell's distance to the
+        nearest shape (d_rest: the rest of the body's, ``_rest_cover``)."""
         res, obs = self.win.res, self.win.obs[t]
-        mine = [shape_index(li, w) for w in ("upper", "lower", "extra")]
-        rest = [k for k in range(3 + 12) if k not in mine]
-        sh0 = res.geom.segment_shapes(*res.model.segments(x[None]))
+        mine = _shapes(li)
         q = obs.points.shape[0]
-        d_rest = np.empty((1, q))
-        _cover_distance(*(np.ascontiguousarray(v[rest]) for v in (sh0.a, sh0.b, sh0.ra, sh0.rb)),
-                        obs.points, d_rest)
         sh = res.geom.segment_shapes(*res.model.segments(C))
         a, b, ra, rb = (np.ascontiguousarray(v[mine]) for v in (sh.a, sh.b, sh.ra, sh.rb))
         n = C.shape[0]
@@ -75,9 +83,10 @@ class Reseeder:
     def candidates(self, t: int, x: np.ndarray, li: int, sigma_px: float,
                    prev: np.ndarray | None = None) -> np.ndarray:
         """(K, 38), K <= keep + 1: x (38,) first, then limb li's kept candidates at frame
-        t, best first. prev: (P, 5) rad the limb's angles kept at frame t - 1: each is a
-        candidate here too and a centre of the search around the best, so a candidate
-        carries on from frame to frame where one frame's silhouette cannot tell."""
+        t, best first. prev: (P, 5) rad the limb's angles kept at frame t - 1 (as they
+        were and moved with the estimate): each is a candidate here too and a centre of
+        the search around the best, so a candidate carries on from frame to frame where
+        one frame's silhouette cannot tell."""
         lim = self.win.limits[li]  # (5, 2)
         rng = self.rng
         C = np.repeat(x[None], self.uniform, axis=0)
@@ -86,7 +95,8 @@ class Reseeder:
             P = np.repeat(x[None], prev.shape[0], axis=0)
             P[:, _limb(li)] = prev
             C = np.concatenate([C, self.win.clip(P)])
-        cost = self._rough_cost(t, x, li, C, sigma_px)
+        d_rest = self._rest_cover(t, x, li)
+        cost = self._rough_cost(t, li, C, d_rest, sigma_px)
         best = C[np.argsort(cost[:self.uniform], kind="stable")[:16]]  # and around the best
         if prev is not None:
             best = np.concatenate([best, C[self.uniform:]])
@@ -94,7 +104,7 @@ class Reseeder:
         L[:, _limb(li)] += rng.normal(0.0, self.local_sd, (self.local, 5))
         L = self.win.clip(L)
         C = np.concatenate([C, L])
-        cost = np.concatenate([cost, self._rough_cost(t, x, li, L, sigma_px)])
+        cost = np.concatenate([cost, self._rough_cost(t, li, L, d_rest, sigma_px)])
         _, seg_o, seg_end = self.win.res.model.segments(np.concatenate([x[None], C]))
         ends = np.concatenate([seg_o[:, LOWER_PART[li]], seg_end[:, LOWER_PART[li]]], axis=1)
         chosen = [0]  # x itself

@@ -126,7 +126,9 @@ class Residuals:
         return np.concatenate([sil, ext, stance[:, None]], axis=1)
 
     def silhouette(self, obs: FrameObs, states: np.ndarray, sigma_px: float) -> np.ndarray:
-        """(N, M) the silhouette residuals alone of ``frame`` (the first M of its)."""
+        """(N, M) the silhouette residuals of N states (N, 38) against one frame: the
+        first M of ``frame``'s (the model outside the silhouette, the silhouette left
+        uncovered)."""
         sh = self.geom.segment_shapes(*self.model.segments(states))
         return self._silhouette(obs, sh, sigma_px)
 

@@ -48,6 +48,8 @@ class RefineSettings:
             raise ValueError("iterations and hop_sweeps must be at least 0")
         if min(self.reseed_uniform, self.reseed_local, self.reseed_keep) < 1:
             raise ValueError("reseed_uniform, reseed_local and reseed_keep must be at least 1")
+        if self.reseed_margin < 0:
+            raise ValueError(f"reseed_margin must be at least 0, got {self.reseed_margin}")
         if self.window < 3 or not 0 <= self.overlap < self.window // 2:
             raise ValueError(f"window {self.window} must be at least 3 and overlap "
                              f"{self.overlap} under half of it")
