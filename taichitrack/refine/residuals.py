@@ -53,6 +53,8 @@ def _cover_distance(a, b, ra, rb, q, out):
                 d = np.sqrt(ex * ex + ey * ey) - (ra[p, i] + t * (rb[p, i] - ra[p, i]))
                 if d < best:
                     best = d
+                    if best <= 0.0:  # covered: the result is 0 whatever the other shapes
+                        break
             out[i, k] = max(best, 0.0)
 
 
