@@ -10,8 +10,8 @@ stays. Here, for one limb at a time:
    within the joint limits, then around the best of those and the previous frame's kept
    candidates, as they were and moved as the estimate's limb moved since (so a candidate
    carries on through frames whose silhouette cannot tell), ranked by that frame's
-   silhouette alone, and kept when their elbow or wrist (knee or ankle) lies apart from
-   every better one;
+   silhouette residuals and the limb's prior, and kept when their elbow or wrist (knee or
+   ankle) lies apart from every better one;
 2. one choice per frame among the candidates and the current angles is made for the
    whole window by dynamic programming over pairs of frames, on the exact objective:
    each frame's residuals and prior (Residuals.frame, Residuals.prior) and the limb's two
@@ -27,7 +27,7 @@ from ..body.model import LOWER_PART, UPPER_PART
 from ..body.state import limb_angles as _limb
 from ..filter.geometry import shape_index
 from ..likelihoods.accel import G
-from .residuals import _ACROSS, _ALONG, _cover_distance, _outside_distance
+from .residuals import _ACROSS, _ALONG, _cover_distance, _outside_distance, cauchy_loss
 
 
 def _shapes(li: int) -> list:
@@ -75,10 +75,9 @@ class Reseeder:
         cov = np.empty((n, q))
         _cover_distance(a, b, ra, rb, obs.points, cov)
         np.minimum(cov, d_rest, out=cov)
-        c = res.s.robust  # the Cauchy loss of cauchy(), summed directly
-        z = np.concatenate([out, cov], axis=1) / (sigma_px * c)
+        z = np.concatenate([out, cov], axis=1) / sigma_px
         p = (C[:, _limb(li)] - self.win.start[t, _limb(li)]) / res.prior_sd[_limb(li)]
-        return c * c * np.log1p(z * z).sum(1) + (p * p).sum(1)
+        return cauchy_loss(z, res.s.robust).sum(1) + (p * p).sum(1)
 
     def candidates(self, t: int, x: np.ndarray, li: int, sigma_px: float,
                    prev: np.ndarray | None = None) -> np.ndarray:
@@ -121,8 +120,10 @@ class Reseeder:
         """X (T, 38) with limb li's angles chosen per frame among its candidates."""
         win, res = self.win, self.win.res
         t_n = win.n
-        cands, prev = [], None
         active = self.poorly_fit(X, sigma_px)
+        if not active.any():
+            return X
+        cands, prev = [], None
         for t in range(t_n):
             if not active[t]:  # the silhouette fits: nothing there to find
                 cands.append(X[t:t + 1])
@@ -137,6 +138,9 @@ class Reseeder:
         U = np.full((t_n, k_n), np.inf)
         for t, c in enumerate(cands):
             S[t, :c.shape[0]] = c
+            if c.shape[0] == 1:  # no choice here: its cost is the same on every path
+                U[t, 0] = 0.0
+                continue
             r = res.frame(win.obs[t], c, sigma_px)
             p = res.prior(c, win.start[t])
             U[t, :c.shape[0]] = (r * r).sum(1) + (p * p).sum(1)

@@ -97,9 +97,14 @@ def _outside_distance(a, b, ra, rb, dist, out):
                                  + dist[y0 + 1, x0 + 1] * fx * fy)
 
 
+def cauchy_loss(r: np.ndarray, c: float) -> np.ndarray:
+    """The Cauchy loss c^2 log(1 + r^2 / c^2) of residuals r (any shape)."""
+    return c * c * np.log1p((r / c) ** 2)
+
+
 def cauchy(r: np.ndarray, c: float) -> np.ndarray:
-    """A residual whose square is the Cauchy loss c^2 log(1 + r^2 / c^2), sign kept."""
-    return np.sign(r) * np.sqrt(c * c * np.log1p((r / c) ** 2))
+    """A residual whose square is the Cauchy loss (``cauchy_loss``), sign kept."""
+    return np.sign(r) * np.sqrt(cauchy_loss(r, c))
 
 
 class Residuals:

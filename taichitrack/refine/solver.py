@@ -210,8 +210,8 @@ class Window:
     def refine(self, X: np.ndarray) -> np.ndarray:
         """Every stage of the settings' schedule (block moves, then Levenberg-Marquardt),
         then reseeding (refine.reseed) at the last stage's sd, followed, where it changed
-        anything, by block moves and Levenberg-Marquardt again. Every step only ever lowers the
-        cost; the draws are seeded, so the result is deterministic."""
+        anything, by block moves and Levenberg-Marquardt again. Every step only ever lowers
+        the cost; the draws are seeded, so the result is deterministic."""
         s = self.res.s
         for sigma in s.sigmas_px:
             X = self.hop(X, s.hop_sweeps, sigma)
