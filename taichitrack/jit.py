@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import os
 
+from numba import types as _t
+
 #: GNU OpenMP (Numba's parallel kernels here) spins idle threads for 300,000 rounds before
 #: sleeping; beside any other busy process the spinning threads take the CPUs from each
 #: other: two trackers side by side on 2 cores ran at 22 frames/s each against 100 alone.
@@ -14,3 +16,15 @@ SPIN_COUNT = "10000"
 os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 
 JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+#: Array types of any layout (contiguous or strided), for the signatures of the kernels that
+#: other kernels call with slices and Python calls with whole arrays: declared with these,
+#: such a kernel compiles once (at import, or loads from the cache), where the layouts and
+#: literal arguments of its callers would each compile it again (a second or more of a
+#: cold start each). F: float64 (1-4 dims), B1: bool, I4/I8: int32/int64, U1: uint8.
+F1, F2, F3, F4 = (_t.Array(_t.float64, d, "A") for d in (1, 2, 3, 4))
+B1 = _t.Array(_t.boolean, 1, "A")
+I4_2 = _t.Array(_t.int32, 2, "A")
+I8_1, I8_2 = _t.Array(_t.int64, 1, "A"), _t.Array(_t.int64, 2, "A")
+U1_3 = _t.Array(_t.uint8, 3, "A")
+f8, i8, b1 = _t.float64, _t.int64, _t.boolean

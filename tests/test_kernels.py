@@ -207,7 +207,7 @@ def test_span_score_censored_border(rng, height):
                 np.zeros((hc, 20), np.int64), 1, out, True)
     below = np.zeros((1, 3))
     _span_score(*seg, _row_prefix(mask), 1, claims[:1], np.zeros(1, np.int64), False, 2,
-                np.zeros((hc, 20), np.int64), 1, below)
+                np.zeros((hc, 20), np.int64), 1, below, False)
     assert out[0, 1] == below[0, 1] and out[0, 0] < below[0, 0]
 
 
@@ -223,11 +223,11 @@ def test_span_score_threads_match_the_serial_kernel(rng):
     rnd = np.array([True, False, True, True])
     want = np.zeros((n, 3))
     _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
-                np.zeros((15, 20), np.int64), 1, want)
+                np.zeros((15, 20), np.int64), 1, want, False)
     for threads in (1, 2, 3, 7):
         got = np.zeros((n, 3))
         _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
-                            np.zeros((threads, 15, 20), np.int64), 1, got)
+                            np.zeros((threads, 15, 20), np.int64), 1, got, False)
         np.testing.assert_array_equal(got, want)
 
 
@@ -241,20 +241,20 @@ def test_span_score_counts_pixels_and_cells():
     quad = (np.array([[[8.0, 20.0]]]), np.array([[[28.0, 20.0]]]), np.array([[5.0]]),
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 1, out)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 1, out, False)
     assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
     assert out[0, 2] == (stamp == 1).sum() == 10
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
-    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 2, out2)
+    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 2, out2, False)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
     mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 3, out)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 3, out, False)
     assert out[0, 0] == 11 * 11
     out = np.zeros((1, 3))  # rows 0 mod 2 (cells of 4 px): 5 of its rows 15..25: 16, ..., 24
-    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, stamp, 4, out)
+    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, stamp, 4, out, False)
     assert out[0, 1] == 21 * 5
 
 
@@ -275,7 +275,7 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
             out = np.zeros((1, 3))
             _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
                         np.array([[r]]), np.array([True]), _row_prefix(mask), 1, claim,
-                        ZERO, False, 2, stamp, 1, out)
+                        ZERO, False, 2, stamp, 1, out, False)
             q = pix - (c - d)
             t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
             want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()

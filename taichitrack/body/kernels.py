@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..jit import JIT
+from ..jit import F1, F2, F3, JIT
 
 
 @njit(**JIT)
@@ -33,7 +33,7 @@ def _torso_rotations(euler):
     return out
 
 
-@njit(**JIT)
+@njit([(F2, F3, F1, F2)], **JIT)
 def _chain_rotations(R_base, consts, signs, q):
     """R_base Rz(s1 q1) M1 Rz(s2 q2) M2 ... Rz(sk qk) Mk for every particle.
 
@@ -213,7 +213,7 @@ def _carry_lower(R_up, o_lo, M, lengths):
     return R, end
 
 
-@njit(**JIT)
+@njit([(F2, F2, F2)], **JIT)
 def _mul3(A, B, out):
     """out = A @ B for (3, 3) arrays (out must not alias A or B)."""
     for r in range(3):

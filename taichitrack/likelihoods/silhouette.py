@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from ..jit import JIT
+from ..jit import B1, F2, F3, I4_2, I8_1, I8_2, JIT, U1_3, b1, i8
 
 
 @njit(**JIT)
@@ -84,8 +84,26 @@ def _with_disc(y, cx, cy, r, lo, hi):
 
 
 @njit(**JIT)
+def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
+    """Claimable cells of cell row cy whose centre x lies in [lo, hi] and that ``tag`` has
+    not stamped yet: stamps them and returns how many."""
+    Hc, Wc = claim.shape
+    if cy < 0 or cy >= Hc or hi < lo:
+        return 0.0
+    inv = 1.0 / cs  # a power of 2: exact
+    cx0 = max(int(np.ceil((lo - half) * inv)), 0)
+    cx1 = min(int(np.floor((hi - half) * inv)), Wc - 1)
+    hit = 0.0
+    for cx in range(cx0, cx1 + 1):
+        if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
+            stamp[cy, cx] = tag
+            hit += 1.0
+    return hit
+
+
+@njit([(F3, F3, F2, F2, B1, I4_2, i8, U1_3, I8_1, b1, i8, I8_2, i8, F2, b1)], **JIT)
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, stamp, base, out, censor=False):
+                cell_shift, stamp, base, out, censor):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -218,27 +236,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             out[i, 2] += hit
 
 
-@njit(**JIT)
-def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
-    """Claimable cells of cell row cy whose centre x lies in [lo, hi] and that ``tag`` has
-    not stamped yet: stamps them and returns how many."""
-    Hc, Wc = claim.shape
-    if cy < 0 or cy >= Hc or hi < lo:
-        return 0.0
-    inv = 1.0 / cs  # a power of 2: exact
-    cx0 = max(int(np.ceil((lo - half) * inv)), 0)
-    cx1 = min(int(np.floor((hi - half) * inv)), Wc - 1)
-    hit = 0.0
-    for cx in range(cx0, cx1 + 1):
-        if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
-            stamp[cy, cx] = tag
-            hit += 1.0
-    return hit
-
-
 @njit(parallel=True, **JIT)
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                        cell_shift, stamps, base, out, censor=False):
+                        cell_shift, stamps, base, out, censor):
     """``_span_score`` over T contiguous slices of the particles, one per thread, each with
     its own stamp array: stamps (T, Hc, Wc) int64. Every particle's result is that of the
     serial kernel, whatever T and the scheduling."""
@@ -266,7 +266,7 @@ def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, stamp, base, cells
     for p in range(P):
         _span_score(a[p:p + 1, 0:1], b[p:p + 1, 0:1], ra[p:p + 1, 0:1], rb[p:p + 1, 0:1],
                     round_ends[p:p + 1], prefix, 1, ones, zero, True, cell_shift, stamp,
-                    base + p, out)
+                    base + p, out, False)
         for y in range(cells.shape[1]):
             for x in range(cells.shape[2]):
                 cells[p, y, x] = 1 if stamp[y, x] == base + p else 0
