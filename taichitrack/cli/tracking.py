@@ -37,7 +37,7 @@ from ._common import _friendly, _jsonable, _refuse_inputs
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
           max_frames, quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
-    from ..filter.run import track_session
+    from ..filter import warmup
     from ..filter.settings import TrackSettings
     from ..session import Session, write_tracking
 
@@ -52,7 +52,13 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video, refine=refine, starts=starts)
     with Session.open(session) as s:
-        res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
+        helper = warmup.start()  # on a cold Numba cache only
+        try:
+            from ..filter.run import track_session
+
+            res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
+        finally:
+            warmup.stop(helper)
     write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),
                    res.elapsed_s)
     if not quiet:

@@ -1,0 +1,64 @@
+"""The cold-start helper (filter.warmup): after it, tracking loads its kernels from the cache
+instead of compiling them, whatever else it compiles."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from clitools import ok
+
+from taichitrack.filter import warmup
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: run in a fresh process on the cold cache the helper filled: track a few frames and
+#: report, for the LATE kernels and for every other kernel that ran, whether Numba
+#: compiled it or loaded it
+_PROBE = r"""
+import json, sys
+from taichitrack.filter import warmup
+was_cold = warmup.cold()
+helper = warmup.start()
+from taichitrack.filter.run import track_session
+from taichitrack.filter.settings import TrackSettings
+from taichitrack.session import Session
+with Session.open(sys.argv[1]) as s:
+    track_session(s, TrackSettings(particles=20), progress=False, max_frames=4)
+late = {f"{m}.{k}": d.stats for (m, k), d in zip(warmup.LATE, warmup._dispatchers())}
+print(json.dumps({
+    "was_cold": was_cold, "helper": helper is not None,
+    "late_misses": {k: sum(v.cache_misses.values()) for k, v in late.items()},
+    "late_hits": {k: sum(v.cache_hits.values()) for k, v in late.items()},
+}))
+"""
+
+
+def _env(cache: Path) -> dict:
+    return {**os.environ, "NUMBA_CACHE_DIR": str(cache),
+            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
+def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
+    session = tmp_path / "s.h5"
+    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", session,
+       "--quiet")
+    cache = tmp_path / "numba-cache"  # empty: a fresh install
+    helper = subprocess.run([sys.executable, "-m", "taichitrack.filter.warmup"],
+                            env=_env(cache), capture_output=True, text=True, timeout=600)
+    assert helper.returncode == 0, helper.stderr
+    probe = subprocess.run([sys.executable, "-c", _PROBE, str(session)], env=_env(cache),
+                           capture_output=True, text=True, timeout=600)
+    assert probe.returncode == 0, probe.stderr
+    got = json.loads(probe.stdout.strip().splitlines()[-1])
+    assert not got["was_cold"] and not got["helper"]  # warm: no second helper
+    assert got["late_misses"] == {k: 0 for k in got["late_misses"]}  # none compiled again
+    assert all(v > 0 for v in got["late_hits"].values())  # and every one used
+
+
+def test_stop_ends_a_running_helper_and_ignores_none():
+    warmup.stop(None)
+    p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    warmup.stop(p)
+    assert p.poll() is not None
