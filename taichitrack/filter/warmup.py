@@ -4,8 +4,8 @@ Numba compiles each kernel the first time it is called, one after another: a fir
 ``taichitrack track`` after an install spends about 25 s compiling before it tracks, on one
 core. With a cold cache, ``start`` launches ``python -m taichitrack.filter.warmup``, which
 calls the kernels the tracker needs last (the limbs' stages: their kinematics, shapes,
-accelerometer terms and resampling), in the order it needs them, on the other core, while
-the tracker compiles what it needs first. Numba looks in its cache before it compiles, so
+accelerometer terms and resampling), on the other core, while the tracker compiles what it
+needs first. Numba looks in its cache before it compiles, so
 the tracker loads what the helper has finished and compiles the rest itself; the results
 do not depend on the helper (a helper that fails or lags only costs time).
 
@@ -22,18 +22,19 @@ import sys
 
 import numpy as np
 
-#: (module, kernel) the helper compiles, in the order of the tracker's first use: the last
-#: 40 % or so of the tracker's compile time on the sample
+#: (module, kernel) the helper compiles, the most costly first: the kernels of the limbs'
+#: stages, about 40 % of the tracker's compile time, all first needed after the rest (the
+#: tracker compiles any the helper has not finished when it gets there)
 LATE = (
-    ("taichitrack.filter.particles", "_systematic_resample"),
     ("taichitrack.body.kernels", "_upper_frames_limbs"),
-    ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
+    ("taichitrack.body.kernels", "_lower_frames_limbs"),
     ("taichitrack.body.kernels", "_carry_lower"),
     ("taichitrack.likelihoods.shapes", "_limbs_into"),
+    ("taichitrack.filter.particles", "_systematic_resample"),
     ("taichitrack.likelihoods.silhouette", "_project"),
+    ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
     ("taichitrack.filter.particles", "_systematic_resample_groups"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
-    ("taichitrack.body.kernels", "_lower_frames_limbs"),
 )
 
 
@@ -101,16 +102,16 @@ def warm(n: int = 8) -> None:
     obs = FrameInput(None, None, f, np.zeros((9, 3), np.int8), np.zeros((9, 3)),
                      np.ones(9, bool))
     Rt, ot = np.eye(3), np.array([0.0, 0.0, 1.0])
-    # in the order of the tracker's first use (LATE)
-    _systematic_resample(rng.normal(size=n), float(rng.random()))
+    # in LATE's order
     R, o, end = geom.upper_frames(Rt, ot, p_upper)
-    tracker._accel_limbs(_UPPER, R, o, obs, False)
+    geom.lower_frames(np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(end[:, 0]), p_lower)
     Rl, el = geom.carried_lower(R, end, pose)
     geom.limbs_shapes(Rl, o, end, el)
+    _systematic_resample(rng.normal(size=n), float(rng.random()))
     geom.project(o[:, 0])
+    tracker._accel_limbs(_UPPER, R, o, obs, False)
     _systematic_resample_groups(rng.normal(size=(4, n)), rng.random(4))
     geom.limbs_upper_capsules(o, end)
-    geom.lower_frames(np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(end[:, 0]), p_lower)
 
 
 if __name__ == "__main__":
