@@ -23,6 +23,8 @@ JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 #: literal arguments of its callers would each compile it again (a second or more of a
 #: cold start each). F: float64 (1-4 dims), B1: bool, I4/I8: int32/int64, U1: uint8.
 F1, F2, F3, F4 = (_t.Array(_t.float64, d, "A") for d in (1, 2, 3, 4))
+#: C-contiguous float64 arrays (1, 2 dims), for the arguments every caller passes whole
+C1, C2 = (_t.Array(_t.float64, d, "C") for d in (1, 2))
 B1 = _t.Array(_t.boolean, 1, "A")
 I4_2 = _t.Array(_t.int32, 2, "A")
 I8_1, I8_2 = _t.Array(_t.int64, 1, "A"), _t.Array(_t.int64, 2, "A")

@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..body.model import LOWER_PART, UPPER_PART
-from ..jit import F1, F2, F3, F4, JIT, b1, f8, i8
+from ..jit import C1, C2, F2, F3, F4, JIT, i8
 
 # -- indices into ``dims`` ---------------------------------------------------------------
 TORSO_LENGTH, NECK_LENGTH, HEAD_RADIUS, NECK_RADIUS, HIP_DROP = 0, 1, 2, 3, 4
@@ -30,7 +30,7 @@ BODY_SLOTS = 15
 ROUND_BODY = np.array([False] + [True] * 14)
 
 
-@njit([(f8, f8, f8, F2, F1, F2)], **JIT)
+@njit(**JIT)
 def _pixel(x, y, z, R_cw, t_cw, K):
     """World point (m) -> u, v (px, ideal image) and camera depth z (m)."""
     cx = R_cw[0, 0] * x + R_cw[0, 1] * y + R_cw[0, 2] * z + t_cw[0]
@@ -40,7 +40,7 @@ def _pixel(x, y, z, R_cw, t_cw, K):
     return K[0, 0] * cx / d + K[0, 1] * cy / d + K[0, 2], K[1, 1] * cy / d + K[1, 2], cz
 
 
-@njit([(f8, f8, f8, f8, f8, f8, f8, F2, F1, F2, F3, F3, F2, F2, i8, i8)], **JIT)
+@njit(**JIT)
 def _capsule_into(x0, y0, z0, x1, y1, z1, radius, R_cw, t_cw, K, a, b, ra, rb, p, i):
     """Slot (p, i): the cylinder of ``radius`` m between world points (x0, y0, z0) and
     (x1, y1, z1) as a capsule (fx * radius / depth px wide); behind the camera (an end
@@ -55,7 +55,7 @@ def _capsule_into(x0, y0, z0, x1, y1, z1, radius, R_cw, t_cw, K, a, b, ra, rb, p
         ra[p, i] = -1.0
 
 
-@njit([(F3, F2, F1, F2, F1, F2, F1, F3, F3, F2, F2, i8)], **JIT)
+@njit([(F3, F2, C1, C2, C1, C2, C1, F3, F3, F2, F2, i8)], **JIT)
 def _torso_into(R, o, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, p0):
     """Slots p0..p0+2 of N torso hypotheses (R (N, 3, 3), pelvis o (N, 3)): the torso
     cuboid as a flat-ended quad from below the pelvis (hip_drop) to the neck, its
@@ -102,7 +102,7 @@ def _torso_into(R, o, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, p0):
                       oz + h * zz, dims[NECK_RADIUS], R_cw, t_cw, K, a, b, ra, rb, p0 + 2, i)
 
 
-@njit([(i8, F3, F2, F2, F2, F1, F2, F1, F2, F3, F3, F2, F2, i8, b1, i8)], **JIT)
+@njit(**JIT)
 def _limb_into(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb, p0,
                with_upper, i0):
     """Slots of N hypotheses of limb ``limb`` (0, 1 arms, 2, 3 legs): from p0, its upper
@@ -150,7 +150,7 @@ def _limbs_into(R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb, wit
                    K, a, b, ra, rb, 0, with_upper, limb * n)
 
 
-@njit([(F4, F3, F3, F1, F2, F1, F2, F1, F3, F3, F2, F2)], **JIT)
+@njit([(F4, F3, F3, C1, C2, C1, C2, C1, F3, F3, F2, F2)], **JIT)
 def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
     """All 15 slots (BODY_SLOTS, in the order of filter.geometry.shape_index) of N whole
     bodies given their segment frames seg_R (N, 9, 3, 3), origins and ends (N, 9, 3)."""
