@@ -1,18 +1,17 @@
 """Compile the tracker's late kernels in a second process on a cold start.
 
-Numba compiles each kernel the first time it is called, one after another: a first
-``taichitrack track`` after an install spends about 25 s compiling before it tracks, on one
-core. With a cold cache, ``start`` launches ``python -m taichitrack.filter.warmup``, which
-calls the kernels the tracker needs last (the limbs' stages: their kinematics, shapes,
-accelerometer terms and resampling), on the other core, while the tracker compiles what it
-needs first. Numba looks in its cache before it compiles, so
-the tracker loads what the helper has finished and compiles the rest itself; the results
-do not depend on the helper (a helper that fails or lags only costs time).
+Numba compiles each kernel the first time it is called, one after another, on one core: a
+first ``taichitrack track`` after an install spends about 20 s compiling before it tracks.
+With a cold cache, ``start`` launches ``python -m taichitrack.filter.warmup``, which calls
+the kernels the tracker needs last (the limbs' stages: their kinematics, shapes,
+accelerometer terms and resampling) on the other core while the tracker compiles what it
+needs first. Numba looks in its cache before it compiles, so the tracker loads what the
+helper has finished and compiles the rest itself; the results do not depend on the helper
+(a helper that fails or lags only costs time).
 
 The calls use the tracker's own methods (PartGeometry, Tracker._accel_limbs) on a default
 subject, so the argument types are the tracker's; tests/test_warmup.py checks that none of
-these kernels is compiled again when a session is tracked after the helper.
-"""
+these kernels is compiled again when a session is tracked after the helper."""
 
 from __future__ import annotations
 
@@ -59,10 +58,13 @@ def cold() -> bool:
 
 def start() -> subprocess.Popen | None:
     """The helper process when the cache is cold (None when warm); stop it with ``stop``."""
-    if not cold():
+    if not sys.executable or not cold():
         return None
-    return subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        return subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:  # no process to spare: the tracker compiles everything itself
+        return None
 
 
 def stop(helper: subprocess.Popen | None) -> None:
