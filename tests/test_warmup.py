@@ -45,6 +45,10 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", session,
        "--quiet")
     cache = tmp_path / "numba-cache"  # empty: a fresh install
+    probe = subprocess.run([sys.executable, "-c", "from taichitrack.filter import warmup; "
+                            "print(warmup.cold())"], env=_env(cache), capture_output=True,
+                           text=True, timeout=600)
+    assert probe.stdout.split() == ["True"], probe.stderr  # cold: the tracker would start one
     helper = subprocess.run([sys.executable, "-m", "taichitrack.filter.warmup"],
                             env=_env(cache), capture_output=True, text=True, timeout=600)
     assert helper.returncode == 0, helper.stderr
