@@ -26,13 +26,18 @@ import numpy as np
 from ..body.model import LOWER_PART, UPPER_PART
 from ..body.state import limb_angles as _limb
 from ..filter.geometry import shape_index
-from ..likelihoods.accel import G
 from .residuals import _ACROSS, _ALONG, _cover_distance, _outside_distance, cauchy_loss
 
 
 def _shapes(li: int) -> list:
     """Limb li's three slots in PartGeometry.segment_shapes."""
     return [shape_index(li, w) for w in ("upper", "lower", "extra")]
+
+
+def _ends(seg_o: np.ndarray, seg_end: np.ndarray, li: int) -> np.ndarray:
+    """(N, 6) m limb li's elbow/knee and wrist/ankle from segment origins and ends
+    (N, 9, 3), world."""
+    return np.concatenate([seg_o[:, LOWER_PART[li]], seg_end[:, LOWER_PART[li]]], axis=1)
 
 
 class Reseeder:
@@ -47,27 +52,30 @@ class Reseeder:
         self.distinct_m = s.reseed_distinct_m
 
     # -- step 1: candidates of one frame ------------------------------------------------------
-    def _rest_cover(self, t: int, x: np.ndarray, li: int) -> np.ndarray:
+    def _rest_cover(self, t: int, x: np.ndarray, li: int):
         """(1, Q) px every coverage cell of frame t's distance to the nearest shape of the
-        body x (38,) other than limb li's."""
+        body x (38,) other than limb li's, and x's (1, 6) ``_ends``."""
         res, obs = self.win.res, self.win.obs[t]
         rest = [k for k in range(3 + 12) if k not in _shapes(li)]
-        sh = res.geom.segment_shapes(*res.model.segments(x[None]))
+        seg_R, seg_o, seg_end = res.model.segments(x[None])
+        sh = res.geom.segment_shapes(seg_R, seg_o, seg_end)
         out = np.empty((1, obs.points.shape[0]))
         _cover_distance(*(np.ascontiguousarray(v[rest]) for v in (sh.a, sh.b, sh.ra, sh.rb)),
                         obs.points, out)
-        return out
+        return out, _ends(seg_o, seg_end, li)
 
     def _rough_cost(self, t: int, li: int, C: np.ndarray, d_rest: np.ndarray,
-                    sigma_px: float) -> np.ndarray:
-        """(N,) frame t's silhouette residuals that limb li's shapes change, for N
-        candidates C (N, 38) that differ in that limb only, plus the limb's prior: the
-        limb's points outside the silhouette and every coverage cell's distance to the
-        nearest shape (d_rest: the rest of the body's, ``_rest_cover``)."""
+                    sigma_px: float):
+        """Frame t's silhouette residuals that limb li's shapes change, for N candidates
+        C (N, 38) that differ in that limb only, plus the limb's prior: the limb's points
+        outside the silhouette and every coverage cell's distance to the nearest shape
+        (d_rest: the rest of the body's, ``_rest_cover``). Returns the (N,) costs and the
+        candidates' (N, 6) ``_ends``."""
         res, obs = self.win.res, self.win.obs[t]
         mine = _shapes(li)
         q = obs.points.shape[0]
-        sh = res.geom.segment_shapes(*res.model.segments(C))
+        seg_R, seg_o, seg_end = res.model.segments(C)
+        sh = res.geom.segment_shapes(seg_R, seg_o, seg_end)
         a, b, ra, rb = (np.ascontiguousarray(v[mine]) for v in (sh.a, sh.b, sh.ra, sh.rb))
         n = C.shape[0]
         out = np.empty((n, len(mine) * _ALONG.size * _ACROSS.size))
@@ -76,8 +84,9 @@ class Reseeder:
         _cover_distance(a, b, ra, rb, obs.points, cov)
         np.minimum(cov, d_rest, out=cov)
         z = np.concatenate([out, cov], axis=1) / sigma_px
-        p = (C[:, _limb(li)] - self.win.start[t, _limb(li)]) / res.prior_sd[_limb(li)]
-        return cauchy_loss(z, res.s.robust).sum(1) + (p * p).sum(1)
+        p = res.prior(C, self.win.start[t])[:, _limb(li)]  # the others do not change
+        cost = cauchy_loss(z, res.s.robust).sum(1) + (p * p).sum(1)
+        return cost, _ends(seg_o, seg_end, li)
 
     def candidates(self, t: int, x: np.ndarray, li: int, sigma_px: float,
                    prev: np.ndarray | None = None) -> np.ndarray:
@@ -94,8 +103,8 @@ class Reseeder:
             P = np.repeat(x[None], prev.shape[0], axis=0)
             P[:, _limb(li)] = prev
             C = np.concatenate([C, self.win.clip(P)])
-        d_rest = self._rest_cover(t, x, li)
-        cost = self._rough_cost(t, li, C, d_rest, sigma_px)
+        d_rest, ends_x = self._rest_cover(t, x, li)
+        cost, ends = self._rough_cost(t, li, C, d_rest, sigma_px)
         best = C[np.argsort(cost[:self.uniform], kind="stable")[:16]]  # and around the best
         if prev is not None:
             best = np.concatenate([best, C[self.uniform:]])
@@ -103,9 +112,9 @@ class Reseeder:
         L[:, _limb(li)] += rng.normal(0.0, self.local_sd, (self.local, 5))
         L = self.win.clip(L)
         C = np.concatenate([C, L])
-        cost = np.concatenate([cost, self._rough_cost(t, li, L, d_rest, sigma_px)])
-        _, seg_o, seg_end = self.win.res.model.segments(np.concatenate([x[None], C]))
-        ends = np.concatenate([seg_o[:, LOWER_PART[li]], seg_end[:, LOWER_PART[li]]], axis=1)
+        cost_l, ends_l = self._rough_cost(t, li, L, d_rest, sigma_px)
+        cost = np.concatenate([cost, cost_l])
+        ends = np.concatenate([ends_x, ends, ends_l])
         chosen = [0]  # x itself
         for k in np.argsort(cost, kind="stable"):
             e = ends[k + 1]
@@ -172,13 +181,11 @@ class Reseeder:
         p = p.reshape(t_n, k_n, 9, 3)[:, :, sens]
         R = R.reshape(t_n, k_n, 9, 3, 3)[:, :, sens]
         A = np.zeros((t_n, k_n, k_n, k_n))
-        w = 1.0 / (res.dt ** 2)
+        i, j, k = np.indices((k_n,) * 3).reshape(3, -1)  # every (i, j, k), i-major
         for t in range(1, t_n - 1):
-            a = (p[t + 1][None, None] - 2.0 * p[t][None, :, None] + p[t - 1][:, None, None]) * w
-            a[..., 2] += G
-            f = np.einsum("jsba,ijksb->ijksa", R[t], a) - win.fm[t, sens]
-            f *= (win.ok[t, sens] / res.s.sigma_accel)[:, None]
-            A[t] = (f * f).sum(axis=(3, 4))
+            p3 = np.stack([p[t - 1][i], p[t][j], p[t + 1][k]])
+            r = res.accel(p3, R[t][j], win.fm[t, sens], win.ok[t, sens])
+            A[t] = (r * r).sum(1).reshape(k_n, k_n, k_n)
         return A
 
     def run(self, X: np.ndarray, sigma_px: float) -> np.ndarray:
