@@ -19,7 +19,15 @@ from taichitrack.likelihoods.extent import _edge_misfits
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
 from taichitrack.refine.reseed import Reseeder, viterbi2
-from taichitrack.refine.residuals import Residuals, _cover_distance, _outside_distance
+from taichitrack.refine.residuals import (
+    Residuals,
+    _cover_distance,
+    _cover_distance_threads,
+    _outside_distance,
+    _outside_distance_threads,
+    cover_distance,
+    outside_distance,
+)
 from taichitrack.refine.run import Refined, refine_states, session_readings, windows
 from taichitrack.refine.run import refine as refine_with_source
 from taichitrack.refine.settings import RefineSettings
@@ -59,9 +67,11 @@ def _mpjpe_mm(model, states, joints):
 
 
 # -- kernel and solver ---------------------------------------------------------------------
-def test_cover_distance_matches_its_numpy_twin():
+@pytest.mark.parametrize("kernel", [_cover_distance, _cover_distance_threads])
+@pytest.mark.parametrize("n", [7, 40])
+def test_cover_distance_matches_its_numpy_twin(kernel, n):
     rng = np.random.default_rng(4)
-    p, n, q = 5, 7, 40
+    p, q = 5, 40
     a = rng.uniform(0, 100, (p, n, 2))
     b = a + rng.normal(0, 20, (p, n, 2))
     b[0, 0] = a[0, 0]  # a disc
@@ -70,14 +80,16 @@ def test_cover_distance_matches_its_numpy_twin():
     ra[2, 3] = -1.0  # behind the camera: left out
     pts = rng.uniform(-10, 110, (q, 2))
     out = np.empty((n, q))
-    _cover_distance(a, b, ra, rb, pts, out)
+    kernel(a, b, ra, rb, pts, out)
     np.testing.assert_allclose(out, naive.cover_distance(a, b, ra, rb, pts), atol=1e-9)
     assert (out == 0).any() and (out > 0).any()
 
 
-def test_outside_distance_matches_its_numpy_twin():
+@pytest.mark.parametrize("kernel", [_outside_distance, _outside_distance_threads])
+@pytest.mark.parametrize("n", [6, 40])
+def test_outside_distance_matches_its_numpy_twin(kernel, n):
     rng = np.random.default_rng(6)
-    p, n = 4, 6
+    p = 4
     a = rng.uniform(-20, 120, (p, n, 2))  # some points fall off the 100 x 80 image
     b = a + rng.normal(0, 25, (p, n, 2))
     b[1, 2] = a[1, 2]  # a disc
@@ -85,9 +97,30 @@ def test_outside_distance_matches_its_numpy_twin():
     ra[3, 0] = -1.0
     dist = rng.uniform(0, 30, (80, 100)).astype(np.float32)
     out = np.empty((n, p * 35))
-    _outside_distance(a, b, ra, rb, dist, out)
+    kernel(a, b, ra, rb, dist, out)
     np.testing.assert_allclose(out, naive.outside_distance(a, b, ra, rb, dist), atol=1e-9)
     assert (out[0, 3 * 35:] == 0).all() and (out > 0).mean() > 0.9
+
+
+def test_the_distance_dispatchers_give_the_serial_kernels_results():
+    """cover_distance and outside_distance run the threaded kernels on batches of
+    THREADED_FROM hypotheses and more: bit for bit the serial results."""
+    rng = np.random.default_rng(9)
+    p, q = 6, 30
+    for n in (1, 40):
+        a = rng.uniform(0, 100, (p, n, 2))
+        b = a + rng.normal(0, 20, (p, n, 2))
+        ra, rb = rng.uniform(1, 8, (p, n)), rng.uniform(1, 8, (p, n))
+        pts = rng.uniform(0, 100, (q, 2))
+        dist = rng.uniform(0, 30, (80, 100)).astype(np.float32)
+        got, want = np.empty((n, q)), np.empty((n, q))
+        cover_distance(a, b, ra, rb, pts, got)
+        _cover_distance(a, b, ra, rb, pts, want)
+        np.testing.assert_array_equal(got, want)
+        got, want = np.empty((n, p * 35)), np.empty((n, p * 35))
+        outside_distance(a, b, ra, rb, dist, got)
+        _outside_distance(a, b, ra, rb, dist, want)
+        np.testing.assert_array_equal(got, want)
 
 
 @pytest.mark.parametrize("bottom, clipped", [(70.5, False), (79.5, True), (np.nan, False)])
@@ -251,6 +284,40 @@ def test_a_better_fit_costs_less(sim):
     win = Window(res, obs, sim["fm"], sim["ok"], start)
     sigma = RefineSettings().sigmas_px[-1]
     assert win.cost(truth, sigma) < 0.1 * win.cost(start, sigma)
+
+
+def test_block_moves_skip_only_frames_that_would_try_the_same_again(sim):
+    """The block moves pass over a frame whose frames t - 2 .. t + 2 did not change since
+    it was last tried: the trajectory is the same, value for value, as trying every frame
+    in every sweep, from a start whose limbs are off by 15 degrees (sd) everywhere (the
+    moves change most frames in every sweep) or in 5 frames; where less changes, fewer
+    frames are tried (measured 108 against 164 and 163 against 164)."""
+    model, truth = sim["model"], sim["truth"]
+    res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
+    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
+    rng = np.random.default_rng(5)
+    start = truth.copy()
+    start[:, 6:ND] += np.radians(rng.normal(0, 15, (truth.shape[0], ND - 6)))
+    _same_moves_either_way(Window(res, obs, sim["fm"], sim["ok"], start), start)
+    start = truth.copy()
+    start[10:15, 6:ND] += np.radians(rng.normal(0, 15, (5, ND - 6)))
+    n_fast, n_plain = _same_moves_either_way(Window(res, obs, sim["fm"], sim["ok"], start),
+                                             start)
+    assert n_fast < 0.75 * n_plain, (n_fast, n_plain)
+
+
+def _same_moves_either_way(win, start):
+    """Block moves from start with and without skipping frames: the same result, and not
+    the start; returns how many frames each tried."""
+    tried = []
+    local_cost = win.local_cost
+    win.local_cost = lambda *args: tried.append(args[1]) or local_cost(*args)
+    fast = win.hop(start, 4, 4.0)
+    n_fast = len(tried)
+    plain = win.hop(start, 4, 4.0, every_frame=True)
+    np.testing.assert_array_equal(fast, plain)
+    assert not np.array_equal(fast, start)
+    return n_fast, len(tried) - n_fast
 
 
 def test_settings_refuse_what_cannot_run():

@@ -26,7 +26,14 @@ import numpy as np
 from ..body.model import LOWER_PART, UPPER_PART
 from ..body.state import limb_angles as _limb
 from ..filter.geometry import shape_index
-from .residuals import _ACROSS, _ALONG, _cover_distance, _outside_distance, cauchy_loss
+from .residuals import (
+    _ACROSS,
+    _ALONG,
+    _cover_distance,
+    cauchy_loss,
+    cover_distance,
+    outside_distance,
+)
 
 
 def _shapes(li: int) -> list:
@@ -79,9 +86,9 @@ class Reseeder:
         a, b, ra, rb = (np.ascontiguousarray(v[mine]) for v in (sh.a, sh.b, sh.ra, sh.rb))
         n = C.shape[0]
         out = np.empty((n, len(mine) * _ALONG.size * _ACROSS.size))
-        _outside_distance(a, b, ra, rb, obs.dist_out, out)
+        outside_distance(a, b, ra, rb, obs.dist_out, out)
         cov = np.empty((n, q))
-        _cover_distance(a, b, ra, rb, obs.points, cov)
+        cover_distance(a, b, ra, rb, obs.points, cov)
         np.minimum(cov, d_rest, out=cov)
         z = np.concatenate([out, cov], axis=1) / sigma_px
         p = res.prior(C, self.win.start[t])[:, _limb(li)]  # the others do not change

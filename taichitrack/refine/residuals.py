@@ -10,7 +10,7 @@ components (torso and joint angles) and keeps the subject parameters.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 
 from ..body.model import BodyModel
 from ..filter.geometry import PartGeometry, Shapes
@@ -25,6 +25,31 @@ MOVED = 26
 _ALONG = np.linspace(0.0, 1.0, 7)
 _ACROSS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
 _L_ANKLE, _R_ANKLE = 11, 14
+#: hypotheses from which the distance kernels share them among Numba's threads (a thread
+#: team costs more than it saves on one or a few)
+THREADED_FROM = 16
+
+
+@njit(**JIT)
+def _cover_one(a, b, ra, rb, q, out, i):
+    """``_cover_distance`` of hypothesis i alone (row i of out)."""
+    p_n = ra.shape[0]
+    for k in range(q.shape[0]):
+        best = 1e9
+        for p in range(p_n):
+            if ra[p, i] < 0:
+                continue
+            dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
+            wx, wy = q[k, 0] - a[p, i, 0], q[k, 1] - a[p, i, 1]
+            t = (wx * dx + wy * dy) / (dx * dx + dy * dy + 1e-9)
+            t = min(max(t, 0.0), 1.0)
+            ex, ey = wx - t * dx, wy - t * dy
+            d = np.sqrt(ex * ex + ey * ey) - (ra[p, i] + t * (rb[p, i] - ra[p, i]))
+            if d < best:
+                best = d
+                if best <= 0.0:  # covered: the result is 0 whatever the other shapes
+                    break
+        out[i, k] = max(best, 0.0)
 
 
 @njit(**JIT)
@@ -38,24 +63,54 @@ def _cover_distance(a, b, ra, rb, q, out):
         out: (N, Q) float64, written: max(0, min over shapes of the distance to the
             shape's axis minus its half-width there), px.
     """
-    p_n, n = ra.shape
-    for i in range(n):
-        for k in range(q.shape[0]):
-            best = 1e9
-            for p in range(p_n):
-                if ra[p, i] < 0:
+    for i in range(ra.shape[1]):
+        _cover_one(a, b, ra, rb, q, out, i)
+
+
+@njit(parallel=True, **JIT)
+def _cover_distance_threads(a, b, ra, rb, q, out):
+    """``_cover_distance`` with the hypotheses shared among Numba's threads (the same
+    arithmetic per hypothesis: identical results)."""
+    for i in prange(ra.shape[1]):
+        _cover_one(a, b, ra, rb, q, out, i)
+
+
+def cover_distance(a, b, ra, rb, q, out):
+    """``_cover_distance``, on Numba's threads from ``THREADED_FROM`` hypotheses on."""
+    if ra.shape[1] >= THREADED_FROM and get_num_threads() > 1:
+        _cover_distance_threads(a, b, ra, rb, q, out)
+    else:
+        _cover_distance(a, b, ra, rb, q, out)
+
+
+@njit(**JIT)
+def _outside_one(a, b, ra, rb, dist, out, i):
+    """``_outside_distance`` of hypothesis i alone (row i of out)."""
+    p_n = ra.shape[0]
+    h, w = dist.shape
+    s_n, u_n = _ALONG.shape[0], _ACROSS.shape[0]
+    for p in range(p_n):
+        dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
+        length = np.sqrt(dx * dx + dy * dy) + 1e-9
+        nx, ny = -dy / length, dx / length
+        for si in range(s_n):
+            s = _ALONG[si]
+            half = ra[p, i] + s * (rb[p, i] - ra[p, i])
+            for ui in range(u_n):
+                k = (p * s_n + si) * u_n + ui
+                if ra[p, i] <= 0:
+                    out[i, k] = 0.0
                     continue
-                dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
-                wx, wy = q[k, 0] - a[p, i, 0], q[k, 1] - a[p, i, 1]
-                t = (wx * dx + wy * dy) / (dx * dx + dy * dy + 1e-9)
-                t = min(max(t, 0.0), 1.0)
-                ex, ey = wx - t * dx, wy - t * dy
-                d = np.sqrt(ex * ex + ey * ey) - (ra[p, i] + t * (rb[p, i] - ra[p, i]))
-                if d < best:
-                    best = d
-                    if best <= 0.0:  # covered: the result is 0 whatever the other shapes
-                        break
-            out[i, k] = max(best, 0.0)
+                x = a[p, i, 0] + s * dx + _ACROSS[ui] * half * nx
+                y = a[p, i, 1] + s * dy + _ACROSS[ui] * half * ny
+                x = min(max(x, 0.0), w - 1.001)
+                y = min(max(y, 0.0), h - 1.001)
+                x0, y0 = int(x), int(y)
+                fx, fy = x - x0, y - y0
+                out[i, k] = (dist[y0, x0] * (1 - fx) * (1 - fy)
+                             + dist[y0, x0 + 1] * fx * (1 - fy)
+                             + dist[y0 + 1, x0] * (1 - fx) * fy
+                             + dist[y0 + 1, x0 + 1] * fx * fy)
 
 
 @njit(**JIT)
@@ -69,32 +124,23 @@ def _outside_distance(a, b, ra, rb, dist, out):
         dist: (H, W) float32 distance to the silhouette, px.
         out: (N, P * 35) float64, written, shape by shape, along-major.
     """
-    p_n, n = ra.shape
-    h, w = dist.shape
-    s_n, u_n = _ALONG.shape[0], _ACROSS.shape[0]
-    for i in range(n):
-        for p in range(p_n):
-            dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
-            length = np.sqrt(dx * dx + dy * dy) + 1e-9
-            nx, ny = -dy / length, dx / length
-            for si in range(s_n):
-                s = _ALONG[si]
-                half = ra[p, i] + s * (rb[p, i] - ra[p, i])
-                for ui in range(u_n):
-                    k = (p * s_n + si) * u_n + ui
-                    if ra[p, i] <= 0:
-                        out[i, k] = 0.0
-                        continue
-                    x = a[p, i, 0] + s * dx + _ACROSS[ui] * half * nx
-                    y = a[p, i, 1] + s * dy + _ACROSS[ui] * half * ny
-                    x = min(max(x, 0.0), w - 1.001)
-                    y = min(max(y, 0.0), h - 1.001)
-                    x0, y0 = int(x), int(y)
-                    fx, fy = x - x0, y - y0
-                    out[i, k] = (dist[y0, x0] * (1 - fx) * (1 - fy)
-                                 + dist[y0, x0 + 1] * fx * (1 - fy)
-                                 + dist[y0 + 1, x0] * (1 - fx) * fy
-                                 + dist[y0 + 1, x0 + 1] * fx * fy)
+    for i in range(ra.shape[1]):
+        _outside_one(a, b, ra, rb, dist, out, i)
+
+
+@njit(parallel=True, **JIT)
+def _outside_distance_threads(a, b, ra, rb, dist, out):
+    """``_outside_distance`` with the hypotheses shared among Numba's threads."""
+    for i in prange(ra.shape[1]):
+        _outside_one(a, b, ra, rb, dist, out, i)
+
+
+def outside_distance(a, b, ra, rb, dist, out):
+    """``_outside_distance``, on Numba's threads from ``THREADED_FROM`` hypotheses on."""
+    if ra.shape[1] >= THREADED_FROM and get_num_threads() > 1:
+        _outside_distance_threads(a, b, ra, rb, dist, out)
+    else:
+        _outside_distance(a, b, ra, rb, dist, out)
 
 
 def cauchy_loss(r: np.ndarray, c: float) -> np.ndarray:
@@ -142,9 +188,9 @@ class Residuals:
     def _silhouette(self, obs: FrameObs, sh: Shapes, sigma_px: float) -> np.ndarray:
         n = sh.ra.shape[1]
         outside = np.empty((n, sh.ra.shape[0] * _ALONG.size * _ACROSS.size))
-        _outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
+        outside_distance(sh.a, sh.b, sh.ra, sh.rb, obs.dist_out, outside)
         cover = np.empty((n, obs.points.shape[0]))
-        _cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
+        cover_distance(sh.a, sh.b, sh.ra, sh.rb, obs.points, cover)
         return cauchy(np.concatenate([outside, cover], axis=1) / sigma_px, self.s.robust)
 
     def _extent(self, obs: FrameObs, sh: Shapes, seg_R, seg_end) -> np.ndarray:

@@ -175,18 +175,27 @@ class Window:
                 c += (self.res.accel(p3, R, self.fm[tt], self.ok[tt]) ** 2).sum(1)
         return c + (self.res.prior(C, self.start[t]) ** 2).sum(1)
 
-    def hop(self, X: np.ndarray, sweeps: int, sigma_px: float) -> np.ndarray:
+    def hop(self, X: np.ndarray, sweeps: int, sigma_px: float,
+            every_frame: bool = False) -> np.ndarray:
         """Sweeps (forward, backward, ...) that try, at each frame, the torso, each limb,
         the limbs and the whole body copied from the previous and next frame, their mean
         and the constant-velocity extrapolations from either side; the best candidate is
-        kept when it lowers the cost."""
+        kept when it lowers the cost. A sweep passes over the frames whose neighbourhood
+        nothing changed since they were last tried (they would try the same again);
+        ``every_frame`` tries them anyway (the same result, more slowly)."""
         X = X.copy()
         blocks = ([slice(0, 6)] + [slice(6 + 5 * i, 11 + 5 * i) for i in range(4)]
                   + [slice(0, ND), slice(6, ND)])
+        # a frame's candidates and their costs depend on frames t - 2 .. t + 2 alone: a
+        # frame none of those changed since it was last tried would try the same again
+        stale = np.ones(self.n, bool)
         for sweep in range(sweeps):
             sp, sR = self.res.sensors(X)
             order = range(self.n) if sweep % 2 == 0 else range(self.n - 1, -1, -1)
             for t in order:
+                if not (stale[t] or every_frame):
+                    continue
+                stale[t] = False
                 srcs = [X[t + d] for d in (-1, 1) if 0 <= t + d < self.n]
                 if 0 < t < self.n - 1:
                     srcs.append(0.5 * (X[t - 1] + X[t + 1]))
@@ -203,6 +212,7 @@ class Window:
                 k = int(np.argmin(cost))
                 if k > 0 and cost[k] < cost[0]:
                     X[t] = C[k]
+                    stale[max(t - 2, 0):t + 3] = True
                     p, R = self.res.sensors(C[k:k + 1])
                     sp[t], sR[t] = p[0], R[0]
         return X
