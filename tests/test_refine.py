@@ -332,6 +332,7 @@ def test_settings_refuse_what_cannot_run():
     for bad in ({"sigmas_px": ()}, {"sigmas_px": (4.0, 0.0)}, {"iterations": -1},
                 {"window": 20, "overlap": 10}, {"sigma_accel": 0.0}, {"step": float("nan")},
                 {"reseed_keep": 0}, {"reseed_uniform": 0}, {"reseed_margin": -1},
+                {"reseed_rounds": 0},
                 {"reseed_fit": 0.0}):
         with pytest.raises(ValueError):
             RefineSettings(**bad)
@@ -393,6 +394,34 @@ def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
     assert win.cost(out, sigma) < 0.1 * win.cost(lost, sigma)
     np.testing.assert_array_equal(Reseeder(win, np.random.default_rng(0)).run(truth, sigma),
                                   truth)
+
+
+def test_rounds_of_reseeding_draw_afresh_and_never_raise_the_cost(sim, monkeypatch):
+    """Window.refine reseeds reseed_rounds times, round k with the draws of seed k; from
+    the lost arm above (few candidates, to keep it quick), three rounds end no costlier
+    than one (measured 2124 both: here the first round finds the arm)."""
+    from taichitrack.refine import solver
+
+    model, truth = sim["model"], sim["truth"]
+    seeds = []
+
+    class Recording(Reseeder):
+        def __init__(self, win, rng):
+            seeds.append(rng.bit_generator.seed_seq.entropy)
+            super().__init__(win, rng)
+
+    monkeypatch.setattr(solver, "Reseeder", Recording)
+    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
+    lost = truth.copy()
+    lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])
+    costs = {}
+    for rounds in (1, 3):
+        s = RefineSettings(reseed_rounds=rounds, reseed_uniform=8, reseed_local=8)
+        win = Window(Residuals(model, sim["geom"], s, sim["dt"]), obs, sim["fm"], sim["ok"],
+                     truth)
+        costs[rounds] = win.cost(win.refine(win.clip(lost)), s.sigmas_px[-1])
+    assert seeds == [0, 0, 1, 2]
+    assert costs[3] <= costs[1], costs
 
 
 def test_reseeding_searches_only_around_frames_the_silhouette_does_not_fit(sim):

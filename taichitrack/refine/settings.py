@@ -30,6 +30,7 @@ class RefineSettings:
     prior_pos_m: float = 0.1        # the pelvis around the filter's estimate
     prior_angle_rad: float = 0.5    # every angle around the filter's estimate
     reseed: bool = True             # reseed every limb after the stages (refine.reseed)
+    reseed_rounds: int = 3          # rounds of reseeding, each with fresh draws
     reseed_uniform: int = 256       # candidates per limb and frame, uniform in the limits
     reseed_local: int = 256         # and around the best 16 of those
     reseed_local_deg: float = 12.0  # sd of the latter, degrees
@@ -46,8 +47,10 @@ class RefineSettings:
             raise ValueError(f"sigmas_px must be positive, got {self.sigmas_px!r}")
         if self.iterations < 0 or self.hop_sweeps < 0:
             raise ValueError("iterations and hop_sweeps must be at least 0")
-        if min(self.reseed_uniform, self.reseed_local, self.reseed_keep) < 1:
-            raise ValueError("reseed_uniform, reseed_local and reseed_keep must be at least 1")
+        if min(self.reseed_uniform, self.reseed_local, self.reseed_keep,
+               self.reseed_rounds) < 1:
+            raise ValueError("reseed_uniform, reseed_local, reseed_keep and reseed_rounds "
+                             "must be at least 1")
         if self.reseed_margin < 0:
             raise ValueError(f"reseed_margin must be at least 0, got {self.reseed_margin}")
         if self.window < 3 or not 0 <= self.overlap < self.window // 2:

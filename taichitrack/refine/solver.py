@@ -219,15 +219,16 @@ class Window:
 
     def refine(self, X: np.ndarray) -> np.ndarray:
         """Every stage of the settings' schedule (block moves, then Levenberg-Marquardt),
-        then reseeding (refine.reseed) at the last stage's sd, followed, where it changed
-        anything, by block moves and Levenberg-Marquardt again. Every step only ever lowers
-        the cost; the draws are seeded, so the result is deterministic."""
+        then ``reseed_rounds`` rounds of reseeding (refine.reseed) at the last stage's sd,
+        round k drawing its candidates from seed k, each that changed anything followed by
+        block moves and Levenberg-Marquardt again. Every step only ever lowers the cost;
+        the draws are seeded, so the result is deterministic."""
         s = self.res.s
         for sigma in s.sigmas_px:
             X = self.hop(X, s.hop_sweeps, sigma)
             X = self.levenberg_marquardt(X, s.iterations, sigma)
-        if s.reseed:
-            Xr = Reseeder(self, np.random.default_rng(0)).run(X, sigma)
+        for k in range(s.reseed_rounds if s.reseed else 0):
+            Xr = Reseeder(self, np.random.default_rng(k)).run(X, sigma)
             if not np.array_equal(Xr, X):  # it found something: fit the rest to it
                 X = self.hop(Xr, s.hop_sweeps, sigma)
                 X = self.levenberg_marquardt(X, s.iterations, sigma)
