@@ -113,14 +113,12 @@ def test_the_distance_dispatchers_give_the_serial_kernels_results():
         ra, rb = rng.uniform(1, 8, (p, n)), rng.uniform(1, 8, (p, n))
         pts = rng.uniform(0, 100, (q, 2))
         dist = rng.uniform(0, 30, (80, 100)).astype(np.float32)
-        got, want = np.empty((n, q)), np.empty((n, q))
-        cover_distance(a, b, ra, rb, pts, got)
-        _cover_distance(a, b, ra, rb, pts, want)
-        np.testing.assert_array_equal(got, want)
-        got, want = np.empty((n, p * 35)), np.empty((n, p * 35))
-        outside_distance(a, b, ra, rb, dist, got)
-        _outside_distance(a, b, ra, rb, dist, want)
-        np.testing.assert_array_equal(got, want)
+        for run, serial, x, width in ((cover_distance, _cover_distance, pts, q),
+                                      (outside_distance, _outside_distance, dist, p * 35)):
+            got, want = np.empty((n, width)), np.empty((n, width))
+            run(a, b, ra, rb, x, got)
+            serial(a, b, ra, rb, x, want)
+            np.testing.assert_array_equal(got, want)
 
 
 @pytest.mark.parametrize("bottom, clipped", [(70.5, False), (79.5, True), (np.nan, False)])

@@ -75,14 +75,6 @@ def _cover_distance_threads(a, b, ra, rb, q, out):
         _cover_one(a, b, ra, rb, q, out, i)
 
 
-def cover_distance(a, b, ra, rb, q, out):
-    """``_cover_distance``, on Numba's threads from ``THREADED_FROM`` hypotheses on."""
-    if ra.shape[1] >= THREADED_FROM and get_num_threads() > 1:
-        _cover_distance_threads(a, b, ra, rb, q, out)
-    else:
-        _cover_distance(a, b, ra, rb, q, out)
-
-
 @njit(**JIT)
 def _outside_one(a, b, ra, rb, dist, out, i):
     """``_outside_distance`` of hypothesis i alone (row i of out)."""
@@ -135,12 +127,18 @@ def _outside_distance_threads(a, b, ra, rb, dist, out):
         _outside_one(a, b, ra, rb, dist, out, i)
 
 
-def outside_distance(a, b, ra, rb, dist, out):
-    """``_outside_distance``, on Numba's threads from ``THREADED_FROM`` hypotheses on."""
-    if ra.shape[1] >= THREADED_FROM and get_num_threads() > 1:
-        _outside_distance_threads(a, b, ra, rb, dist, out)
-    else:
-        _outside_distance(a, b, ra, rb, dist, out)
+def _by_batch(serial, threaded):
+    """A function of (a, b, ra, rb, x, out) that runs ``threaded`` on batches of
+    THREADED_FROM hypotheses (ra's second axis) and more, ``serial`` on smaller ones."""
+    def run(a, b, ra, rb, x, out):
+        big = ra.shape[1] >= THREADED_FROM and get_num_threads() > 1
+        (threaded if big else serial)(a, b, ra, rb, x, out)
+    run.__doc__ = f"``{serial.__name__}``, on Numba's threads from THREADED_FROM hypotheses."
+    return run
+
+
+cover_distance = _by_batch(_cover_distance, _cover_distance_threads)
+outside_distance = _by_batch(_outside_distance, _outside_distance_threads)
 
 
 def cauchy_loss(r: np.ndarray, c: float) -> np.ndarray:
