@@ -424,7 +424,9 @@ def test_rounds_of_reseeding_draw_afresh_and_never_raise_the_cost(sim, monkeypat
 
 def test_reseeding_searches_only_around_frames_the_silhouette_does_not_fit(sim):
     """A frame is searched when its silhouette residuals sum to more than reseed_fit, and
-    so are reseed_margin frames either side; the truth's frames fit (none searched)."""
+    so are reseed_margin frames either side; the truth's frames fit (none searched). A
+    second call sums only the frames whose state changed (here one), and answers as a
+    fresh reseeder does."""
     model, truth = sim["model"], sim["truth"]
     settings = RefineSettings()
     res = Residuals(model, sim["geom"], settings, sim["dt"])
@@ -436,5 +438,11 @@ def test_reseeding_searches_only_around_frames_the_silhouette_does_not_fit(sim):
     sigma = settings.sigmas_px[-1]
     assert not rs.poorly_fit(truth, sigma).any()
     m = settings.reseed_margin
+    summed = []
+    silhouette = res.silhouette
+    res.silhouette = lambda o, x, sd: summed.append(1) or silhouette(o, x, sd)
     np.testing.assert_array_equal(np.flatnonzero(rs.poorly_fit(lost, sigma)),
                                   np.arange(20 - m, 21 + m))
+    assert len(summed) == 1
+    fresh = Reseeder(win, np.random.default_rng(0))
+    np.testing.assert_array_equal(fresh.poorly_fit(lost, sigma), rs.poorly_fit(lost, sigma))

@@ -57,6 +57,9 @@ class Reseeder:
         self.uniform, self.local, self.keep = s.reseed_uniform, s.reseed_local, s.reseed_keep
         self.local_sd = np.radians(s.reseed_local_deg)
         self.distinct_m = s.reseed_distinct_m
+        #: (sigma_px, (T, 38) states, (T,) their silhouette sums) of poorly_fit's last
+        #: call: the next sums again only the frames whose state changed (one limb's)
+        self._fit = None
 
     # -- step 1: candidates of one frame ------------------------------------------------------
     def _rest_cover(self, t: int, x: np.ndarray, li: int):
@@ -168,10 +171,14 @@ class Reseeder:
         """(T,) bool the frames within ``reseed_margin`` of one whose silhouette residuals
         (points outside, cells uncovered) sum to more than ``reseed_fit`` squared sds."""
         win, s = self.win, self.win.res.s
-        bad = np.zeros(win.n, bool)
-        for t, o in enumerate(win.obs):
-            r = win.res.silhouette(o, X[t:t + 1], sigma_px)
-            bad[t] = float((r * r).sum()) > s.reseed_fit
+        if self._fit is None or self._fit[0] != sigma_px:
+            self._fit = (sigma_px, np.full_like(X, np.nan), np.zeros(win.n))
+        _, seen, sums = self._fit
+        for t in np.flatnonzero((X != seen).any(axis=1)):  # the frames not yet summed so
+            r = win.res.silhouette(win.obs[t], X[t:t + 1], sigma_px)
+            sums[t] = float((r * r).sum())
+            seen[t] = X[t]
+        bad = sums > s.reseed_fit
         out = bad.copy()
         for k in range(1, s.reseed_margin + 1):
             out[k:] |= bad[:-k]
