@@ -58,8 +58,23 @@ def sim(tmp_path_factory):
         fm, ok = session_readings(s, vt, acc.valid[:, 0], dt)
         truth = s.ground_truth["state"]
         true_joints = s.ground_truth["joints"]
-    return dict(model=model, geom=geom, dt=dt, observer=observer, masks=masks, fm=fm, ok=ok,
-                truth=truth, true_joints=true_joints, path=path)
+    obs = [FrameObs.from_mask(m, observer) for m in masks]
+    return dict(model=model, geom=geom, dt=dt, observer=observer, masks=masks, obs=obs,
+                fm=fm, ok=ok, truth=truth, true_joints=true_joints, path=path)
+
+
+def _window(sim, start, settings=None):
+    """The refinement's objective over the whole simulated session, around ``start``."""
+    res = Residuals(sim["model"], sim["geom"], settings or RefineSettings(), sim["dt"])
+    return Window(res, sim["obs"], sim["fm"], sim["ok"], start)
+
+
+def _limbs_turned(truth, rng, sd_deg, frames=slice(None)):
+    """The truth with every joint angle of ``frames`` turned by sd_deg degrees (sd)."""
+    out = truth.copy()
+    n = out[frames].shape[0]
+    out[frames, 6:ND] += np.radians(rng.normal(0, sd_deg, (n, ND - 6)))
+    return out
 
 
 def _mpjpe_mm(model, states, joints):
@@ -273,13 +288,9 @@ def test_with_starts_each_frame_reports_the_filter_run_its_window_kept(sim, monk
 def test_a_better_fit_costs_less(sim):
     """The objective ranks the truth far above a trajectory with its limbs turned by 10
     degrees (sd) in every frame (measured 265 against 157516)."""
-    model, truth = sim["model"], sim["truth"]
-    res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
-    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
-    rng = np.random.default_rng(2)
-    start = truth.copy()
-    start[:, 6:ND] += np.radians(rng.normal(0, 10, (truth.shape[0], ND - 6)))
-    win = Window(res, obs, sim["fm"], sim["ok"], start)
+    truth = sim["truth"]
+    start = _limbs_turned(truth, np.random.default_rng(2), 10)
+    win = _window(sim, start)
     sigma = RefineSettings().sigmas_px[-1]
     assert win.cost(truth, sigma) < 0.1 * win.cost(start, sigma)
 
@@ -290,17 +301,11 @@ def test_block_moves_skip_only_frames_that_would_try_the_same_again(sim):
     in every sweep, from a start whose limbs are off by 15 degrees (sd) everywhere (the
     moves change most frames in every sweep) or in 5 frames; where less changes, fewer
     frames are tried (measured 108 against 164 and 163 against 164)."""
-    model, truth = sim["model"], sim["truth"]
-    res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
-    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
     rng = np.random.default_rng(5)
-    start = truth.copy()
-    start[:, 6:ND] += np.radians(rng.normal(0, 15, (truth.shape[0], ND - 6)))
-    _same_moves_either_way(Window(res, obs, sim["fm"], sim["ok"], start), start)
-    start = truth.copy()
-    start[10:15, 6:ND] += np.radians(rng.normal(0, 15, (5, ND - 6)))
-    n_fast, n_plain = _same_moves_either_way(Window(res, obs, sim["fm"], sim["ok"], start),
-                                             start)
+    start = _limbs_turned(sim["truth"], rng, 15)
+    _same_moves_either_way(_window(sim, start), start)
+    start = _limbs_turned(sim["truth"], rng, 15, slice(10, 15))
+    n_fast, n_plain = _same_moves_either_way(_window(sim, start), start)
     assert n_fast < 0.75 * n_plain, (n_fast, n_plain)
 
 
@@ -374,10 +379,8 @@ def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
     reseeding, the window's cost from 91308 to 6843 (the truth's: 510). Reseeding the
     truth itself changes nothing (its silhouette fits: no frame is searched)."""
     model, truth = sim["model"], sim["truth"]
-    res = Residuals(model, sim["geom"], RefineSettings(), sim["dt"])
-    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
     sigma = RefineSettings().sigmas_px[-1]
-    win = Window(res, obs, sim["fm"], sim["ok"], truth)
+    win = _window(sim, truth)
     lost = truth.copy()
     lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])  # the right arm
     lost = win.clip(lost)
@@ -400,7 +403,7 @@ def test_rounds_of_reseeding_draw_afresh_and_never_raise_the_cost(sim, monkeypat
     than one (measured 2124 both: here the first round finds the arm)."""
     from taichitrack.refine import solver
 
-    model, truth = sim["model"], sim["truth"]
+    truth = sim["truth"]
     seeds = []
 
     class Recording(Reseeder):
@@ -409,14 +412,12 @@ def test_rounds_of_reseeding_draw_afresh_and_never_raise_the_cost(sim, monkeypat
             super().__init__(win, rng)
 
     monkeypatch.setattr(solver, "Reseeder", Recording)
-    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
     lost = truth.copy()
     lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])
     costs = {}
     for rounds in (1, 3):
         s = RefineSettings(reseed_rounds=rounds, reseed_uniform=8, reseed_local=8)
-        win = Window(Residuals(model, sim["geom"], s, sim["dt"]), obs, sim["fm"], sim["ok"],
-                     truth)
+        win = _window(sim, truth, s)
         costs[rounds] = win.cost(win.refine(win.clip(lost)), s.sigmas_px[-1])
     assert seeds == [0, 0, 1, 2]
     assert costs[3] <= costs[1], costs
@@ -427,11 +428,10 @@ def test_reseeding_searches_only_around_frames_the_silhouette_does_not_fit(sim):
     so are reseed_margin frames either side; the truth's frames fit (none searched). A
     second call sums only the frames whose state changed (here one), and answers as a
     fresh reseeder does."""
-    model, truth = sim["model"], sim["truth"]
+    truth = sim["truth"]
     settings = RefineSettings()
-    res = Residuals(model, sim["geom"], settings, sim["dt"])
-    obs = [FrameObs.from_mask(m, sim["observer"]) for m in sim["masks"]]
-    win = Window(res, obs, sim["fm"], sim["ok"], truth)
+    win = _window(sim, truth, settings)
+    res = win.res
     lost = truth.copy()
     lost[20, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])
     rs = Reseeder(win, np.random.default_rng(0))
