@@ -7,6 +7,9 @@ from taichitrack.capture.protocol import AccelCalibration, mps2_to_counts
 from taichitrack.filter.run import session_wide_params, smooth_states
 from taichitrack.likelihoods.observation import MAX_ACCEL_GAP_S, accel_at_video_times
 
+#: no joint limits: the smoothing tests below are about the smoothing alone
+LIMITS = np.tile([-np.inf, np.inf], (4, 5, 1))
+
 
 def _counts(values_mps2):
     cal = AccelCalibration.default()
@@ -53,9 +56,9 @@ def test_session_wide_params_and_smoothing():
     out = session_wide_params(st)
     np.testing.assert_allclose(out[:, 26:], np.median(st[:, 26:], axis=0)[None].repeat(50, 0))
     np.testing.assert_array_equal(out[:, :26], st[:, :26])
-    sm = smooth_states(out, 1.0)
+    sm = smooth_states(out, 1.0, LIMITS)
     assert np.std(np.diff(sm[:, :26], axis=0)) < np.std(np.diff(out[:, :26], axis=0))
     np.testing.assert_array_equal(sm[:, 26:], out[:, 26:])
     line = np.linspace(0, 1, 50)[:, None] * np.ones((1, 38))
-    np.testing.assert_allclose(smooth_states(line, 1.0)[5:-5], line[5:-5], atol=1e-12)
-    np.testing.assert_array_equal(smooth_states(out, 0.0), out)
+    np.testing.assert_allclose(smooth_states(line, 1.0, LIMITS)[5:-5], line[5:-5], atol=1e-12)
+    np.testing.assert_array_equal(smooth_states(out, 0.0, LIMITS), out)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..body.limits import nearer_limits
 from ..jit import JIT
 
 
@@ -67,7 +68,7 @@ def _systematic_resample_groups(logw, u0):
 
 
 def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-              rng: np.random.Generator) -> np.ndarray:
+              rng: np.random.Generator, triples: bool = False) -> np.ndarray:
     """Step 1: sample the transition p(x_t | x_t-1): Gaussian random walk kept in limits.
 
     Args:
@@ -75,10 +76,20 @@ def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.n
             G filters side by side.
         sigma: (d,) step standard deviations, same units.
         lo, hi: (d,) limits; (G, d), one row per filter, with (G, N, d) particles.
+        triples: the first three components are a shoulder's or hip's angles: a step that
+            leaves their limits takes the other set of the same pose when that lies nearer
+            them (body.limits), before the reflection.
     Returns:
         new particles, the shape of ``particles``.
     """
     x = particles + rng.standard_normal(particles.shape) * sigma
+    if triples:
+        lim = np.stack([lo[..., :3], hi[..., :3]], axis=-1)  # (3, 2) or (G, 3, 2)
+        if x.ndim == 2:
+            x[:, :3] = nearer_limits(x[:, :3], lim)
+        else:
+            for k in range(x.shape[0]):
+                x[k, :, :3] = nearer_limits(x[k, :, :3], lim[k])
     if x.ndim == 2:
         _reflect_into(x, lo, hi)
     else:

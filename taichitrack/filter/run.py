@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from tqdm import tqdm
 
+from ..body.limits import unwrapped, within_limits
 from ..body.model import BodyModel
 from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
@@ -69,10 +70,10 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
                     acc, dt, n, timings, progress, "track" if starts == 1 else
                     f"track {k + 1}/{starts}") for k in range(starts)]
     states, conf, passes, tracker = runs[0]
-    states = smooth_states(session_wide_params(states), settings.smoothing)
+    states = smooth_states(session_wide_params(states), settings.smoothing, model.limits)
     if settings.refine:
         t_r = time.perf_counter()
-        others = [smooth_states(session_wide_params(r[0]), settings.smoothing)
+        others = [smooth_states(session_wide_params(r[0]), settings.smoothing, model.limits)
                   for r in runs[1:]]
         refined = _refine(session, [states, *others], model, geom, observer, acc, settings,
                           dt, progress)
@@ -168,16 +169,18 @@ def session_wide_params(states: np.ndarray) -> np.ndarray:
     return out
 
 
-def smooth_states(states: np.ndarray, sigma_frames: float) -> np.ndarray:
+def smooth_states(states: np.ndarray, sigma_frames: float, limits: np.ndarray) -> np.ndarray:
     """Zero-phase Gaussian smoothing of the posture over time (a batch tracker sees the
-    whole recording). states: (N, 38); the subject parameters are left alone."""
+    whole recording). states: (N, 38); the subject parameters are left alone. Each limb's
+    shoulder or hip angles are smoothed in one set along the trajectory (the same poses:
+    body.limits.unwrapped) and brought back within ``limits`` (4, 5, 2) rad."""
     if sigma_frames <= 0 or states.shape[0] < 3:
         return states
     r = int(np.ceil(3 * sigma_frames))
     k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_frames) ** 2)
     k /= k.sum()
-    x = states[:, :26]
+    x = unwrapped(states)[:, :26]
     pad = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)])
     out = states.copy()
     out[:, :26] = np.stack([np.convolve(pad[:, j], k, mode="valid") for j in range(26)], 1)
-    return out
+    return within_limits(out, limits)

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from ..body.limits import aligned, nearer_limits
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
 from ..likelihoods.accel import G, _accel_loglik, _accel_loglik_limbs
 from ..likelihoods.extent import extent_loglik
@@ -313,7 +314,7 @@ class Tracker:
             context.set_slots(slice(0, 3), g.torso_shapes(Rt, ot))
         clock = self._tick("torso", clock)
         # -- upper segments: the four limbs' filters side by side ----------------------
-        U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng)
+        U = propagate(self.p_upper, self.sig_upper, *self.lim_upper, rng, triples=True)
         R, o, end = g.upper_frames(Rt[0], ot[0], U)
         ll = self._accel_limbs(_UPPER, R, o, obs, dyn)
         if look:  # the lower segments ride along at their previous elbow/knee angles
@@ -339,7 +340,7 @@ class Tracker:
             dz = (U[:, :, 3:] - self.params0[:, None]) / (s.param_prior
                                                           * self.params_scale[:, None])
             ll -= 0.5 * (dz * dz).sum(axis=2)
-        xu, b = estimate(U, ll, s.estimator)
+        xu, b = self._upper_estimate(U, ll)
         ang = est[6:26].reshape(4, 5)
         ang[:, :3] = xu[:, :3]
         est[26:38] = xu[:, 3:].reshape(-1)
@@ -371,6 +372,22 @@ class Tracker:
         self.p_lower = V[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
         self._tick("forearms and shanks", clock)
         return est, conf
+
+    def _upper_estimate(self, U: np.ndarray, ll: np.ndarray):
+        """The four upper filters' estimates (4, 6) and best particles (4,) from particles
+        U (4, N, 6) and log-weights ll (4, N). The mean is taken with every particle's
+        shoulder or hip angles in the set nearer the best particle's (the same poses,
+        body.limits.aligned), then brought back within the limits."""
+        best = np.argmax(ll, axis=1)
+        if self.s.estimator == "map":
+            return estimate(U, ll, "map")
+        Ua = U.copy()
+        Ua[:, :, :3] = aligned(U[:, :, :3], U[_LIMBS, best, None, :3])
+        xu, b = estimate(Ua, ll, "mean")
+        lo, hi = self.lim_upper
+        for k in range(4):
+            xu[k, :3] = nearer_limits(xu[k, :3], np.stack([lo[k, :3], hi[k, :3]], -1))
+        return np.clip(xu, lo, hi), b
 
     def settle(self, obs: FrameInput, iterations: int):
         """Refine the start on one frame of a subject standing still: ``iterations`` steps

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads, njit, prange
 
+from ..body.limits import nearest_set
 from ..body.model import BodyModel
 from ..filter.geometry import PartGeometry, Shapes
 from ..jit import JIT
@@ -226,5 +227,7 @@ class Residuals:
         return r.reshape(r.shape[0], -1)
 
     def prior(self, states: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """(N, 26) the moved components around the filter's estimate ``start`` (26+,)."""
-        return (states[:, :MOVED] - start[:MOVED]) / self.prior_sd
+        """(N, 26) the moved components around the filter's estimate ``start`` (38,), each
+        limb's shoulder or hip angles around the set of start's nearer theirs (the same
+        pose: body.limits.nearest_set)."""
+        return (states[:, :MOVED] - nearest_set(states, start)[:, :MOVED]) / self.prior_sd

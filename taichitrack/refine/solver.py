@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..body.limits import within_limits
 from .observations import FrameObs
 from .reseed import Reseeder
 from .residuals import MOVED, Residuals
@@ -83,12 +84,9 @@ class Window:
         return len(self.obs)
 
     def clip(self, X: np.ndarray) -> np.ndarray:
-        """States (..., 38) with every joint angle inside its limits."""
-        X = X.copy()
-        for li in range(4):
-            k = slice(6 + 5 * li, 11 + 5 * li)
-            X[..., k] = np.clip(X[..., k], self.limits[li, :, 0], self.limits[li, :, 1])
-        return X
+        """States (..., 38) with every joint angle inside its limits (a shoulder's or hip's
+        angles in whichever of their two sets is nearer them: body.limits)."""
+        return within_limits(X, self.limits)
 
     def cost(self, X: np.ndarray, sigma_px: float) -> float:
         """Sum of squared residuals of the trajectory X (T, 38), the silhouette's at sd
