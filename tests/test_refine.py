@@ -261,6 +261,29 @@ def test_each_window_keeps_the_start_that_refines_best(sim):
     assert err["near"] < err["far"], err
 
 
+def test_starts_are_chosen_by_the_data_not_their_own_priors(sim, monkeypatch):
+    """Each start's prior is around that start, so the choice between starts leaves it
+    out: a refinement that ended at the truth far from its start (a large prior) beats
+    one that stayed at its start, 10 degrees off the truth (no prior at all). With the
+    prior counted it lost (checked below)."""
+    model, truth = sim["model"], sim["truth"]
+    far, off = truth.copy(), truth.copy()
+    far[:, [9, 10, 14, 15, *range(16, 26)]] += 1.2  # 69 degrees off: a large prior
+    off[:, 11:14] += 0.1  # the right shoulder 6 degrees off, smoothly
+    ends = {far.tobytes(): truth, off.tobytes(): off}  # start -> where it "refines" to
+    monkeypatch.setattr(Window, "refine", lambda self, X: ends[self.start.tobytes()].copy())
+    out = refine_states([off, far], lambda a, b: sim["masks"][a:b], model, sim["geom"],
+                        sim["fm"], sim["ok"], sim["observer"], sim["dt"], progress=False)
+    np.testing.assert_array_equal(out, truth)
+    win_far, win_off = _window(sim, far), _window(sim, off)
+    sigma = RefineSettings().sigmas_px[-1]
+    assert win_far.cost(truth, sigma) > win_off.cost(off, sigma)  # the prior would mislead
+    prior = sum(float((win_far.res.prior(truth[t:t + 1], far[t]) ** 2).sum())
+                for t in range(truth.shape[0]))
+    assert win_far.cost(truth, sigma, prior=False) == pytest.approx(
+        win_far.cost(truth, sigma) - prior, rel=1e-12)
+
+
 def test_with_starts_each_frame_reports_the_filter_run_its_window_kept(sim, monkeypatch):
     """--starts: a frame's confidence and passes are those of the filter run whose
     refinement its window kept (a stand-in refinement keeps run 1 for the first 5 frames

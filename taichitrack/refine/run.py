@@ -63,7 +63,8 @@ def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: Pa
     Args:
         starts: (T, 38) float64 the filter's estimate (session-wide subject parameters), or
             a list of such estimates (filter runs with other seeds, the same subject
-            parameters): each window refines every one and keeps the lowest cost.
+            parameters): each window refines every one and keeps the one whose data
+            cost least (the prior left out: each start's is around itself).
         masks: masks(start, stop) -> the (H, W) uint8 silhouettes (ideal image) of video
             frames [start, stop).
         model, geom: the subject's body model (with the session's mounting calibration)
@@ -91,7 +92,9 @@ def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: Pa
             X = states[start:stop].copy()
             X[: keep - start] = out[start:keep]  # the part the last window refined
             X = win.refine(X)
-            cost = win.cost(X, settings.sigmas_px[-1]) if len(starts) > 1 else 0.0
+            # the data's cost alone: each start's prior is around its own filter run
+            cost = (win.cost(X, settings.sigmas_px[-1], prior=False) if len(starts) > 1
+                    else 0.0)
             if best is None or cost < best[0]:
                 best = (cost, X, k)
         out[keep:keep_stop] = best[1][keep - start:keep_stop - start]

@@ -88,16 +88,17 @@ class Window:
         angles in whichever of their two sets is nearer them: body.limits)."""
         return within_limits(X, self.limits)
 
-    def cost(self, X: np.ndarray, sigma_px: float) -> float:
+    def cost(self, X: np.ndarray, sigma_px: float, prior: bool = True) -> float:
         """Sum of squared residuals of the trajectory X (T, 38), the silhouette's at sd
-        ``sigma_px`` (px)."""
+        ``sigma_px`` (px); ``prior`` False leaves the prior around the filter's estimate
+        out (the data's cost alone)."""
         c = sum(float((self.res.frame(o, X[t:t + 1], sigma_px) ** 2).sum())
                 for t, o in enumerate(self.obs))
         p, R = self.res.sensors(X)
         for t in range(1, self.n - 1):
             c += float((self.res.accel(p[t - 1:t + 2, None], R[t:t + 1], self.fm[t],
                                        self.ok[t]) ** 2).sum())
-        for t in range(self.n):
+        for t in range(self.n if prior else 0):
             c += float((self.res.prior(X[t:t + 1], self.start[t]) ** 2).sum())
         return c
 
