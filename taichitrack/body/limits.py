@@ -29,6 +29,8 @@ import numpy as np
 
 #: first state index of each limb's five angles (left arm, right arm, left leg, right leg)
 LIMB_ANGLES = (6, 11, 16, 21)
+#: (4, 3) state indices of each limb's shoulder or hip angles
+_TRIPLES = np.array([[o, o + 1, o + 2] for o in LIMB_ANGLES])
 
 
 def _wrap(x: np.ndarray) -> np.ndarray:
@@ -44,14 +46,15 @@ def other_triple(q: np.ndarray) -> np.ndarray:
 
 
 def _excess(q: np.ndarray, lim: np.ndarray) -> np.ndarray:
-    """(..., 3) angles, lim (3, 2) -> (...,) summed distance outside the limits, rad."""
-    return (np.maximum(lim[:, 0] - q, 0) + np.maximum(q - lim[:, 1], 0)).sum(-1)
+    """(..., 3) angles, lim (..., 3, 2) -> (...,) summed distance outside the limits, rad."""
+    return (np.maximum(lim[..., 0] - q, 0) + np.maximum(q - lim[..., 1], 0)).sum(-1)
 
 
 def nearer_limits(q: np.ndarray, lim: np.ndarray) -> np.ndarray:
     """(..., 3) shoulder or hip angles (rad) -> the same poses, each in its other set where
-    that set lies nearer the limits lim (3, 2) rad and has the smaller |flexion| (the way
-    out of the second set's corner, see above), otherwise its own. No clipping."""
+    that set lies nearer the limits lim (3, 2) rad (or (..., 3, 2), broadcast) and has
+    the smaller |flexion| (the way out of the second set's corner, see above), otherwise
+    its own. No clipping."""
     alt = other_triple(q)
     swap = (_excess(alt, lim) < _excess(q, lim)) & (np.abs(alt[..., 1]) < np.abs(q[..., 1]))
     return np.where(swap[..., None], alt, q)
@@ -73,19 +76,24 @@ def within_limits(states: np.ndarray, limits: np.ndarray) -> np.ndarray:
     when the other set is inside), then every angle is clipped; a set inside the limits
     is kept as it is."""
     X = np.array(states, dtype=np.float64, copy=True)
+    X[..., _TRIPLES] = nearer_limits(X[..., _TRIPLES], limits[:, :3])
     for li, o in enumerate(LIMB_ANGLES):
-        X[..., o:o + 3] = nearer_limits(X[..., o:o + 3], limits[li, :3])
         X[..., o:o + 5] = np.clip(X[..., o:o + 5], limits[li, :, 0], limits[li, :, 1])
     return X
 
 
 def nearest_set(states: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """centre (38,) repeated for states (N, 38), each limb's first three angles in the
-    set nearer that state's (squared distance in rad): (N, 38). A prior around ``centre``
-    then measures how far the pose moved, not how far its angles did."""
-    C = np.repeat(np.asarray(centre, np.float64)[None], states.shape[0], axis=0)
-    for o in LIMB_ANGLES:
-        C[:, o:o + 3] = aligned(C[:, o:o + 3], states[:, o:o + 3])
+    """centre (38,) repeated for states (N, 38), or one centre per state (N, 38), with each
+    limb's first three angles in the set nearer that state's (squared distance in rad):
+    (N, 38). A prior around ``centre`` then measures how far the pose moved, not how far
+    its angles did."""
+    C = np.array(np.broadcast_to(centre, states.shape), dtype=np.float64)
+    c = C[:, _TRIPLES]  # (N, 4, 3)
+    alt = other_triple(c)
+    q = states[:, _TRIPLES]
+    swap = ((alt - q) ** 2).sum(-1) < ((c - q) ** 2).sum(-1)  # (N, 4)
+    if swap.any():
+        C[:, _TRIPLES] = np.where(swap[..., None], alt, c)
     return C
 
 
@@ -95,6 +103,5 @@ def unwrapped(states: np.ndarray) -> np.ndarray:
     over time; ``within_limits`` brings them back."""
     X = np.array(states, dtype=np.float64, copy=True)
     for t in range(1, X.shape[0]):
-        for o in LIMB_ANGLES:
-            X[t, o:o + 3] = aligned(X[t, o:o + 3], X[t - 1, o:o + 3])
+        X[t, _TRIPLES] = aligned(X[t, _TRIPLES], X[t - 1, _TRIPLES])
     return X

@@ -85,11 +85,7 @@ def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.n
     x = particles + rng.standard_normal(particles.shape) * sigma
     if triples:
         lim = np.stack([lo[..., :3], hi[..., :3]], axis=-1)  # (3, 2) or (G, 3, 2)
-        if x.ndim == 2:
-            x[:, :3] = nearer_limits(x[:, :3], lim)
-        else:
-            for k in range(x.shape[0]):
-                x[k, :, :3] = nearer_limits(x[k, :, :3], lim[k])
+        x[..., :3] = nearer_limits(x[..., :3], lim if x.ndim == 2 else lim[:, None])
     if x.ndim == 2:
         _reflect_into(x, lo, hi)
     else:

@@ -378,15 +378,14 @@ class Tracker:
         U (4, N, 6) and log-weights ll (4, N). The mean is taken with every particle's
         shoulder or hip angles in the set nearer the best particle's (the same poses,
         body.limits.aligned), then brought back within the limits."""
-        best = np.argmax(ll, axis=1)
         if self.s.estimator == "map":
             return estimate(U, ll, "map")
+        best = np.argmax(ll, axis=1)
         Ua = U.copy()
         Ua[:, :, :3] = aligned(U[:, :, :3], U[_LIMBS, best, None, :3])
         xu, b = estimate(Ua, ll, "mean")
         lo, hi = self.lim_upper
-        for k in range(4):
-            xu[k, :3] = nearer_limits(xu[k, :3], np.stack([lo[k, :3], hi[k, :3]], -1))
+        xu[:, :3] = nearer_limits(xu[:, :3], np.stack([lo[:, :3], hi[:, :3]], axis=-1))
         return np.clip(xu, lo, hi), b
 
     def settle(self, obs: FrameInput, iterations: int):

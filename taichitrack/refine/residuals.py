@@ -227,7 +227,7 @@ class Residuals:
         return r.reshape(r.shape[0], -1)
 
     def prior(self, states: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """(N, 26) the moved components around the filter's estimate ``start`` (38,), each
-        limb's shoulder or hip angles around the set of start's nearer theirs (the same
-        pose: body.limits.nearest_set)."""
+        """(N, 26) the moved components around the filter's estimate ``start`` (38,), or
+        (N, 38) one per state, each limb's shoulder or hip angles around the set of
+        start's nearer theirs (the same pose: body.limits.nearest_set)."""
         return (states[:, :MOVED] - nearest_set(states, start)[:, :MOVED]) / self.prior_sd

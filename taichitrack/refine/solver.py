@@ -84,8 +84,9 @@ class Window:
         return len(self.obs)
 
     def clip(self, X: np.ndarray) -> np.ndarray:
-        """States (..., 38) with every joint angle inside its limits (a shoulder's or hip's
-        angles in whichever of their two sets is nearer them: body.limits)."""
+        """States (..., 38) with every joint angle inside its limits; a step out of the box
+        may take a shoulder's other set of angles for the same pose
+        (body.limits.within_limits)."""
         return within_limits(X, self.limits)
 
     def cost(self, X: np.ndarray, sigma_px: float, prior: bool = True) -> float:
@@ -98,8 +99,9 @@ class Window:
         for t in range(1, self.n - 1):
             c += float((self.res.accel(p[t - 1:t + 2, None], R[t:t + 1], self.fm[t],
                                        self.ok[t]) ** 2).sum())
-        for t in range(self.n if prior else 0):
-            c += float((self.res.prior(X[t:t + 1], self.start[t]) ** 2).sum())
+        if prior:
+            for r in self.res.prior(X, self.start):
+                c += float((r ** 2).sum())
         return c
 
     def normal_equations(self, X: np.ndarray, sigma_px: float):
@@ -130,9 +132,8 @@ class Window:
                 for j in range(i, 3):
                     H[t - 1 + i, j - i] += Js[i].T @ Js[j]
         w = 1.0 / self.res.prior_sd
-        for t in range(t_n):
-            H[t, 0] += np.diag(w * w)
-            g[t] += w * self.res.prior(X[t:t + 1], self.start[t])[0]
+        H[:, 0] += np.diag(w * w)
+        g += w * self.res.prior(X, self.start)
         return H, g
 
     def levenberg_marquardt(self, X: np.ndarray, iterations: int, sigma_px: float,
