@@ -398,7 +398,16 @@ def test_write_tracking_needs_a_session(tmp_path):
         write_tracking(tmp_path / "none.h5", *tracking_args(1))
 
 
-def test_signals_are_deferred_not_lost():
+@pytest.fixture
+def sigint_default():
+    """SIGINT at Python's default handler for the test, whatever this process inherited (a
+    job started in the background without job control inherits SIGINT ignored)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_signals_are_deferred_not_lost(sigint_default):
     inside = []
     with pytest.raises(KeyboardInterrupt):
         with deferred_signals():
@@ -407,6 +416,19 @@ def test_signals_are_deferred_not_lost():
             inside.append("finished")
     assert inside == ["finished"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_an_ignored_signal_stays_ignored(sigint_default):
+    """A process that ignores SIGINT (nohup, a background job) still ignores it after the
+    block: the signal that arrived inside is handed back to SIG_IGN, not raised."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    inside = []
+    with deferred_signals():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        inside.append("finished")
+    assert inside == ["finished"]
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
 
 def test_file_errors_survive_pickling():
