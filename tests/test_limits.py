@@ -182,7 +182,7 @@ def test_weighted_mean_over_both_sets(model):
     b, bb = tracker._upper_estimate(mixed, ll)
     np.testing.assert_array_equal(ba, bb)
     for k in range(4):
-        sa, sb = _with_triple(model, a[k, :3], 1), _with_triple(model, b[k, :3], 1)
+        sa, sb = _with_triple(model, a[k, :3], k), _with_triple(model, b[k, :3], k)
         np.testing.assert_allclose(model.joints(sb[None]), model.joints(sa[None]), atol=1e-9)
     np.testing.assert_allclose(a[:, 3:], b[:, 3:])
 

@@ -407,13 +407,19 @@ def sigint_default():
     signal.signal(signal.SIGINT, old)
 
 
+def _interrupted_block(inside: list) -> None:
+    """Run a deferred_signals block that sends itself SIGINT and then finishes (appends
+    to ``inside``)."""
+    with deferred_signals():
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        inside.append("finished")
+
+
 def test_signals_are_deferred_not_lost(sigint_default):
     inside = []
     with pytest.raises(KeyboardInterrupt):
-        with deferred_signals():
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.05)
-            inside.append("finished")
+        _interrupted_block(inside)
     assert inside == ["finished"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
@@ -423,10 +429,7 @@ def test_an_ignored_signal_stays_ignored(sigint_default):
     block: the signal that arrived inside is handed back to SIG_IGN, not raised."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     inside = []
-    with deferred_signals():
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)
-        inside.append("finished")
+    _interrupted_block(inside)
     assert inside == ["finished"]
     assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 

@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .state import limb_angles
+
 #: first state index of each limb's five angles (left arm, right arm, left leg, right leg)
-LIMB_ANGLES = (6, 11, 16, 21)
+LIMB_ANGLES = tuple(limb_angles(li).start for li in range(4))
 #: (4, 3) state indices of each limb's shoulder or hip angles
 _TRIPLES = np.array([[o, o + 1, o + 2] for o in LIMB_ANGLES])
 
