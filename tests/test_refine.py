@@ -358,8 +358,8 @@ def test_settings_refuse_what_cannot_run():
     for bad in ({"sigmas_px": ()}, {"sigmas_px": (4.0, 0.0)}, {"iterations": -1},
                 {"window": 20, "overlap": 10}, {"sigma_accel": 0.0}, {"step": float("nan")},
                 {"reseed_keep": 0}, {"reseed_uniform": 0}, {"reseed_margin": -1},
-                {"reseed_rounds": 0},
-                {"reseed_fit": 0.0}):
+                {"reseed_rounds": 0}, {"reseed_fit": 0.0}, {"reseed_accel": -0.1},
+                {"reseed_accel": 1.5}, {"reseed_accel": float("nan")}):
         with pytest.raises(ValueError):
             RefineSettings(**bad)
     assert TrackSettings(refine=True, starts=3).starts == 3
@@ -395,18 +395,26 @@ def test_viterbi2_keeps_the_current_state_on_a_tie():
     np.testing.assert_array_equal(viterbi2(U, A), np.zeros(4, np.int64))
 
 
-def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
+def _lost_arm(truth):
     """The truth with the right arm swung to another pose over frames 10-29 (shoulder
     abduction and flexion +60 degrees, elbow bent 60 more), as a filter that lost it
-    would leave it. Measured: the wrist 741 mm off there before and 181 mm after one
-    reseeding, the window's cost from 91308 to 6843 (the truth's: 510). Reseeding the
+    would leave it."""
+    lost = truth.copy()
+    lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])  # the right arm
+    return lost
+
+
+def test_reseeding_finds_a_lost_arm(sim):
+    """The lost arm of ``_lost_arm``. Measured: the wrist 741 mm off there before, 142 mm
+    after one reseeding and 95 mm after the block moves and Levenberg-Marquardt that
+    follow it in Window.refine (346 mm with those steps alone); the window's cost 91308
+    before, 140421 just after the choice (made frame by frame: the motion term is not in
+    it), 837 after those steps (2728 with them alone; the truth's: 510). Reseeding the
     truth itself changes nothing (its silhouette fits: no frame is searched)."""
     model, truth = sim["model"], sim["truth"]
     sigma = RefineSettings().sigmas_px[-1]
     win = _window(sim, truth)
-    lost = truth.copy()
-    lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])  # the right arm
-    lost = win.clip(lost)
+    lost = win.clip(_lost_arm(truth))
     out = Reseeder(win, np.random.default_rng(0)).run(lost, sigma)
 
     def wrist_mm(X):
@@ -415,15 +423,43 @@ def test_reseeding_finds_a_lost_arm_and_never_raises_the_cost(sim):
 
     assert wrist_mm(lost) > 500 and wrist_mm(out) < 0.4 * wrist_mm(lost), (
         wrist_mm(lost), wrist_mm(out))
-    assert win.cost(out, sigma) < 0.1 * win.cost(lost, sigma)
+    s = win.res.s
+    fitted = win.levenberg_marquardt(win.hop(out, s.hop_sweeps, sigma), s.iterations, sigma)
+    assert wrist_mm(fitted) < 0.2 * wrist_mm(lost)
+    assert win.cost(fitted, sigma) < 0.02 * win.cost(lost, sigma)
     np.testing.assert_array_equal(Reseeder(win, np.random.default_rng(0)).run(truth, sigma),
                                   truth)
+
+
+def test_the_choice_weighs_the_accelerometers_as_reseed_accel_says(sim):
+    """The right arm of ``_lost_arm`` reseeded from the same draws. At reseed_accel 1 the
+    choice is on the exact objective: the window's cost does not rise. At 0 every frame
+    takes the candidate whose own silhouette residuals and prior cost least, so no frame's
+    costs more than the one the accelerometers chose (and some frames choose otherwise:
+    the accelerometers did count at 1)."""
+    truth = sim["truth"]
+    sigma = RefineSettings().sigmas_px[-1]
+    out = {}
+    for w in (0.0, 1.0):
+        win = _window(sim, truth, RefineSettings(reseed_accel=w))
+        lost = win.clip(_lost_arm(truth))
+        out[w] = Reseeder(win, np.random.default_rng(0)).limb(lost, 1, sigma)
+    assert win.cost(out[1.0], sigma) <= win.cost(lost, sigma)
+
+    def own(X):  # (T,) each frame's silhouette residuals and prior
+        return np.array([(win.res.frame(win.obs[t], X[t:t + 1], sigma) ** 2).sum()
+                         + (win.res.prior(X[t:t + 1], win.start[t]) ** 2).sum()
+                         for t in range(X.shape[0])])
+
+    assert (own(out[0.0]) <= own(out[1.0]) + 1e-9).all()
+    assert not np.array_equal(out[0.0], out[1.0])
 
 
 def test_rounds_of_reseeding_draw_afresh_and_never_raise_the_cost(sim, monkeypatch):
     """Window.refine reseeds reseed_rounds times, round k with the draws of seed k; from
     the lost arm above (few candidates, to keep it quick), three rounds end no costlier
-    than one (measured 2124 both: here the first round finds the arm)."""
+    than one at reseed_accel 1, where every choice is on the exact objective (measured
+    2124 both: here the first round finds the arm)."""
     from taichitrack.refine import solver
 
     truth = sim["truth"]
@@ -435,11 +471,11 @@ def test_rounds_of_reseeding_draw_afresh_and_never_raise_the_cost(sim, monkeypat
             super().__init__(win, rng)
 
     monkeypatch.setattr(solver, "Reseeder", Recording)
-    lost = truth.copy()
-    lost[10:30, 11:16] += np.radians([60.0, 60.0, 0.0, 60.0, 0.0])
+    lost = _lost_arm(truth)
     costs = {}
     for rounds in (1, 3):
-        s = RefineSettings(reseed_rounds=rounds, reseed_uniform=8, reseed_local=8)
+        s = RefineSettings(reseed_rounds=rounds, reseed_uniform=8, reseed_local=8,
+                           reseed_accel=1.0)
         win = _window(sim, truth, s)
         costs[rounds] = win.cost(win.refine(win.clip(lost)), s.sigmas_px[-1])
     assert seeds == [0, 0, 1, 2]

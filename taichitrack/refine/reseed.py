@@ -12,11 +12,17 @@ stays. Here, for one limb at a time:
    carries on through frames whose silhouette cannot tell), ranked by that frame's
    silhouette residuals and the limb's prior, and kept when their elbow or wrist (knee or
    ankle) lies apart from every better one;
-2. one choice per frame among the candidates and the current angles is made for the
-   whole window by dynamic programming over pairs of frames, on the exact objective:
-   each frame's residuals and prior (Residuals.frame, Residuals.prior) and the limb's two
-   accelerometers over every three frames (Residuals.accel; the other sensors do not
-   change). The current angles are always a choice, so the window's cost never rises.
+2. one choice per frame among the candidates and the current angles, by each frame's
+   residuals and prior (Residuals.frame, Residuals.prior). With ``reseed_accel`` > 0 the
+   limb's two accelerometers over every three frames count too, weighted by it
+   (Residuals.accel; the other sensors do not change), and the choice is made for the
+   whole window by dynamic programming over pairs of frames; at 1 that is the exact
+   objective, and as the current angles are always a choice the window's cost never
+   rises. The default is 0: the 30 Hz readings of fast swings and heel strikes, which the
+   second difference of 10 fps positions cannot follow, made the true arm cost more than
+   a wrong one that fits the silhouette far worse (docs/method.md, "Reseeding by the
+   silhouette"); the accelerometers then act in the Levenberg-Marquardt steps that
+   follow the reseeding, which can leave the exact cost above the one before it.
 """
 
 from __future__ import annotations
@@ -163,8 +169,11 @@ class Reseeder:
             r = res.frame(win.obs[t], c, sigma_px)
             p = res.prior(c, win.start[t])
             U[t, :c.shape[0]] = (r * r).sum(1) + (p * p).sum(1)
-        A = self._accel(S, li)
-        choice = viterbi2(U, A)
+        w = res.s.reseed_accel
+        if w > 0.0:
+            choice = viterbi2(U, w * self._accel(S, li))
+        else:  # nothing links the frames: each frame's own best (the first on a tie)
+            choice = np.argmin(U, axis=1)
         return S[np.arange(t_n), choice]
 
     def poorly_fit(self, X: np.ndarray, sigma_px: float) -> np.ndarray:

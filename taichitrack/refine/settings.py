@@ -17,6 +17,10 @@ class RefineSettings:
         limb the filter left a few pixels away, the narrower one fits it.
     reseed_*: the global search for each limb over a window that follows the stages
         (refine.reseed): it finds what the stages cannot reach, a limb the filter lost.
+    reseed_accel: how much the limb's accelerometers weigh in the reseeding's choice: 1 as
+        in the objective; 0 (default) each frame's candidate chosen by its silhouette
+        residuals and prior alone, the accelerometers left to the Levenberg-Marquardt
+        steps that follow (docs/method.md, "Reseeding by the silhouette").
     """
 
     sigmas_px: tuple = (6.0, 4.0)
@@ -36,8 +40,9 @@ class RefineSettings:
     reseed_local_deg: float = 12.0  # sd of the latter, degrees
     reseed_keep: int = 5            # candidates kept per limb and frame (and the current)
     reseed_distinct_m: float = 0.08  # a kept candidate's elbow or wrist this far from others
-    reseed_fit: float = 20.0        # frames whose silhouette residuals sum to more are searched
+    reseed_fit: float = 10.0        # frames whose silhouette residuals sum to more are searched
     reseed_margin: int = 2          # and this many frames either side of them
+    reseed_accel: float = 0.0       # weight of the limb's accelerometers in the choice (0-1)
     window: int = 120               # frames refined together (memory stays flat)
     overlap: int = 10               # frames shared with the neighbouring window, each side
     step: float = 1e-4              # finite-difference step, m or rad
@@ -56,7 +61,10 @@ class RefineSettings:
         if self.window < 3 or not 0 <= self.overlap < self.window // 2:
             raise ValueError(f"window {self.window} must be at least 3 and overlap "
                              f"{self.overlap} under half of it")
+        if not 0.0 <= self.reseed_accel <= 1.0:
+            raise ValueError(f"reseed_accel must be in [0, 1], got {self.reseed_accel!r}")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, float) and not (np.isfinite(v) and v > 0):
+            if (isinstance(v, float) and f.name != "reseed_accel"
+                    and not (np.isfinite(v) and v > 0)):
                 raise ValueError(f"{f.name} must be a positive number, got {v!r}")

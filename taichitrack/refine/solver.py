@@ -221,8 +221,9 @@ class Window:
         """Every stage of the settings' schedule (block moves, then Levenberg-Marquardt),
         then ``reseed_rounds`` rounds of reseeding (refine.reseed) at the last stage's sd,
         round k drawing its candidates from seed k, each that changed anything followed by
-        block moves and Levenberg-Marquardt again. Every step only ever lowers the cost;
-        the draws are seeded, so the result is deterministic."""
+        block moves and Levenberg-Marquardt again. Every step but the reseeding's choice
+        only ever lowers the cost (that choice too with ``reseed_accel`` = 1:
+        refine.reseed); the draws are seeded, so the result is deterministic."""
         s = self.res.s
         for sigma in s.sigmas_px:
             X = self.hop(X, s.hop_sweeps, sigma)
