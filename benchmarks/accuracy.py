@@ -16,14 +16,16 @@ from .common import MOCAP, SimSpec, md_table, num
 #: The tracker configurations compared (TrackSettings keywords).
 CONFIGS = {
     "default": {"method": "default", "use_accel": True},
+    "filter": {"method": "default", "use_accel": True, "refine": "off"},
     "no-accel": {"method": "default", "use_accel": False},
     "no-video": {"method": "default", "use_video": False},
     "paper": {"method": "paper", "use_accel": True},
-    "refine": {"method": "default", "use_accel": True, "refine": True},
-    "refine-3": {"method": "default", "use_accel": True, "refine": True, "starts": 3},
+    "refine": {"method": "default", "use_accel": True, "refine": "all"},
+    "refine-3": {"method": "default", "use_accel": True, "refine": "all", "starts": 3},
 }
-#: The refined configurations, each with a verdict line.
-REFINED = ("refine", "refine-3")
+#: The configurations refined otherwise than the default (or not at all), each with a
+#: verdict line.
+REFINED = ("filter", "refine", "refine-3")
 #: Issue 4's target for the suite's mean MPJPE, mm.
 SUITE_GOAL_MM = 30.0
 #: Particles per part of the error-against-cost sweep (default method; the section's own
@@ -142,6 +144,7 @@ def summarize(rows: list[dict]) -> dict:
                         for g, m in means.items()}
         out["paper_ratio"] = {g: m["paper"]["mpjpe_mm"] / m["default"]["mpjpe_mm"]
                               for g, m in means.items()}
+        out["paper_worse"] = sum(r["runs"]["paper"]["mpjpe_mm"] > v for r, v in zip(ok, d))
         out["novideo_ratio"] = {g: m["no-video"]["mpjpe_mm"] / m["default"]["mpjpe_mm"]
                                 for g, m in means.items()}
         nv = [r["runs"]["no-video"]["mpjpe_mm"] for r in ok]
@@ -225,10 +228,13 @@ def render(res: dict) -> str:
         f"Simulated sessions (seed {res['seed']}, 10 fps, 320×240, simulator defaults) of "
         f"every built-in motion and {clips}, {length}; tracked with {res['particles']} "
         "particles per part, tracker seed " f"{res['seed']}. Columns: **default** = "
-        "`--method default` with the accelerometers and the camera, **no-accel** = "
-        "`--no-accel` (camera only), **no-video** = `--no-video` (accelerometers only), "
-        "**paper** = `--method paper`. Errors are over all frames against the simulator's "
-        "ground truth; means are over motions (unweighted).")
+        "`taichitrack track` as it is (`--method default` with the accelerometers and the "
+        "camera, the windows the filter fits poorly refined), **filter** = `--no-refine` "
+        "(the filter alone), **no-accel** = `--no-accel` (camera only; refined likewise), "
+        "**no-video** = `--no-video` (accelerometers only: nothing to refine against), "
+        "**paper** = `--method paper` (never refined), **refine** = `--refine` (every "
+        "window), **refine-3** = `--refine --starts 3`. Errors are over all frames against "
+        "the simulator's ground truth; means are over motions (unweighted).")
     lines.append("")
     head = ["motion", "source", "frames", *CONFIGS, "no-accel ÷ default",
             "no-video ÷ default", f"default ≤ {GOAL_MM:.0f} mm"]
@@ -311,8 +317,10 @@ def _verdicts(summ) -> list[str]:
     fail = summ["goal_fail"]
     per = f"holds on {len(summ['goal_pass'])} of {n} motions" + \
         (f" (not on {', '.join(fail)})" if fail else "")
+    suite = means["all"]["default"]["mpjpe_mm"]
     out = [f"- **MPJPE ≤ {GOAL_MM:.0f} mm** (default method with accelerometers): mean over "
-           + "; ".join(parts) + f"; per motion it {per}."]
+           + "; ".join(parts) + f"; per motion it {per}. Suite goal ≤ {SUITE_GOAL_MM:.0f} mm "
+           + ("holds" if suite <= SUITE_GOAL_MM else "does not hold") + "."]
     r = summ["ratio"]
     clearly = r["all"] >= CLEARLY_WORSE
     groups = ", ".join(f"{g} {r[g]:.2f}" for g in shown if g != "all")
@@ -332,8 +340,10 @@ def _verdicts(summ) -> list[str]:
     p = summ["paper_ratio"]
     out.append(f"- **Paper's method** vs default: mean MPJPE ratio paper ÷ default = "
                f"{p['all']:.2f} (" + ", ".join(f"{g} {p[g]:.2f}" for g in shown if g != "all")
-               + ").")
-    what = {"refine": "`--refine` (the default method, then the trajectory refined against "
+               + f"); the default is better on {summ['paper_worse']} of {n} motions.")
+    what = {"filter": "`--no-refine` (the filter alone: the default until 2026-12-22; the "
+                      "default now refines the windows it fits poorly)",
+            "refine": "`--refine` (the default method, then the trajectory refined against "
                       "the whole recording)",
             "refine-3": "`--refine --starts 3` (three filter runs refined, window by window "
                         "the best fit kept)"}

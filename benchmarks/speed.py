@@ -41,7 +41,7 @@ def _timed(session, particles: int, seed: int, max_frames=None):
         wall = time.perf_counter() - t0
     n = int(res.states.shape[0])
     return {"particles": particles, "frames": n, "wall_s": wall, "fps": n / wall,
-            "other_cpus": cpu.other_cores,
+            "other_cpus": cpu.other_cores, "refined_frames": res.refined_frames,
             "timings": {k: float(v) for k, v in res.timings.items()}}, res
 
 
@@ -184,8 +184,10 @@ STAGES = (
     ("forearms and shanks filters", lambda r, t: t["filter: forearms and shanks"]),
     ("other filter work", lambda r, t: t["filter"] + t["init"] - t["filter: torso"]
      - t["filter: upper arms and thighs"] - t["filter: forearms and shanks"]),
+    ("refinement (judging the fit; refining where it is poor)",
+     lambda r, t: t.get("refine", 0.0)),
     ("setup and the rest", lambda r, t: r["wall_s"] - t["decode"] - t["silhouette"]
-     - t["filter"] - t["init"]),
+     - t["filter"] - t["init"] - t.get("refine", 0.0)),
     ("writing results", lambda r, t: r["write_s"]),
 )
 
@@ -219,7 +221,11 @@ def _stage_table(res: dict) -> list[str]:
         "over all passes over a frame and including the first frame's settling "
         "iterations); *other filter work* is the rest of the filter's and the first "
         "frame's initialisation time (each pass's set-up and mirror headings, forward "
-        "kinematics of the estimates, the initial-pose search); *setup and the rest* the "
+        "kinematics of the estimates, the initial-pose search); *refinement* is the "
+        "default's check of the filter's fit, window by window (every third frame's "
+        "silhouette residuals), and the refinement of the windows it fits poorly (frames "
+        "refined at each count: " + ", ".join(str(r.get("refined_frames", "?")) for r in runs)
+        + "); *setup and the rest* the "
         "rest of the wall time (background model fit, accelerometer resampling, smoothing, "
         "joints); *writing results* is `write_tracking`, what `taichitrack track` does "
         "last, timed by the benchmark on a throw-away copy of the session (best of as many "

@@ -347,6 +347,7 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--refine", "--no-video"], ["--refine", "--no-video"]),
     (["--starts", "2"], ["--starts", "--refine"]),
     (["--refine", "--starts", "0"], ["--starts"]),
+    (["--no-refine", "--starts", "2"], ["--starts", "--refine"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
@@ -364,10 +365,24 @@ def test_track_max_frames_stores_a_prefix(session, copy_of):
     assert json.loads(ok("info", path, "--json").stdout)["tracked"] is True
 
 
+def test_track_refines_by_default_only_what_the_filter_fits_poorly(session, copy_of):
+    """The filter fits these 12 frames (the 90th percentile of their silhouette sums is
+    under poor_fit), so by default nothing is refined: the result is --no-refine's, bit
+    for bit, and the summary says so; the stored settings say which was asked for."""
+    path = copy_of(session)
+    default = invoke("track", path, "--particles", "20", "--max-frames", "12")
+    assert default.exit_code == 0 and "0 refined" in default.stderr, default.stderr
+    states = tracking_state(path)
+    assert json.loads(ok("evaluate", path, "--json").stdout)["settings"]["refine"] is None
+    ok("track", path, "--particles", "20", "--max-frames", "12", "--no-refine", "--quiet")
+    np.testing.assert_array_equal(tracking_state(path), states)
+    assert json.loads(ok("evaluate", path, "--json").stdout)["settings"]["refine"] == "off"
+
+
 def test_track_refine_stores_a_refined_result(session, copy_of):
     path = copy_of(session)
     want = recorded(path)
-    ok("track", path, "--particles", "20", "--max-frames", "12", "--quiet")
+    ok("track", path, "--particles", "20", "--max-frames", "12", "--no-refine", "--quiet")
     plain = tracking_state(path)
     ok("track", path, "--particles", "20", "--max-frames", "12", "--refine", "--quiet")
     refined = tracking_state(path)
@@ -375,7 +390,7 @@ def test_track_refine_stores_a_refined_result(session, copy_of):
     assert not np.array_equal(refined[:, :26], plain[:, :26])
     np.testing.assert_array_equal(refined[:, 26:], plain[:, 26:])  # one skeleton, kept
     settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
-    assert settings["refine"] is True and settings["starts"] == 1
+    assert settings["refine"] == "all" and settings["starts"] == 1
     assert recorded(path) == want
     ok("track", path, "--particles", "20", "--max-frames", "12", "--refine", "--starts", "2",
        "--quiet")

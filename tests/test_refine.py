@@ -77,6 +77,11 @@ def _limbs_turned(truth, rng, sd_deg, frames=slice(None)):
     return out
 
 
+def _masks(sim):
+    """The ``masks`` argument of refine.run.refine: the simulated frames' silhouettes."""
+    return lambda frames: [sim["masks"][i] for i in frames]
+
+
 def _mpjpe_mm(model, states, joints):
     return float(np.linalg.norm(model.joints(states) - joints, axis=-1).mean() * 1000)
 
@@ -227,7 +232,7 @@ def test_refinement_pulls_a_perturbed_trajectory_back(sim):
     start[:, :3] += rng.normal(0, 0.03, (n, 3))
     start[:, 3:ND] += np.radians(rng.normal(0, 10, (n, ND - 3)))
     before = _mpjpe_mm(model, start, sim["true_joints"])
-    out = refine_states(start, lambda a, b: sim["masks"][a:b], model, sim["geom"], sim["fm"],
+    out = refine_states(start, _masks(sim), model, sim["geom"], sim["fm"],
                         sim["ok"], sim["observer"], sim["dt"], progress=False)
     after = _mpjpe_mm(model, out, sim["true_joints"])
     np.testing.assert_array_equal(out[:, ND:], start[:, ND:])
@@ -246,14 +251,14 @@ def test_each_window_keeps_the_start_that_refines_best(sim):
     far[:, 6:ND] += np.radians(rng.normal(0, 40, (n, ND - 6)))
 
     def refine(starts):
-        return refine_states(starts, lambda a, b: sim["masks"][a:b], model, sim["geom"],
+        return refine_states(starts, _masks(sim), model, sim["geom"],
                              sim["fm"], sim["ok"], sim["observer"], sim["dt"], progress=False)
 
     alone = {k: refine(x) for k, x in (("near", near), ("far", far))}
     both = refine([far, near])
     np.testing.assert_array_equal(both, refine([near, far]))
     np.testing.assert_array_equal(both, alone["near"])
-    kept = refine_with_source([far, near], lambda a, b: sim["masks"][a:b], model,
+    kept = refine_with_source([far, near], _masks(sim), model,
                               sim["geom"], sim["fm"], sim["ok"], sim["observer"], sim["dt"],
                               progress=False).kept
     np.testing.assert_array_equal(kept, np.ones(n, np.int64))  # the near one, every frame
@@ -272,7 +277,7 @@ def test_starts_are_chosen_by_the_data_not_their_own_priors(sim, monkeypatch):
     off[:, 11:14] += 0.1  # the right shoulder 6 degrees off, smoothly
     ends = {far.tobytes(): truth, off.tobytes(): off}  # start -> where it "refines" to
     monkeypatch.setattr(Window, "refine", lambda self, X: ends[self.start.tobytes()].copy())
-    out = refine_states([off, far], lambda a, b: sim["masks"][a:b], model, sim["geom"],
+    out = refine_states([off, far], _masks(sim), model, sim["geom"],
                         sim["fm"], sim["ok"], sim["observer"], sim["dt"], progress=False)
     np.testing.assert_array_equal(out, truth)
     win_far, win_off = _window(sim, far), _window(sim, off)
@@ -292,14 +297,14 @@ def test_with_starts_each_frame_reports_the_filter_run_its_window_kept(sim, monk
 
     def stand_in(session, starts, *args, **kwargs):
         kept = np.where(np.arange(starts[0].shape[0]) < 5, 1, 0)
-        return Refined(starts[0], kept)
+        return Refined(starts[0], kept, np.ones(kept.size, bool))
 
-    settings = TrackSettings(particles=20, seed=0)
+    settings = TrackSettings(particles=20, seed=0, refine="off")
     with Session.open(sim["path"]) as s:
         runs = [track_session(s, replace(settings, seed=k), progress=False, max_frames=12)
                 for k in (0, 1)]
         monkeypatch.setattr(filter_run, "_refine", stand_in)
-        out = track_session(s, replace(settings, refine=True, starts=2), progress=False,
+        out = track_session(s, replace(settings, refine="all", starts=2), progress=False,
                             max_frames=12)
     assert not np.array_equal(runs[0].confidence[:5], runs[1].confidence[:5])
     for field in ("confidence", "passes"):
@@ -352,17 +357,64 @@ def test_settings_refuse_what_cannot_run():
     with pytest.raises(ValueError, match="starts"):
         TrackSettings(starts=2)  # more than one start without refining
     with pytest.raises(ValueError, match="starts"):
-        TrackSettings(refine=True, starts=0)
+        TrackSettings(refine="all", starts=0)
     with pytest.raises(ValueError, match="camera"):
-        TrackSettings(refine=True, use_video=False)
+        TrackSettings(refine="all", use_video=False)
+    with pytest.raises(ValueError, match="camera"):
+        TrackSettings(refine="poor", use_video=False)
+    with pytest.raises(ValueError, match="starts"):
+        TrackSettings(refine="poor", starts=2)  # the starts compete in every window
+    with pytest.raises(ValueError, match="refine must be"):
+        TrackSettings(refine=True)
     for bad in ({"sigmas_px": ()}, {"sigmas_px": (4.0, 0.0)}, {"iterations": -1},
                 {"window": 20, "overlap": 10}, {"sigma_accel": 0.0}, {"step": float("nan")},
                 {"reseed_keep": 0}, {"reseed_uniform": 0}, {"reseed_margin": -1},
                 {"reseed_rounds": 0}, {"reseed_fit": 0.0}, {"reseed_accel": -0.1},
-                {"reseed_accel": 1.5}, {"reseed_accel": float("nan")}):
+                {"reseed_accel": 1.5}, {"reseed_accel": float("nan")}, {"poor_step": 0},
+                {"poor_fit": 0.0}):
         with pytest.raises(ValueError):
             RefineSettings(**bad)
-    assert TrackSettings(refine=True, starts=3).starts == 3
+    assert TrackSettings(refine="all", starts=3).starts == 3
+
+
+def test_which_windows_a_method_refines():
+    from taichitrack.filter.settings import TrackSettings
+
+    assert TrackSettings().refine_windows == "poor"  # taichitrack's method, by default
+    assert TrackSettings(use_accel=False).refine_windows == "poor"
+    assert TrackSettings(method="paper").refine_windows == "off"  # as published
+    assert TrackSettings(use_video=False).refine_windows == "off"  # nothing to refine with
+    for mode in ("all", "poor", "off"):
+        assert TrackSettings(refine=mode).refine_windows == mode
+    assert TrackSettings(method="paper", refine="all").refine_windows == "all"
+
+
+def test_only_the_windows_the_start_fits_poorly_are_refined(sim):
+    """poorly_fit_only, windows of 20 frames: [0, 20) kept [0, 16), [12, 32) kept
+    [16, 28), [24, 40) kept [28, 40). The truth fits its silhouettes (the 90th percentile
+    of its frames' silhouette sums, every third frame, measured at 3.4 / 5.8 / 5.1 in
+    the three windows, against poor_fit 85): it comes back bit for bit, no frame
+    refined. Turned 40 degrees (sd) in every angle from frame 20 on (3.4 / 2107 / 3147),
+    only the windows that hold such frames are refined, and the error falls."""
+    model, truth = sim["model"], sim["truth"]
+    n = truth.shape[0]
+    far = _limbs_turned(truth, np.random.default_rng(3), 40.0, slice(20, None))
+    s = RefineSettings(window=20, overlap=4)
+
+    def run(start):
+        return refine_with_source(start, _masks(sim), model, sim["geom"], sim["fm"],
+                                  sim["ok"], sim["observer"], sim["dt"], s, progress=False,
+                                  poorly_fit_only=True)
+
+    kept = run(truth)
+    np.testing.assert_array_equal(kept.states, truth)
+    assert not kept.refined.any()
+    some = run(far)
+    np.testing.assert_array_equal(some.refined, np.arange(n) >= 16)
+    np.testing.assert_array_equal(some.states[:16], far[:16])
+    before, after = (_mpjpe_mm(model, x[20:], sim["true_joints"][20:])
+                     for x in (far, some.states))
+    assert after < 0.5 * before, (before, after)
 
 
 # -- reseeding -----------------------------------------------------------------------------

@@ -24,9 +24,10 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               help="estimate per part: eq 18 MAP particle or the weighted mean")
 @click.option("--no-accel", is_flag=True, help="ablation: ignore the accelerometers")
 @click.option("--no-video", is_flag=True, help="ablation: ignore the camera")
-@click.option("--refine", is_flag=True,
-              help="then refine the whole trajectory against the recording (slower, more "
-                   "accurate in fast movements; docs/method.md)")
+@click.option("--refine/--no-refine", default=None,
+              help="refine the whole trajectory against the recording afterwards (slower, "
+                   "more accurate) / the filter alone; by default only the stretches the "
+                   "filter fits poorly are refined (docs/method.md)")
 @click.option("--starts", default=1, show_default=True, type=click.IntRange(min=1),
               help="with --refine: track N times (seeds SEED, SEED+1, ...) and keep, window "
                    "by window, the refined trajectory that fits the recording best")
@@ -50,7 +51,8 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         raise click.UsageError("--starts needs --refine (it chooses between refined runs)")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
-                             use_video=not no_video, refine=refine, starts=starts)
+                             use_video=not no_video, starts=starts,
+                             refine={True: "all", False: "off", None: None}[refine])
     with Session.open(session) as s:
         helper = warmup.start()  # on a cold Numba cache only
         try:
@@ -65,8 +67,8 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         n = res.states.shape[0]
         again = int((res.passes > 1).sum())
         click.echo(f"tracked {n} frames in {res.elapsed_s:.2f} s "
-                   f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again) "
-                   f"-> {session}", err=True)
+                   f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again, "
+                   f"{res.refined_frames} refined) -> {session}", err=True)
 
 
 @click.command()

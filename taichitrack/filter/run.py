@@ -26,7 +26,8 @@ from .tracker import FrameInput, Tracker
 @dataclass
 class TrackResult:
     """states (N, 38), joints (N, 15, 3) m world, confidence (N, 9) in [0, 1], passes (N,)
-    int the tracker's passes over each frame (Tracker.step)."""
+    int the tracker's passes over each frame (Tracker.step), refined_frames how many of
+    the N frames the refinement took (TrackSettings.refine_windows)."""
 
     states: np.ndarray
     joints: np.ndarray
@@ -35,6 +36,7 @@ class TrackResult:
     settings: TrackSettings
     elapsed_s: float
     timings: dict = field(default_factory=dict)
+    refined_frames: int = 0         # frames whose window the refinement took
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -65,19 +67,22 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         k = max(3, int(round(settings.reference_hold_s / dt)))
         model.mount_R = calibrate_mounting(model.mount_R, acc.f[:k], acc.valid[:k],
                                            acc.sat[:k])
-    starts = settings.starts if settings.refine else 1
+    mode = settings.refine_windows
+    starts = settings.starts if mode == "all" else 1
     runs = [_filter(session, replace(settings, seed=settings.seed + k), model, geom, observer,
                     acc, dt, n, timings, progress, "track" if starts == 1 else
                     f"track {k + 1}/{starts}") for k in range(starts)]
     states, conf, passes, tracker = runs[0]
     states = smooth_states(session_wide_params(states), settings.smoothing, model.limits)
-    if settings.refine:
+    refined_frames = 0
+    if mode != "off":
         t_r = time.perf_counter()
         others = [smooth_states(session_wide_params(r[0]), settings.smoothing, model.limits)
                   for r in runs[1:]]
         refined = _refine(session, [states, *others], model, geom, observer, acc, settings,
-                          dt, progress)
+                          dt, progress, poorly_fit_only=mode == "poor")
         states, frames = refined.states, np.arange(n)
+        refined_frames = int(refined.refined.sum())
         # each frame reports the filter run its window's refinement started from
         conf = np.stack([r[1] for r in runs])[refined.kept, frames]
         passes = np.stack([r[2] for r in runs])[refined.kept, frames]
@@ -85,7 +90,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
-                       timings)
+                       timings, refined_frames)
 
 
 def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc):
@@ -128,11 +133,13 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
     return states, conf, passes, tracker
 
 
-def _refine(session, starts, model, geom, observer, acc, settings, dt, progress):
-    """``--refine``: the filter's trajectories (each (n, 38), the first the result's seed)
-    refined against the whole recording, window by window the best fit kept; all share
-    the median of their session-wide subject parameters (one skeleton). Returns
-    refine.run.Refined (the states and the run each frame comes from)."""
+def _refine(session, starts, model, geom, observer, acc, settings, dt, progress,
+            poorly_fit_only):
+    """The filter's trajectories (each (n, 38), the first the result's seed) refined
+    against the whole recording, window by window the best fit kept (with
+    ``poorly_fit_only`` only the windows the first fits poorly); all share the median of
+    their session-wide subject parameters (one skeleton). Returns refine.run.Refined (the
+    states, the run each frame comes from, the frames refined)."""
     n = starts[0].shape[0]
     params = np.median([s[0, 26:] for s in starts], axis=0)
     starts = [np.concatenate([s[:, :26], np.broadcast_to(params, (n, 12))], 1) for s in starts]
@@ -142,10 +149,11 @@ def _refine(session, starts, model, geom, observer, acc, settings, dt, progress)
     else:
         fm, ok = np.zeros((n, 9, 3)), np.zeros((n, 9), bool)
 
-    def masks(start, stop):
-        return [observer.mask(f) for _i, _t, f in session.iter_video_frames(start, stop)]
+    def masks(frames: range):
+        return [observer.mask(session.video_frame(i)) for i in frames]
 
-    return refine(starts, masks, model, geom, fm, ok, observer, dt, progress=progress)
+    return refine(starts, masks, model, geom, fm, ok, observer, dt, progress=progress,
+                  poorly_fit_only=poorly_fit_only)
 
 
 def _start_state(model, geom, sil, settings):

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 METHODS = ("default", "paper")
+REFINE = ("all", "poor", "off")
 
 
 @dataclass(frozen=True)
@@ -19,6 +20,10 @@ class TrackSettings:
     term with the second difference of the sensor position, eq 18 MAP estimate);
     "default" = taichitrack's method (adds the coverage term that penalises observed
     silhouette pixels no body part explains; see docs/method.md).
+
+    refine: "all" refines the whole trajectory against the recording afterwards
+    (``--refine``), "poor" only the windows the filter fits poorly, "off" none; None =
+    the method's own ("poor" for taichitrack's with the camera, else "off").
     """
 
     particles: int = 500
@@ -57,8 +62,8 @@ class TrackSettings:
     noise_lower_deg: float = 7.0
     noise_param_m: float = 0.0015
     param_prior: float = 0.05       # sd of the subject parameters around the subject file
-    refine: bool = False            # refine the trajectory against the whole recording
-    starts: int = 1                 # with refine: filter runs (seeds seed, seed + 1, ...)
+    refine: str | None = None       # "all" | "poor" | "off" windows refined; None = own
+    starts: int = 1                 # with refine "all": filter runs (seeds seed, seed + 1..)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -67,10 +72,12 @@ class TrackSettings:
             raise ValueError(f"particles must be at least 2, got {self.particles}")
         if not (self.use_accel or self.use_video):
             raise ValueError("--no-accel and --no-video together leave nothing to track with")
-        if self.starts < 1 or (self.starts > 1 and not self.refine):
-            raise ValueError(f"starts must be at least 1, and more than 1 only with refine; "
-                             f"got {self.starts}")
-        if self.refine and not self.use_video:
+        if self.refine not in (None, *REFINE):
+            raise ValueError(f"refine must be one of {REFINE} or None, got {self.refine!r}")
+        if self.starts < 1 or (self.starts > 1 and self.refine != "all"):
+            raise ValueError(f"starts must be at least 1, and more than 1 only with refine "
+                             f"'all'; got {self.starts}")
+        if self.refine in ("all", "poor") and not self.use_video:
             raise ValueError("--refine needs the camera (it cannot be used with --no-video)")
         if self.torso_drift is not None and not 0 <= self.torso_drift < 1:
             raise ValueError(f"torso_drift must be in [0, 1), got {self.torso_drift!r}")
@@ -101,6 +108,12 @@ class TrackSettings:
         if value is not None:
             return type(default)(value)
         return default if self.method == "default" else paper
+
+    @property
+    def refine_windows(self) -> str:
+        """Which windows the refinement takes: "all", "poor" or "off" (``refine``)."""
+        return self.refine or ("poor" if self.method == "default" and self.use_video
+                               else "off")
 
     @property
     def estimator(self) -> str:

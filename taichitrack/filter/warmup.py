@@ -23,7 +23,8 @@ import numpy as np
 
 #: (module, kernel) the helper compiles, the most costly first: the kernels of the limbs'
 #: stages, about 40 % of the tracker's compile time, all first needed after the rest (the
-#: tracker compiles any the helper has not finished when it gets there)
+#: tracker compiles any the helper has not finished when it gets there), then the
+#: silhouette residuals with which the refinement judges the filter's fit at the end
 LATE = (
     ("taichitrack.body.kernels", "_upper_frames_limbs"),
     ("taichitrack.body.kernels", "_lower_frames_limbs"),
@@ -34,6 +35,8 @@ LATE = (
     ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
     ("taichitrack.filter.particles", "_systematic_resample_groups"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
+    ("taichitrack.refine.residuals", "_outside_distance"),
+    ("taichitrack.refine.residuals", "_cover_distance"),
 )
 
 
@@ -114,6 +117,21 @@ def warm(n: int = 8) -> None:
     tracker._accel_limbs(_UPPER, R, o, obs, False)
     _systematic_resample_groups(rng.normal(size=(4, n)), rng.random(4))
     geom.limbs_upper_capsules(o, end)
+    _silhouette_residuals(model, geom)
+
+
+def _silhouette_residuals(model, geom) -> None:
+    """The refinement's silhouette residuals of one state (refine.run.fitted_well) against
+    a blank frame."""
+    from ..likelihoods.extent import SilhouetteExtent
+    from ..refine.observations import FrameObs
+    from ..refine.residuals import Residuals
+    from ..refine.settings import RefineSettings
+
+    mask = np.zeros((geom.cam.height, geom.cam.width), np.uint8)
+    obs = FrameObs(mask.astype(np.float32), np.zeros((1, 2)), SilhouetteExtent(mask))
+    Residuals(model, geom, RefineSettings(), 0.1).silhouette_cost(
+        obs, model.reference_state(), 4.0)
 
 
 if __name__ == "__main__":

@@ -184,8 +184,7 @@ class Reseeder:
             self._fit = (sigma_px, np.full_like(X, np.nan), np.zeros(win.n))
         _, seen, sums = self._fit
         for t in np.flatnonzero((X != seen).any(axis=1)):  # the frames not yet summed so
-            r = win.res.silhouette(win.obs[t], X[t:t + 1], sigma_px)
-            sums[t] = float((r * r).sum())
+            sums[t] = win.res.silhouette_cost(win.obs[t], X[t], sigma_px)
             seen[t] = X[t]
         bad = sums > s.reseed_fit
         out = bad.copy()

@@ -184,6 +184,12 @@ class Residuals:
         sh = self.geom.segment_shapes(*self.model.segments(states))
         return self._silhouette(obs, sh, sigma_px)
 
+    def silhouette_cost(self, obs: FrameObs, state: np.ndarray, sigma_px: float) -> float:
+        """The sum of one state's (38,) squared ``silhouette`` residuals against one frame
+        (squared sds): about 1-15 where the state fits the silhouette."""
+        r = self.silhouette(obs, state[None], sigma_px)
+        return float((r * r).sum())
+
     def _silhouette(self, obs: FrameObs, sh: Shapes, sigma_px: float) -> np.ndarray:
         n = sh.ra.shape[1]
         outside = np.empty((n, sh.ra.shape[0] * _ALONG.size * _ACROSS.size))

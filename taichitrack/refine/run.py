@@ -42,22 +42,33 @@ def session_readings(session, video_t: np.ndarray, valid: np.ndarray, dt: float)
 @dataclass(frozen=True)
 class Refined:
     """states: (T, 38) float64 the refined trajectory; kept: (T,) int64 the start (index
-    into ``refine``'s starts) whose refinement each frame's window kept."""
+    into ``refine``'s starts) whose refinement each frame's window kept; refined: (T,)
+    bool the frames whose window was refined (all of them unless ``poorly_fit_only``)."""
 
     states: np.ndarray
     kept: np.ndarray
+    refined: np.ndarray
 
 
-def refine_states(starts, masks: Callable[[int, int], list], model: BodyModel,
+def fitted_well(res: Residuals, obs: list, states: np.ndarray, sigma_px: float) -> bool:
+    """Whether the 90th percentile of the frames' silhouette residual sums (squared sds at
+    ``sigma_px``, px) of states (K, 38) against obs (K FrameObs) is at most
+    ``res.s.poor_fit``: the filter's estimate needs no refinement there."""
+    sums = [res.silhouette_cost(o, x, sigma_px) for o, x in zip(obs, states)]
+    return float(np.percentile(sums, 90)) <= res.s.poor_fit
+
+
+def refine_states(starts, masks: Callable[[range], list], model: BodyModel,
                   geom: PartGeometry, fm: np.ndarray, ok: np.ndarray, observer, dt: float,
                   settings: RefineSettings | None = None, progress: bool = True) -> np.ndarray:
     """``refine(...).states``: the (T, 38) refined trajectory alone."""
     return refine(starts, masks, model, geom, fm, ok, observer, dt, settings, progress).states
 
 
-def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: PartGeometry,
+def refine(starts, masks: Callable[[range], list], model: BodyModel, geom: PartGeometry,
            fm: np.ndarray, ok: np.ndarray, observer, dt: float,
-           settings: RefineSettings | None = None, progress: bool = True) -> Refined:
+           settings: RefineSettings | None = None, progress: bool = True,
+           poorly_fit_only: bool = False) -> Refined:
     """The filter's trajectory refined against the whole recording.
 
     Args:
@@ -65,17 +76,19 @@ def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: Pa
             a list of such estimates (filter runs with other seeds, the same subject
             parameters): each window refines every one and keeps the one whose data
             cost least (the prior left out: each start's is around itself).
-        masks: masks(start, stop) -> the (H, W) uint8 silhouettes (ideal image) of video
-            frames [start, stop).
+        masks: masks(frames) -> the (H, W) uint8 silhouettes (ideal image) of the video
+            frames in the range ``frames``.
         model, geom: the subject's body model (with the session's mounting calibration)
             and its projection.
         fm, ok: (T, 9, 3) readings m/s^2 and (T, 9) bool (session_readings); ok all False
             leaves the accelerometers out.
         observer: the session's SilhouetteObserver.
         dt: video frame period, s.
+        poorly_fit_only: refine only the windows the first start does not fit well
+            (``fitted_well`` on every ``poor_step``-th frame); the others keep it as it is.
     Returns:
-        Refined: the (T, 38) float64 refined states (subject parameters unchanged) and
-        which start each frame comes from.
+        Refined: the (T, 38) float64 refined states (subject parameters unchanged),
+        which start each frame comes from and which frames were refined.
     """
     settings = settings or RefineSettings()
     starts = [starts] if isinstance(starts, np.ndarray) else list(starts)
@@ -83,9 +96,18 @@ def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: Pa
     out = starts[0].copy()
     n = out.shape[0]
     kept = np.zeros(n, np.int64)
+    refined = np.zeros(n, bool)
+    sigma = settings.sigmas_px[-1]
     bar = tqdm(total=n, desc="refine", unit="frame", disable=not progress, leave=False)
     for start, stop, keep, keep_stop in windows(n, settings.window, settings.overlap):
-        obs = [FrameObs.from_mask(m, observer) for m in masks(start, stop)]
+        if poorly_fit_only:
+            some = range(start, stop, settings.poor_step)
+            obs = [FrameObs.from_mask(m, observer) for m in masks(some)]
+            if fitted_well(res, obs, starts[0][some.start:some.stop:some.step], sigma):
+                bar.update(keep_stop - keep)
+                continue  # ``out`` holds the first start there already
+        obs = [FrameObs.from_mask(m, observer) for m in masks(range(start, stop))]
+        refined[keep:keep_stop] = True
         best = None
         for k, states in enumerate(starts):
             win = Window(res, obs, fm[start:stop], ok[start:stop], states[start:stop])
@@ -93,12 +115,11 @@ def refine(starts, masks: Callable[[int, int], list], model: BodyModel, geom: Pa
             X[: keep - start] = out[start:keep]  # the part the last window refined
             X = win.refine(X)
             # the data's cost alone: each start's prior is around its own filter run
-            cost = (win.cost(X, settings.sigmas_px[-1], prior=False) if len(starts) > 1
-                    else 0.0)
+            cost = win.cost(X, sigma, prior=False) if len(starts) > 1 else 0.0
             if best is None or cost < best[0]:
                 best = (cost, X, k)
         out[keep:keep_stop] = best[1][keep - start:keep_stop - start]
         kept[keep:keep_stop] = best[2]
         bar.update(keep_stop - keep)
     bar.close()
-    return Refined(out, kept)
+    return Refined(out, kept, refined)

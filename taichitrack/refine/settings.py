@@ -21,6 +21,11 @@ class RefineSettings:
         in the objective; 0 (default) each frame's candidate chosen by its silhouette
         residuals and prior alone, the accelerometers left to the Levenberg-Marquardt
         steps that follow (docs/method.md, "Reseeding by the silhouette").
+    poor_fit, poor_step: what ``track`` does by default (refine.run.refine with
+        ``poorly_fit_only``): a window is refined only when the 90th percentile of its
+        frames' silhouette residual sums (squared sds at the last stage's sd), the
+        filter's estimate against every ``poor_step``-th frame, exceeds ``poor_fit``
+        (docs/method.md, "Refining where the filter fits poorly").
     """
 
     sigmas_px: tuple = (6.0, 4.0)
@@ -43,6 +48,8 @@ class RefineSettings:
     reseed_fit: float = 10.0        # frames whose silhouette residuals sum to more are searched
     reseed_margin: int = 2          # and this many frames either side of them
     reseed_accel: float = 0.0       # weight of the limb's accelerometers in the choice (0-1)
+    poor_fit: float = 85.0          # by default only windows fitted worse than this refine
+    poor_step: int = 3              # every this many frames' fit decides it
     window: int = 120               # frames refined together (memory stays flat)
     overlap: int = 10               # frames shared with the neighbouring window, each side
     step: float = 1e-4              # finite-difference step, m or rad
@@ -56,6 +63,8 @@ class RefineSettings:
                self.reseed_rounds) < 1:
             raise ValueError("reseed_uniform, reseed_local, reseed_keep and reseed_rounds "
                              "must be at least 1")
+        if self.poor_step < 1:
+            raise ValueError(f"poor_step must be at least 1, got {self.poor_step}")
         if self.reseed_margin < 0:
             raise ValueError(f"reseed_margin must be at least 0, got {self.reseed_margin}")
         if self.window < 3 or not 0 <= self.overlap < self.window // 2:
