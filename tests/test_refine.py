@@ -389,6 +389,26 @@ def test_which_windows_a_method_refines():
     assert TrackSettings(method="paper", refine="all").refine_windows == "all"
 
 
+def test_the_fit_test_scales_with_the_image_width():
+    """fitted_well's threshold is for 320 px wide images: the same sums (squared px) on a
+    640 px wide image are a misfit half the size in the scene, a quarter of the sum."""
+    from types import SimpleNamespace
+
+    from taichitrack.refine.run import fitted_well
+
+    def res(width, sums):
+        it = iter(sums)
+        return SimpleNamespace(geom=SimpleNamespace(cam=SimpleNamespace(width=width)),
+                               s=RefineSettings(), silhouette_cost=lambda o, x, sg: next(it))
+
+    def fits(width, top):  # ten frames, the 90th percentile of their sums is ``top``
+        return fitted_well(res(width, [1.0] * 8 + [top, top]), [None] * 10,
+                           np.zeros((10, 38)), 4.0)
+
+    assert fits(320, 85.0) and not fits(320, 300.0)  # poor_fit 85
+    assert fits(640, 300.0) and not fits(640, 400.0)  # 75 and 100 at 320 px
+
+
 def test_only_the_windows_the_start_fits_poorly_are_refined(sim):
     """poorly_fit_only, windows of 20 frames: [0, 20) kept [0, 16), [12, 32) kept
     [16, 28), [24, 40) kept [28, 40). The truth fits its silhouettes (the 90th percentile

@@ -50,12 +50,20 @@ class Refined:
     refined: np.ndarray
 
 
+#: image width (px) at which RefineSettings.poor_fit was measured
+POOR_FIT_WIDTH = 320
+
+
 def fitted_well(res: Residuals, obs: list, states: np.ndarray, sigma_px: float) -> bool:
     """Whether the 90th percentile of the frames' silhouette residual sums (squared sds at
     ``sigma_px``, px) of states (K, 38) against obs (K FrameObs) is at most
-    ``res.s.poor_fit``: the filter's estimate needs no refinement there."""
+    ``res.s.poor_fit``: the filter's estimate needs no refinement there. The sums are in
+    squared pixels, so on images wider than POOR_FIT_WIDTH they are scaled by the square
+    of the width ratio (a misfit of the same size in the scene: at 640x480 the unscaled
+    sums measured 4.4 and 6.8 times those at 320x240 on circling and tai-chi)."""
     sums = [res.silhouette_cost(o, x, sigma_px) for o, x in zip(obs, states)]
-    return float(np.percentile(sums, 90)) <= res.s.poor_fit
+    scale = (POOR_FIT_WIDTH / res.geom.cam.width) ** 2
+    return float(np.percentile(sums, 90)) * scale <= res.s.poor_fit
 
 
 def refine_states(starts, masks: Callable[[range], list], model: BodyModel,
