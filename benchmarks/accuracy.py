@@ -24,8 +24,8 @@ CONFIGS = {
     "refine-3": {"method": "default", "use_accel": True, "refine": "all", "starts": 3},
 }
 #: The configurations refined otherwise than the default (or not at all), each with a
-#: verdict line.
-REFINED = ("filter", "refine", "refine-3")
+#: verdict line of its own.
+OTHER_REFINING = ("filter", "refine", "refine-3")
 #: Issue 4's target for the suite's mean MPJPE, mm.
 SUITE_GOAL_MM = 30.0
 #: Particles per part of the error-against-cost sweep (default method; the section's own
@@ -149,7 +149,7 @@ def summarize(rows: list[dict]) -> dict:
                                 for g, m in means.items()}
         nv = [r["runs"]["no-video"]["mpjpe_mm"] for r in ok]
         out["novideo_worse"] = sum(b > a for a, b in zip(d, nv))
-        for c in REFINED:
+        for c in OTHER_REFINING:
             rf = [r["runs"][c]["mpjpe_mm"] for r in ok]
             out[f"{c}_fail"] = [r["label"] for r, v in zip(ok, rf) if v > GOAL_MM]
             out[f"{c}_better"] = sum(b < a for a, b in zip(d, rf))
@@ -347,7 +347,7 @@ def _verdicts(summ) -> list[str]:
                       "the whole recording)",
             "refine-3": "`--refine --starts 3` (three filter runs refined, window by window "
                         "the best fit kept)"}
-    for c in REFINED:
+    for c in OTHER_REFINING:
         rf, suite = summ[f"{c}_fail"], means["all"][c]["mpjpe_mm"]
         out.append(f"- **{what[c]}**: mean MPJPE " + "; ".join(
                        f"{g} {num(means[g][c]['mpjpe_mm'])} mm" for g in shown)

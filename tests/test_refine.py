@@ -410,8 +410,8 @@ def test_the_fit_test_scales_with_the_image_width():
 
 
 def test_only_the_windows_the_start_fits_poorly_are_refined(sim):
-    """poorly_fit_only, windows of 20 frames: [0, 20) kept [0, 16), [12, 32) kept
-    [16, 28), [24, 40) kept [28, 40). The truth fits its silhouettes (the 90th percentile
+    """poorly_fit_only, windows of 20 frames over the 41: [0, 20) kept [0, 16), [12, 32)
+    kept [16, 28), [24, 41) kept [28, 41). The truth fits its silhouettes (the 90th percentile
     of its frames' silhouette sums, every third frame, measured at 3.4 / 5.8 / 5.1 in
     the three windows, against poor_fit 85): it comes back bit for bit, no frame
     refined. Turned 40 degrees (sd) in every angle from frame 20 on (3.4 / 2107 / 3147),
@@ -421,15 +421,26 @@ def test_only_the_windows_the_start_fits_poorly_are_refined(sim):
     far = _limbs_turned(truth, np.random.default_rng(3), 40.0, slice(20, None))
     s = RefineSettings(window=20, overlap=4)
 
+    asked = []  # every frame index the refinement asks a silhouette for
+
+    def masks(frames):
+        asked.extend(frames)
+        return _masks(sim)(frames)
+
     def run(start):
-        return refine_with_source(start, _masks(sim), model, sim["geom"], sim["fm"],
+        return refine_with_source(start, masks, model, sim["geom"], sim["fm"],
                                   sim["ok"], sim["observer"], sim["dt"], s, progress=False,
                                   poorly_fit_only=True)
 
     kept = run(truth)
     np.testing.assert_array_equal(kept.states, truth)
     assert not kept.refined.any()
+    assert n == 41 and len(asked) == 7 + 7 + 6  # every third frame of each window
+    asked.clear()
     some = run(far)
+    # the first window's 7 frames, then every frame of the two refined windows once: the
+    # frames the test observed are not observed again
+    assert len(asked) == 7 + 20 + 17 and len(set(asked[7:27])) == 20
     np.testing.assert_array_equal(some.refined, np.arange(n) >= 16)
     np.testing.assert_array_equal(some.states[:16], far[:16])
     before, after = (_mpjpe_mm(model, x[20:], sim["true_joints"][20:])

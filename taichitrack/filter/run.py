@@ -149,7 +149,7 @@ def _refine(session, starts, model, geom, observer, acc, settings, dt, progress,
     else:
         fm, ok = np.zeros((n, 9, 3)), np.zeros((n, 9), bool)
 
-    def masks(frames: range):
+    def masks(frames: list):
         return [observer.mask(session.video_frame(i)) for i in frames]
 
     return refine(starts, masks, model, geom, fm, ok, observer, dt, progress=progress,

@@ -58,22 +58,22 @@ def fitted_well(res: Residuals, obs: list, states: np.ndarray, sigma_px: float) 
     """Whether the 90th percentile of the frames' silhouette residual sums (squared sds at
     ``sigma_px``, px) of states (K, 38) against obs (K FrameObs) is at most
     ``res.s.poor_fit``: the filter's estimate needs no refinement there. The sums are in
-    squared pixels, so on images wider than POOR_FIT_WIDTH they are scaled by the square
-    of the width ratio (a misfit of the same size in the scene: at 640x480 the unscaled
+    squared pixels, so on images of another width than POOR_FIT_WIDTH they are scaled by
+    the square of the width ratio (a misfit of the same size in the scene: at 640x480 the unscaled
     sums measured 4.4 and 6.8 times those at 320x240 on circling and tai-chi)."""
     sums = [res.silhouette_cost(o, x, sigma_px) for o, x in zip(obs, states)]
     scale = (POOR_FIT_WIDTH / res.geom.cam.width) ** 2
     return float(np.percentile(sums, 90)) * scale <= res.s.poor_fit
 
 
-def refine_states(starts, masks: Callable[[range], list], model: BodyModel,
+def refine_states(starts, masks: Callable[[list], list], model: BodyModel,
                   geom: PartGeometry, fm: np.ndarray, ok: np.ndarray, observer, dt: float,
                   settings: RefineSettings | None = None, progress: bool = True) -> np.ndarray:
     """``refine(...).states``: the (T, 38) refined trajectory alone."""
     return refine(starts, masks, model, geom, fm, ok, observer, dt, settings, progress).states
 
 
-def refine(starts, masks: Callable[[range], list], model: BodyModel, geom: PartGeometry,
+def refine(starts, masks: Callable[[list], list], model: BodyModel, geom: PartGeometry,
            fm: np.ndarray, ok: np.ndarray, observer, dt: float,
            settings: RefineSettings | None = None, progress: bool = True,
            poorly_fit_only: bool = False) -> Refined:
@@ -85,7 +85,7 @@ def refine(starts, masks: Callable[[range], list], model: BodyModel, geom: PartG
             parameters): each window refines every one and keeps the one whose data
             cost least (the prior left out: each start's is around itself).
         masks: masks(frames) -> the (H, W) uint8 silhouettes (ideal image) of the video
-            frames in the range ``frames``.
+            frames whose indices the list ``frames`` holds, in its order.
         model, geom: the subject's body model (with the session's mounting calibration)
             and its projection.
         fm, ok: (T, 9, 3) readings m/s^2 and (T, 9) bool (session_readings); ok all False
@@ -107,14 +107,20 @@ def refine(starts, masks: Callable[[range], list], model: BodyModel, geom: PartG
     refined = np.zeros(n, bool)
     sigma = settings.sigmas_px[-1]
     bar = tqdm(total=n, desc="refine", unit="frame", disable=not progress, leave=False)
+    def observe(seen: dict, frames: list) -> None:  # each frame decoded and observed once
+        todo = [i for i in frames if i not in seen]
+        seen.update(zip(todo, (FrameObs.from_mask(m, observer) for m in masks(todo))))
+
     for start, stop, keep, keep_stop in windows(n, settings.window, settings.overlap):
+        seen: dict = {}
         if poorly_fit_only:
-            some = range(start, stop, settings.poor_step)
-            obs = [FrameObs.from_mask(m, observer) for m in masks(some)]
-            if fitted_well(res, obs, starts[0][some.start:some.stop:some.step], sigma):
+            some = list(range(start, stop, settings.poor_step))
+            observe(seen, some)
+            if fitted_well(res, [seen[i] for i in some], starts[0][some], sigma):
                 bar.update(keep_stop - keep)
                 continue  # ``out`` holds the first start there already
-        obs = [FrameObs.from_mask(m, observer) for m in masks(range(start, stop))]
+        observe(seen, list(range(start, stop)))
+        obs = [seen[i] for i in range(start, stop)]
         refined[keep:keep_stop] = True
         best = None
         for k, states in enumerate(starts):
