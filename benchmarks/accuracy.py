@@ -68,19 +68,16 @@ def jobs(spec: SimSpec, particles: int, seed: int, sweep=()) -> list:
 
 
 def one_thread_in_workers() -> bool:
-    """In a worker process of the pool, give Numba's parallel kernels one thread (returns
-    whether it did). The workers already fill the cores; OpenMP threads spin-waiting beside
-    other busy processes slow a worker down many times over (measured on this project's
-    2-core machine under load: one 81-frame session in 11.9 s with 2 threads, 0.8 s with
-    one). Results do not depend on the thread count: every kernel's result is that of its
-    serial loop."""
+    """In a worker process of the pool, run the kernels on one thread (taichitrack.threads;
+    returns whether it did): the workers already fill the cores. Results do not depend on
+    the thread count: every kernel's result is that of its serial loop."""
     import multiprocessing
 
     if multiprocessing.parent_process() is None:
         return False
-    import numba
+    from taichitrack import threads
 
-    numba.set_num_threads(1)
+    threads.set_count(1)
     return True
 
 
@@ -110,9 +107,9 @@ def track_task(path: str, config: str, particles: int, seed: int) -> dict:
 
 
 def _threads() -> int:
-    import numba
+    from taichitrack import threads
 
-    return int(numba.get_num_threads())
+    return threads.count()
 
 
 # -- summary and report -------------------------------------------------------------------------

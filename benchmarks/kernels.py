@@ -129,7 +129,6 @@ def _oracles(nv):
         "_torso_into": (lambda a: (nv.torso_shapes, a[:7]), None),
         "_limbs_into": (lambda a: (limbs, a), None),
         "_body_into": (lambda a: (nv.body_shapes, a[:8]), None),
-        "_body_into_threads": (lambda a: (nv.body_shapes, a[:8]), None),
         "_capsules_into": (lambda a: (nv.capsule, a[:6]), None),
         "_sole_bottom": (lambda a: (nv.sole_bottom, sole(*a)), None),
         "_claimable_cells": (lambda a: (nv.claimable_cells, a[:9]), None),
@@ -162,7 +161,6 @@ BINDINGS = (
     ("taichitrack.likelihoods.shapes", "_torso_into"),
     ("taichitrack.likelihoods.shapes", "_limbs_into"),
     ("taichitrack.likelihoods.shapes", "_body_into"),
-    ("taichitrack.likelihoods.shapes", "_body_into_threads"),
     ("taichitrack.likelihoods.shapes", "_carry"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
     ("taichitrack.likelihoods.shapes", "_sole_bottom"),
@@ -201,6 +199,7 @@ class _Recorder:
         self.step_s = {}          # frame -> seconds in Tracker.step
         self.method_s = {}        # frame -> seconds in the likelihood methods
         self.frame_end = {}       # frame -> perf_counter at the end of its step
+        self.inside = False       # a recorded call is running
 
     def active(self) -> bool:
         return self.window[0] <= self.frame < self.window[1]
@@ -246,13 +245,19 @@ def _instrumented(rec: _Recorder):
 
 
 def _recording(rec, name, fn):
+    """``fn`` recording its calls, but not those it makes itself (``_span_score_threads``
+    runs ``_span_score`` on slices of its batch, on two threads): each kernel call once."""
     def wrapper(*args):
-        if not rec.active():
+        if not rec.active() or rec.inside:
             return fn(*args)
         kept = _copies(args)
-        t0 = time.perf_counter()
-        out = fn(*args)
-        rec.calls.append((rec.frame, name, kept, time.perf_counter() - t0))
+        rec.inside = True
+        try:
+            t0 = time.perf_counter()
+            out = fn(*args)
+            rec.calls.append((rec.frame, name, kept, time.perf_counter() - t0))
+        finally:
+            rec.inside = False
         return out
     return wrapper
 
@@ -330,7 +335,6 @@ def _hypotheses(name, args) -> int | None:
               "_torso_into": lambda a: a[1].shape[0],
               "_limbs_into": lambda a: a[2].shape[0] * a[2].shape[1],
               "_body_into": lambda a: a[1].shape[0],
-              "_body_into_threads": lambda a: a[1].shape[0],
               "_capsules_into": lambda a: a[0].shape[0],
               "_sole_bottom": lambda a: a[1].shape[0],
               "_systematic_resample": lambda a: a[0].shape[0],

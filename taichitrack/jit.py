@@ -1,19 +1,12 @@
-"""Numba settings in one place. Every kernel is ``@njit(**JIT)``: compiled, cached, no
-object-mode fallback (``njit`` never falls back to Python)."""
+"""Numba settings in one place. Every kernel is ``@njit(**JIT)`` or ``@eager(...)``:
+compiled, cached, no object-mode fallback (``njit`` never falls back to Python)."""
 
 from __future__ import annotations
 
 import os
 
+from numba import njit
 from numba import types as _t
-
-#: GNU OpenMP (Numba's parallel kernels here) spins idle threads for 300,000 rounds before
-#: sleeping; beside any other busy process the spinning threads take the CPUs from each
-#: other: two trackers side by side on 2 cores ran at 22 frames/s each against 100 alone.
-#: With 10,000 they ran at 55 each, alone at 98. Read when OpenMP loads (on the first
-#: parallel call), so it is set here, before any kernel runs; the environment overrides it.
-SPIN_COUNT = "10000"
-os.environ.setdefault("GOMP_SPINCOUNT", SPIN_COUNT)
 
 JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -30,3 +23,17 @@ I4_2 = _t.Array(_t.int32, 2, "A")
 I8_1, I8_2 = _t.Array(_t.int64, 1, "A"), _t.Array(_t.int64, 2, "A")
 U1_3 = _t.Array(_t.uint8, 3, "A")
 f8, i8, b1 = _t.float64, _t.int64, _t.boolean
+
+#: set to "1" in the environment of the cold-start helper (filter.warmup): there kernels
+#: declared with ``eager`` compile when first called, like the others
+LAZY_ENV = "TAICHITRACK_LAZY_KERNELS"
+
+
+def eager(*signatures):
+    """``njit(**JIT)`` compiled for these signatures (tuples of argument types) when the
+    module is imported, or loaded from the cache then, and for no others (a call of other
+    types converts to them). In the cold-start helper (LAZY_ENV) it compiles on first call
+    instead: the helper compiles only what the tracker needs last, and a kernel it does
+    not call would be compiled at import by both processes at once."""
+    lazy = os.environ.get(LAZY_ENV) == "1"
+    return njit(**JIT) if lazy else njit(list(signatures), **JIT)

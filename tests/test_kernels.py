@@ -4,6 +4,7 @@ import naive
 import numpy as np
 import pytest
 
+from taichitrack import threads
 from taichitrack.body.kernels import (
     _chain_rotations,
     _limb_origins,
@@ -224,10 +225,11 @@ def test_span_score_threads_match_the_serial_kernel(rng):
     want = np.zeros((n, 3))
     _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
                 np.zeros((15, 20), np.int64), 1, want, False)
-    for threads in (1, 2, 3, 7):
+    for n_threads, n_stamps in ((1, 1), (2, 2), (3, 3), (7, 7), (3, 2)):
         got = np.zeros((n, 3))
-        _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
-                            np.zeros((threads, 15, 20), np.int64), 1, got, False)
+        with threads.using(n_threads):
+            _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of,
+                                True, 2, np.zeros((n_stamps, 15, 20), np.int64), 1, got, False)
         np.testing.assert_array_equal(got, want)
 
 
@@ -410,18 +412,22 @@ def test_extent_cost(rng, clipped):
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
-def test_openmp_threads_spin_briefly_unless_told_otherwise():
-    """taichitrack.jit shortens GNU OpenMP's spin-wait (beside another busy process the
-    default spinning slowed tracking 4x on 2 cores); a value in the environment wins."""
-    import os
+def test_tracking_never_starts_numbas_thread_team(tmp_path):
+    """No kernel is a Numba parallel one (each cost 1-1.6 s of compile on a cold start):
+    the kernels share a batch among Python threads (taichitrack.threads), and tracking a
+    session never starts Numba's threading layer."""
+    import shutil
     import subprocess
     import sys
+    from pathlib import Path
 
-    code = "import os, taichitrack.jit; print(os.environ['GOMP_SPINCOUNT'])"
-    env = {k: v for k, v in os.environ.items() if k != "GOMP_SPINCOUNT"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+    path = tmp_path / "s.h5"
+    shutil.copy(Path(__file__).parents[1] / "sample_data" / "tai-chi.h5", path)
+    code = ("import sys; from numba.np.ufunc import parallel; "
+            "from taichitrack.cli import main\n"
+            "try:\n    main(['track', sys.argv[1], '--quiet', '--max-frames', '20'])\n"
+            "except SystemExit as e:\n    assert not e.code, e.code\n"
+            "print(parallel._is_initialized)")
+    out = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True,
                          text=True, check=True).stdout.strip()
-    assert out == "10000"
-    out = subprocess.run([sys.executable, "-c", code], env={**env, "GOMP_SPINCOUNT": "7"},
-                         capture_output=True, text=True, check=True).stdout.strip()
-    assert out == "7"
+    assert out.splitlines()[-1] == "False"

@@ -50,7 +50,7 @@ def test_segments_batch_matches_one_at_a_time(rng):
 
 
 def test_body_shapes(rng):
-    x = _states(rng, 130)  # enough for the threaded kernel
+    x = _states(rng, 130)
     x[7, 0:3] = CAM.center_world + [0.02, 0.0, -0.9]  # the pelvis at the camera: behind
     seg = MODEL.segments(x)
     got = GEOM.segment_shapes(*seg)
@@ -58,12 +58,6 @@ def test_body_shapes(rng):
         np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-9)
     assert got.round_ends.tolist() == [False] + [True] * 14
     assert (got.ra[:, 7] == -1).any()
-    for threads in (1, 3):
-        out = [np.zeros_like(v) for v in (got.a, got.b, got.ra, got.rb)]
-        S._body_into_threads(*seg, GEOM.dims, CAM.R, CAM.t, CAM.K, CAM.center_world, *out,
-                             threads)
-        for g, w in zip(out, (got.a, got.b, got.ra, got.rb)):
-            np.testing.assert_array_equal(g, w)
 
 
 def test_torso_shapes_are_the_body_slots(rng):

@@ -7,9 +7,9 @@ Private kernels; each has a NumPy twin in tests/naive.py. Rotations are (3, 3) f
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from ..jit import F1, F2, F3, JIT
+from ..jit import F1, F2, F3, JIT, eager
 
 
 @njit(**JIT)
@@ -33,7 +33,7 @@ def _torso_rotations(euler):
     return out
 
 
-@njit([(F2, F3, F1, F2)], **JIT)
+@eager((F2, F3, F1, F2))
 def _chain_rotations(R_base, consts, signs, q):
     """R_base Rz(s1 q1) M1 Rz(s2 q2) M2 ... Rz(sk qk) Mk for every particle.
 
@@ -150,30 +150,30 @@ def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
     return R, o, _segment_ends(o, R, np.full(n, length))
 
 
-@njit(parallel=True, **JIT)
+@njit(**JIT)
 def _upper_frames_limbs(R_base, o_base, sides, consts, signs, x):
-    """``_upper_frames`` of L limbs at once, a limb per thread: sides (L,), signs (L, 3),
+    """``_upper_frames`` of L limbs at once: sides (L,), signs (L, 3),
     x (L, N, 6) -> R (L, N, 3, 3), o (L, N, 3), end (L, N, 3)."""
     L, n = x.shape[0], x.shape[1]
     R = np.empty((L, n, 3, 3))
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
-    for k in prange(L):
+    for k in range(L):
         Rk, ok, ek = _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k])
         _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
     return R, o, end
 
 
-@njit(parallel=True, **JIT)
+@njit(**JIT)
 def _lower_frames_limbs(R_upper, lower_base, consts, signs, o_lower, lengths, q):
-    """``_lower_frames`` of L limbs at once, a limb per thread: R_upper (L, 3, 3), signs
+    """``_lower_frames`` of L limbs at once: R_upper (L, 3, 3), signs
     (L, 2), o_lower (L, 3), lengths (L,), q (L, N, 2) -> R (L, N, 3, 3), o (L, N, 3),
     end (L, N, 3)."""
     L, n = q.shape[0], q.shape[1]
     R = np.empty((L, n, 3, 3))
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
-    for k in prange(L):
+    for k in range(L):
         Rk, ok, ek = _lower_frames(R_upper[k], lower_base, consts, signs[k], o_lower[k],
                                    lengths[k], q[k])
         _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
@@ -191,10 +191,9 @@ def _copy_frames(R, o, end, R_out, o_out, end_out):
                 R_out[i, r, c] = R[i, r, c]
 
 
-@njit(parallel=True, **JIT)
+@njit(**JIT)
 def _carry_lower(R_up, o_lo, M, lengths):
-    """Lower segments carried rigidly by hypotheses of their upper segments, a limb per
-    thread.
+    """Lower segments carried rigidly by hypotheses of their upper segments.
 
     Args:
         R_up: (L, N, 3, 3) upper-segment frames; o_lo: (L, N, 3) their distal ends, m.
@@ -205,7 +204,7 @@ def _carry_lower(R_up, o_lo, M, lengths):
     L, n = o_lo.shape[0], o_lo.shape[1]
     R = np.empty((L, n, 3, 3))
     end = np.empty((L, n, 3))
-    for k in prange(L):
+    for k in range(L):
         for i in range(n):
             _mul3(R_up[k, i], M[k], R[k, i])
             for r in range(3):
@@ -213,7 +212,7 @@ def _carry_lower(R_up, o_lo, M, lengths):
     return R, end
 
 
-@njit([(F2, F2, F2)], **JIT)
+@eager((F2, F2, F2))
 def _mul3(A, B, out):
     """out = A @ B for (3, 3) arrays (out must not alias A or B)."""
     for r in range(3):

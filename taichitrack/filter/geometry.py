@@ -6,7 +6,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import get_num_threads
 
 from ..body.camera import Camera
 from ..body.kernels import (
@@ -17,7 +16,7 @@ from ..body.kernels import (
 )
 from ..body.model import LOWER_PART, SIGNS, UPPER_PART, BodyModel, Pose
 from ..likelihoods import shapes as S
-from ..likelihoods.silhouette import _THREADED_FROM, _project
+from ..likelihoods.silhouette import _project
 
 
 @dataclass
@@ -118,10 +117,7 @@ class PartGeometry:
         c = np.ascontiguousarray
         args = (c(seg_R), c(seg_o), c(seg_end), self.dims, *self._cam, self.cam_center,
                 out.a, out.b, out.ra, out.rb)
-        if n >= _THREADED_FROM and get_num_threads() > 1:
-            S._body_into_threads(*args, get_num_threads())
-        else:
-            S._body_into(*args)
+        S._body_into(*args)
         return out
 
     def body_shapes(self, states: np.ndarray) -> Shapes:

@@ -40,17 +40,29 @@ LATE = (
 )
 
 
-def _dispatchers() -> list:
+#: LATE kernels in modules that declare no ``eager`` kernel (taichitrack.jit), the ones
+#: ``cold`` looks at: importing such a module compiles nothing, where importing one with
+#: eager kernels compiles them on a cold cache (5 s in all), before the helper could start.
+#: An install or an update rewrites every source file, so these go cold with the rest;
+#: after an edit elsewhere alone the tracker compiles the rest itself (only slower)
+PROBES = (
+    ("taichitrack.filter.particles", "_systematic_resample"),
+    ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
+)
+
+
+def _dispatchers(kernels=LATE) -> list:
     import importlib
 
-    return [getattr(importlib.import_module(m), k) for m, k in LATE]
+    return [getattr(importlib.import_module(m), k) for m, k in kernels]
 
 
 def cold() -> bool:
-    """Whether any of the LATE kernels has no code in Numba's cache for its current source
-    and this CPU (Numba's own index: missing, stale after an edit, or from another CPU)."""
+    """Whether any of the PROBES kernels has no code in Numba's cache for its current
+    source and this CPU (Numba's own index: missing, stale after an edit, or from another
+    CPU). Compiles nothing."""
     try:
-        for d in _dispatchers():
+        for d in _dispatchers(PROBES):
             magic = d.targetctx.codegen().magic_tuple()
             if not any(key[1] == magic for key in d._cache._cache_file._load_index()):
                 return True
@@ -121,20 +133,28 @@ def warm(n: int = 8) -> None:
 
 
 def _silhouette_residuals(model, geom) -> None:
-    """The refinement's silhouette residuals of one state (refine.run.fitted_well) against
-    a blank frame."""
+    """The refinement's silhouette residuals (refine.run.fitted_well) of one body's shapes
+    against a blank frame: the distance kernels, without the body's shapes (the tracker
+    compiles those first; here they would compile again, for the helper's argument types)."""
     from ..likelihoods.extent import SilhouetteExtent
+    from ..likelihoods.shapes import ROUND_BODY
     from ..refine.observations import FrameObs
     from ..refine.residuals import Residuals
     from ..refine.settings import RefineSettings
+    from .geometry import Shapes
 
     mask = np.zeros((geom.cam.height, geom.cam.width), np.uint8)
     obs = FrameObs(mask.astype(np.float32), np.zeros((1, 2)), SilhouetteExtent(mask))
-    Residuals(model, geom, RefineSettings(), 0.1).silhouette_cost(
-        obs, model.reference_state(), 4.0)
+    shapes = Shapes.empty(ROUND_BODY, 1)
+    for v in (shapes.a, shapes.b, shapes.ra, shapes.rb):
+        v[...] = 1.0
+    Residuals(model, geom, RefineSettings(), 0.1)._silhouette(obs, shapes, 4.0)
 
 
 if __name__ == "__main__":
+    from ..jit import LAZY_ENV
+
+    os.environ[LAZY_ENV] = "1"  # before any kernel's module is imported
     if hasattr(os, "nice"):
         os.nice(5)  # speculative work: never at the expense of the tracker
     warm()

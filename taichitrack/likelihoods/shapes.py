@@ -13,10 +13,10 @@ in the world frame. The camera is R_cw (3, 3), t_cw (3,) world -> camera and K (
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..body.model import LOWER_PART, UPPER_PART
-from ..jit import C1, C2, F2, F3, F4, JIT, i8
+from ..jit import C1, C2, F2, F3, F4, JIT, eager, i8
 
 # -- indices into ``dims`` ---------------------------------------------------------------
 TORSO_LENGTH, NECK_LENGTH, HEAD_RADIUS, NECK_RADIUS, HIP_DROP = 0, 1, 2, 3, 4
@@ -55,7 +55,7 @@ def _capsule_into(x0, y0, z0, x1, y1, z1, radius, R_cw, t_cw, K, a, b, ra, rb, p
         ra[p, i] = -1.0
 
 
-@njit([(F3, F2, C1, C2, C1, C2, C1, F3, F3, F2, F2, i8)], **JIT)
+@eager((F3, F2, C1, C2, C1, C2, C1, F3, F3, F2, F2, i8))
 def _torso_into(R, o, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, p0):
     """Slots p0..p0+2 of N torso hypotheses (R (N, 3, 3), pelvis o (N, 3)): the torso
     cuboid as a flat-ended quad from below the pelvis (hip_drop) to the neck, its
@@ -140,17 +140,17 @@ def _limb_into(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb
                           dims[FOOT_RADIUS], R_cw, t_cw, K, a, b, ra, rb, p + 1, i)
 
 
-@njit(parallel=True, **JIT)
+@njit(**JIT)
 def _limbs_into(R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb, with_upper):
-    """``_limb_into`` of the four limbs (inputs (4, N, ...)) side by side, one limb per
-    thread: limb l's hypothesis i in slot column l * N + i."""
+    """``_limb_into`` of the four limbs (inputs (4, N, ...)) side by side: limb l's
+    hypothesis i in slot column l * N + i."""
     n = o_lo.shape[1]
-    for limb in prange(4):
+    for limb in range(4):
         _limb_into(limb, R_lo[limb], o_up[limb], o_lo[limb], end_lo[limb], dims, R_cw, t_cw,
                    K, a, b, ra, rb, 0, with_upper, limb * n)
 
 
-@njit([(F4, F3, F3, C1, C2, C1, C2, C1, F3, F3, F2, F2)], **JIT)
+@eager((F4, F3, F3, C1, C2, C1, C2, C1, F3, F3, F2, F2))
 def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
     """All 15 slots (BODY_SLOTS, in the order of filter.geometry.shape_index) of N whole
     bodies given their segment frames seg_R (N, 9, 3, 3), origins and ends (N, 9, 3)."""
@@ -159,18 +159,6 @@ def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
         iu, il = UPPER_PART[limb], LOWER_PART[limb]
         _limb_into(limb, seg_R[:, il], seg_o[:, iu], seg_o[:, il], seg_end[:, il], dims,
                    R_cw, t_cw, K, a, b, ra, rb, 3 + 3 * limb, True, 0)
-
-
-@njit(parallel=True, **JIT)
-def _body_into_threads(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb,
-                       threads):
-    """``_body_into`` over ``threads`` contiguous slices of the hypotheses in parallel."""
-    n = seg_o.shape[0]
-    for c in prange(threads):
-        i0 = n * c // threads
-        i1 = n * (c + 1) // threads
-        _body_into(seg_R[i0:i1], seg_o[i0:i1], seg_end[i0:i1], dims, R_cw, t_cw, K, cam_c,
-                   a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1])
 
 
 @njit(**JIT)

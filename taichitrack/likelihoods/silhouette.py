@@ -11,9 +11,10 @@ prefix sums of the observed mask (two look-ups per row instead of a test per pix
 from __future__ import annotations
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit
 
-from ..jit import B1, F2, F3, I4_2, I8_1, I8_2, JIT, U1_3, b1, i8
+from .. import threads
+from ..jit import B1, F2, F3, I4_2, I8_1, I8_2, JIT, U1_3, b1, eager, i8
 
 
 @njit(**JIT)
@@ -101,7 +102,7 @@ def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     return hit
 
 
-@njit([(F3, F3, F2, F2, B1, I4_2, i8, U1_3, I8_1, b1, i8, I8_2, i8, F2, b1)], **JIT)
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U1_3, I8_1, b1, i8, I8_2, i8, F2, b1))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
                 cell_shift, stamp, base, out, censor):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
@@ -236,20 +237,21 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             out[i, 2] += hit
 
 
-@njit(parallel=True, **JIT)
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
                         cell_shift, stamps, base, out, censor):
-    """``_span_score`` over T contiguous slices of the particles, one per thread, each with
-    its own stamp array: stamps (T, Hc, Wc) int64. Every particle's result is that of the
-    serial kernel, whatever T and the scheduling."""
-    n = ra.shape[1]
-    T = stamps.shape[0]
-    for c in prange(T):
-        i0 = n * c // T
-        i1 = n * (c + 1) // T
+    """``_span_score`` over contiguous slices of the particles side by side
+    (taichitrack.threads), at most one per stamp array: stamps (T, Hc, Wc) int64, slice k
+    stamping stamps[k]. The slices are of about equal work: each particle's is taken as
+    the rows its primitives span (the four limbs' particles side by side: the legs' cost
+    half as much again as the arms'). Every particle's result is that of the serial kernel
+    on all of them, whatever the number of slices."""
+    def part(k, i0, i1):
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
-                    row_step, claims, claim_of[i0:i1], cover, cell_shift, stamps[c], base + i0,
+                    row_step, claims, claim_of[i0:i1], cover, cell_shift, stamps[k], base + i0,
                     out[i0:i1], censor)
+
+    rows = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
+    threads.split(ra.shape[1], part, _THREADED_FROM // 2, stamps.shape[0], rows)
 
 
 @njit(**JIT)
@@ -326,7 +328,7 @@ class SilhouetteScorer:
         if int(row_step) != row_step or row_step < 1:
             raise ValueError(f"Expected a whole number of rows >= 1, got {row_step}")
         self.row_step = int(row_step)
-        self.stamps = np.zeros((get_num_threads(),) + fg_cells.shape, np.int64)
+        self.stamps = np.zeros((threads.count(),) + fg_cells.shape, np.int64)
         self.stamp = self.stamps[0]
         self.base = 1
         self._ones = np.ones((1,) + fg_cells.shape, np.uint8)
@@ -358,7 +360,7 @@ class SilhouetteScorer:
             raise ValueError(f"Expected claim_of of shape ({n},) with {claims.shape[0]} claims")
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
-        if n >= _THREADED_FROM and self.stamps.shape[0] > 1:
+        if n >= _THREADED_FROM:
             _span_score_threads(*args, self.stamps, self.base, out, self.censor)
         else:
             _span_score(*args, self.stamp, self.base, out, self.censor)
@@ -366,8 +368,8 @@ class SilhouetteScorer:
         return out
 
 
-#: hypotheses per call from which the scoring is split across threads (below, the threads'
-#: start-up costs more than they save)
+#: hypotheses per call from which the scoring is split across threads (below, handing a
+#: slice to another thread costs more than it saves)
 _THREADED_FROM = 64
 
 

@@ -10,8 +10,9 @@ components (torso and joint angles) and keeps the subject parameters.
 from __future__ import annotations
 
 import numpy as np
-from numba import get_num_threads, njit, prange
+from numba import njit
 
+from .. import threads
 from ..body.limits import nearest_set
 from ..body.model import BodyModel
 from ..filter.geometry import PartGeometry, Shapes
@@ -26,8 +27,8 @@ MOVED = 26
 _ALONG = np.linspace(0.0, 1.0, 7)
 _ACROSS = np.array([-1.0, -0.5, 0.0, 0.5, 1.0])
 _L_ANKLE, _R_ANKLE = 11, 14
-#: hypotheses from which the distance kernels share them among Numba's threads (a thread
-#: team costs more than it saves on one or a few)
+#: hypotheses from which the distance kernels share them among the threads (handing a
+#: slice to another thread costs more than it saves on one or a few)
 THREADED_FROM = 16
 
 
@@ -68,12 +69,11 @@ def _cover_distance(a, b, ra, rb, q, out):
         _cover_one(a, b, ra, rb, q, out, i)
 
 
-@njit(parallel=True, **JIT)
 def _cover_distance_threads(a, b, ra, rb, q, out):
-    """``_cover_distance`` with the hypotheses shared among Numba's threads (the same
-    arithmetic per hypothesis: identical results)."""
-    for i in prange(ra.shape[1]):
-        _cover_one(a, b, ra, rb, q, out, i)
+    """``_cover_distance`` with the hypotheses shared among the threads
+    (taichitrack.threads; the same arithmetic per hypothesis: identical results)."""
+    threads.split(ra.shape[1], lambda _k, i0, i1: _cover_distance(
+        a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], q, out[i0:i1]))
 
 
 @njit(**JIT)
@@ -121,20 +121,20 @@ def _outside_distance(a, b, ra, rb, dist, out):
         _outside_one(a, b, ra, rb, dist, out, i)
 
 
-@njit(parallel=True, **JIT)
 def _outside_distance_threads(a, b, ra, rb, dist, out):
-    """``_outside_distance`` with the hypotheses shared among Numba's threads."""
-    for i in prange(ra.shape[1]):
-        _outside_one(a, b, ra, rb, dist, out, i)
+    """``_outside_distance`` with the hypotheses shared among the threads
+    (taichitrack.threads)."""
+    threads.split(ra.shape[1], lambda _k, i0, i1: _outside_distance(
+        a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], dist, out[i0:i1]))
 
 
 def _by_batch(serial, threaded):
     """A function of (a, b, ra, rb, x, out) that runs ``threaded`` on batches of
     THREADED_FROM hypotheses (ra's second axis) and more, ``serial`` on smaller ones."""
     def run(a, b, ra, rb, x, out):
-        big = ra.shape[1] >= THREADED_FROM and get_num_threads() > 1
+        big = ra.shape[1] >= THREADED_FROM and threads.count() > 1
         (threaded if big else serial)(a, b, ra, rb, x, out)
-    run.__doc__ = f"``{serial.__name__}``, on Numba's threads from THREADED_FROM hypotheses."
+    run.__doc__ = f"``{serial.__name__}``, on the threads from THREADED_FROM hypotheses."
     return run
 
 

@@ -1,0 +1,76 @@
+"""taichitrack.threads: every item in exactly one slice, slices side by side, errors
+raised to the caller."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from taichitrack import threads
+
+
+def _slices(n, weights=None, count=3, **kw):
+    got = []
+    with threads.using(count):
+        threads.split(n, lambda k, lo, hi: got.append((k, lo, hi)), weights=weights, **kw)
+    return sorted(got)
+
+
+@pytest.mark.parametrize("weights", [None, "uniform", "skewed", "signed", "zero"])
+@pytest.mark.parametrize("count", [1, 2, 3, 7])
+def test_every_item_is_in_exactly_one_slice(weights, count):
+    rng = np.random.default_rng(count)
+    n = 101
+    w = {None: None, "uniform": np.ones(n), "skewed": np.r_[np.ones(50), 3 * np.ones(51)],
+         "signed": rng.normal(size=n), "zero": np.zeros(n)}[weights]
+    got = _slices(n, w, count)
+    assert [k for k, _, _ in got] == list(range(len(got)))
+    assert len(got) == min(count, n)
+    covered = np.concatenate([np.arange(lo, hi) for _, lo, hi in got])
+    np.testing.assert_array_equal(covered, np.arange(n))
+
+
+def test_weights_balance_the_slices():
+    w = np.r_[np.ones(500), 2 * np.ones(500)]  # the second half costs twice as much
+    (_, lo0, hi0), (_, lo1, hi1) = _slices(1000, w, 2)
+    assert abs(w[lo0:hi0].sum() - w[lo1:hi1].sum()) <= 4
+    assert hi0 in (624, 625)  # 500 light items and 125 heavy ones: half of 1500
+
+
+def test_slices_are_few_enough_to_be_worth_it():
+    assert len(_slices(10, count=4, least=4)) == 2
+    assert len(_slices(10, count=4, most=3)) == 3
+    assert _slices(3, count=4, least=4) == [(0, 0, 3)]
+
+
+def test_slices_run_on_other_threads_at_once():
+    seen, barrier = set(), threading.Barrier(2, timeout=10)
+
+    def part(k, lo, hi):
+        seen.add(threading.get_ident())
+        barrier.wait()  # both slices at once, or this times out
+
+    with threads.using(2):
+        threads.split(2, part)
+    assert len(seen) == 2
+
+
+def test_an_error_in_a_slice_reaches_the_caller_after_every_slice():
+    done = []
+
+    def part(k, lo, hi):
+        if k == 1:
+            raise ValueError("slice 1 failed")
+        done.append(k)
+
+    with threads.using(3), pytest.raises(ValueError, match="slice 1 failed"):
+        threads.split(3, part)
+    assert sorted(done) == [0, 2]
+    with threads.using(2):  # the workers are still there for the next split
+        assert len(_slices(4, count=2)) == 2
+
+
+def test_thread_counts_are_checked():
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ValueError, match="whole number of threads"):
+            threads.set_count(bad)
