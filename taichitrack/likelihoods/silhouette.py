@@ -360,7 +360,7 @@ class SilhouetteScorer:
             raise ValueError(f"Expected claim_of of shape ({n},) with {claims.shape[0]} claims")
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
-        if n >= _THREADED_FROM:
+        if n >= _THREADED_FROM and self.stamps.shape[0] > 1:
             _span_score_threads(*args, self.stamps, self.base, out, self.censor)
         else:
             _span_score(*args, self.stamp, self.base, out, self.censor)
