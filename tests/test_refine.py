@@ -435,12 +435,14 @@ def test_only_the_windows_the_start_fits_poorly_are_refined(sim):
     kept = run(truth)
     np.testing.assert_array_equal(kept.states, truth)
     assert not kept.refined.any()
-    assert n == 41 and len(asked) == 7 + 7 + 6  # every third frame of each window
+    # every third frame of each window, those of the overlaps (12, 15, 18; 24, 27, 30)
+    # observed once
+    assert n == 41 and len(asked) == len(set(asked)) == 7 + 4 + 3
     asked.clear()
     some = run(far)
-    # the first window's 7 frames, then every frame of the two refined windows once: the
-    # frames the test observed are not observed again
-    assert len(asked) == 7 + 20 + 17 and len(set(asked[7:27])) == 20
+    # the first window's 7 frames, then every frame of the two refined windows, each frame
+    # once: neither the frames the test observed nor the windows' overlap observed again
+    assert len(asked) == len(set(asked)) == 7 + 29 - 3
     np.testing.assert_array_equal(some.refined, np.arange(n) >= 16)
     np.testing.assert_array_equal(some.states[:16], far[:16])
     before, after = (_mpjpe_mm(model, x[20:], sim["true_joints"][20:])

@@ -52,6 +52,10 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     helper = subprocess.run([sys.executable, "-m", "taichitrack.filter.warmup"],
                             env=_env(cache), capture_output=True, text=True, timeout=600)
     assert helper.returncode == 0, helper.stderr
+    # kernels the helper does not call are left to the tracker, eager ones included (in
+    # the helper they compile on first call, not at import)
+    for kernel in ("silhouette._span_score", "shapes._torso_into", "shapes._body_into"):
+        assert not list(cache.glob(f"**/{kernel}-*.nbi")), kernel
     probe = subprocess.run([sys.executable, "-c", _PROBE, str(session)], env=_env(cache),
                            capture_output=True, text=True, timeout=600)
     assert probe.returncode == 0, probe.stderr
@@ -66,3 +70,19 @@ def test_stop_ends_a_running_helper_and_ignores_none():
     p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     warmup.stop(p)
     assert p.poll() is not None
+
+
+def test_the_cold_check_compiles_nothing(tmp_path):
+    """On an empty cache ``cold`` says so without compiling a kernel (it decides whether to
+    start the helper, which would otherwise wait for those compiles)."""
+    code = ("from numba.core import event\n"
+            "n = []\n"
+            "class L(event.Listener):\n"
+            "    def on_start(self, e): n.append(e)\n"
+            "    def on_end(self, e): pass\n"
+            "event.register('numba:compile', L())\n"
+            "from taichitrack.filter import warmup\n"
+            "print(warmup.cold(), len(n))")
+    out = subprocess.run([sys.executable, "-c", code], env=_env(tmp_path / "cache"),
+                         capture_output=True, text=True, timeout=600)
+    assert out.stdout.split() == ["True", "0"], out.stderr

@@ -69,13 +69,6 @@ def _cover_distance(a, b, ra, rb, q, out):
         _cover_one(a, b, ra, rb, q, out, i)
 
 
-def _cover_distance_threads(a, b, ra, rb, q, out):
-    """``_cover_distance`` with the hypotheses shared among the threads
-    (taichitrack.threads; the same arithmetic per hypothesis: identical results)."""
-    threads.split(ra.shape[1], lambda _k, i0, i1: _cover_distance(
-        a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], q, out[i0:i1]))
-
-
 @njit(**JIT)
 def _outside_one(a, b, ra, rb, dist, out, i):
     """``_outside_distance`` of hypothesis i alone (row i of out)."""
@@ -121,11 +114,19 @@ def _outside_distance(a, b, ra, rb, dist, out):
         _outside_one(a, b, ra, rb, dist, out, i)
 
 
-def _outside_distance_threads(a, b, ra, rb, dist, out):
-    """``_outside_distance`` with the hypotheses shared among the threads
-    (taichitrack.threads)."""
-    threads.split(ra.shape[1], lambda _k, i0, i1: _outside_distance(
-        a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], dist, out[i0:i1]))
+def _sliced(serial):
+    """``serial`` (a, b, ra, rb, x, out) with the hypotheses (ra's second axis) shared
+    among the threads (taichitrack.threads; the same arithmetic per hypothesis: identical
+    results)."""
+    def run(a, b, ra, rb, x, out):
+        threads.split(ra.shape[1], lambda _k, i0, i1: serial(
+            a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], x, out[i0:i1]))
+    run.__doc__ = f"``{serial.__name__}`` with the hypotheses shared among the threads."
+    return run
+
+
+_cover_distance_threads = _sliced(_cover_distance)
+_outside_distance_threads = _sliced(_outside_distance)
 
 
 def _by_batch(serial, threaded):

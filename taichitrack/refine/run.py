@@ -107,19 +107,24 @@ def refine(starts, masks: Callable[[list], list], model: BodyModel, geom: PartGe
     refined = np.zeros(n, bool)
     sigma = settings.sigmas_px[-1]
     bar = tqdm(total=n, desc="refine", unit="frame", disable=not progress, leave=False)
-    def observe(seen: dict, frames: list) -> None:  # each frame decoded and observed once
+    #: frame -> FrameObs: each frame decoded and observed once, the overlap with the next
+    #: window kept for it
+    seen: dict = {}
+
+    def observe(frames: list) -> None:
         todo = [i for i in frames if i not in seen]
         seen.update(zip(todo, (FrameObs.from_mask(m, observer) for m in masks(todo))))
 
     for start, stop, keep, keep_stop in windows(n, settings.window, settings.overlap):
-        seen: dict = {}
+        for i in [i for i in seen if i < start]:  # behind this window: never asked again
+            del seen[i]
         if poorly_fit_only:
             some = list(range(start, stop, settings.poor_step))
-            observe(seen, some)
+            observe(some)
             if fitted_well(res, [seen[i] for i in some], starts[0][some], sigma):
                 bar.update(keep_stop - keep)
                 continue  # ``out`` holds the first start there already
-        observe(seen, list(range(start, stop)))
+        observe(list(range(start, stop)))
         obs = [seen[i] for i in range(start, stop)]
         refined[keep:keep_stop] = True
         best = None
