@@ -8,7 +8,7 @@ window of frames is kept with copies of its arguments. Then:
 
 * the kernels and their oracles are timed on the calls of one recorded frame;
 * the silhouette and accelerometer likelihood kernels (``_span_score``/
-  ``_span_score_threads``, ``_accel_loglik``/``_accel_loglik_limbs``) are replayed on every
+  ``_span_score_threads``, ``_accel_loglik_limbs``) are replayed on every
   call of the window, nothing else: the time the tracker would take per frame if it did
   nothing but evaluate its likelihoods;
 * a separate, uninstrumented run of the same frames (same seed: the same computation) times
@@ -30,7 +30,7 @@ from .common import ROOT, md_table, num
 #: frames recorded and compared (after the first frame's initialisation settles)
 WINDOW = (20, 40)
 #: the likelihood kernels: replayed alone, they are the ceiling
-LIKELIHOOD = ("_span_score", "_span_score_threads", "_accel_loglik", "_accel_loglik_limbs")
+LIKELIHOOD = ("_span_score", "_span_score_threads", "_accel_loglik_limbs")
 #: the tracker's methods that evaluate the likelihood terms (the kernels and their wrappers)
 LIKELIHOOD_METHODS = ("_silhouette", "_acc", "_accel_limbs")
 #: ceiling target: the tracker within this factor of the bare likelihood kernels
@@ -117,7 +117,6 @@ def _oracles(nv):
     return {
         "_span_score": (lambda a: (nv.span_score, _span_args(a, False)), n_span),
         "_span_score_threads": (lambda a: (nv.span_score, _span_args(a, True)), n_span),
-        "_accel_loglik": (lambda a: (nv.accel_loglik, a), None),
         "_accel_loglik_limbs": (lambda a: (accel_limbs, a), None),
         "_torso_rotations": (lambda a: (nv.torso_rotations, a), None),
         "_upper_frames_limbs": (lambda a: (loop_limbs(upper), a), None),
@@ -132,7 +131,6 @@ def _oracles(nv):
         "_capsules_into": (lambda a: (nv.capsule, a[:6]), None),
         "_sole_bottom": (lambda a: (nv.sole_bottom, sole(*a)), None),
         "_claimable_cells": (lambda a: (nv.claimable_cells, a[:9]), None),
-        "_systematic_resample": (lambda a: (nv.systematic_resample, a), None),
         "_systematic_resample_groups": (lambda a: (resample_groups, a), None),
         "_reflect_into": (lambda a: (nv.reflect_into, a), None),
         "_row_prefix": (lambda a: (nv.row_prefix, a), None),
@@ -147,10 +145,8 @@ BINDINGS = (
     ("taichitrack.likelihoods.silhouette", "_span_score_threads"),
     ("taichitrack.likelihoods.silhouette", "_row_prefix"),
     ("taichitrack.likelihoods.silhouette", "_slot_cells"),
-    ("taichitrack.filter.tracker", "_accel_loglik"),
     ("taichitrack.filter.tracker", "_accel_loglik_limbs"),
     ("taichitrack.filter.tracker", "_claimable_cells"),
-    ("taichitrack.filter.tracker", "_systematic_resample"),
     ("taichitrack.filter.tracker", "_systematic_resample_groups"),
     ("taichitrack.filter.particles", "_reflect_into"),
     ("taichitrack.filter.geometry", "_torso_rotations"),
@@ -307,7 +303,7 @@ def _replay(calls, reps: int) -> float:
     import taichitrack.likelihoods.silhouette as sil
 
     fns = {"_span_score": sil._span_score, "_span_score_threads": sil._span_score_threads,
-           "_accel_loglik": tr._accel_loglik, "_accel_loglik_limbs": tr._accel_loglik_limbs}
+           "_accel_loglik_limbs": tr._accel_loglik_limbs}
     best = np.inf
     for _ in range(reps):
         total = 0.0
@@ -324,7 +320,6 @@ def _hypotheses(name, args) -> int | None:
     """Hypotheses (particles) in one call, where the kernel has such an axis."""
     shapes = {"_span_score": lambda a: a[2].shape[1],
               "_span_score_threads": lambda a: a[2].shape[1],
-              "_accel_loglik": lambda a: a[1].shape[0],
               "_accel_loglik_limbs": lambda a: a[1].shape[0] * a[1].shape[1],
               "_torso_rotations": lambda a: a[0].shape[0],
               "_upper_frames_limbs": lambda a: a[5].shape[0] * a[5].shape[1],
@@ -337,7 +332,6 @@ def _hypotheses(name, args) -> int | None:
               "_body_into": lambda a: a[1].shape[0],
               "_capsules_into": lambda a: a[0].shape[0],
               "_sole_bottom": lambda a: a[1].shape[0],
-              "_systematic_resample": lambda a: a[0].shape[0],
               "_systematic_resample_groups": lambda a: a[0].size,
               "_reflect_into": lambda a: a[0].shape[0],
               "_extent_cost": lambda a: a[1].shape[0]}
@@ -506,7 +500,7 @@ def render(res: dict) -> str:
     verdict = "within" if step <= TARGET * bare else "not within"
     lines += [
         "**Likelihood ceiling.** The silhouette and accelerometer likelihood kernels "
-        "(`_span_score`/`_span_score_threads`, `_accel_loglik`/`_accel_loglik_limbs`) "
+        "(`_span_score`/`_span_score_threads`, `_accel_loglik_limbs`) "
         f"replayed alone on every recorded call of the {frames} frames "
         f"({num(res['bare_calls'], 1)} calls per frame; best of 3 replays), against a "
         "second run of the same frames without the recording (same seed, the same "

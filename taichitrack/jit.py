@@ -1,5 +1,6 @@
-"""Numba settings in one place. Every kernel is ``@njit(**JIT)`` or ``@eager(...)``:
-compiled, cached, no object-mode fallback (``njit`` never falls back to Python)."""
+"""Numba settings in one place. Every kernel is ``@njit(**JIT)``, ``@eager(...)`` or (a small
+one that only other kernels call) ``@njit(**INLINE)``: compiled, cached, no object-mode
+fallback (``njit`` never falls back to Python)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,15 @@ from numba import njit
 from numba import types as _t
 
 JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+#: for the small kernels that only other kernels call, at one or a few places: Numba
+#: inlines them into each caller (in its own IR, before typing) instead of compiling each
+#: as a function of its own, which each caller's compile then optimises and translates
+#: again with its own code (a kernel compiles with every kernel it calls linked in): 0.1 to
+#: 0.3 s of a cold start saved per kernel. Not for large ones called at several places
+#: (each copy costs its whole compile again), nor for those Python calls too (a standalone
+#: copy compiles as well); tests may call them from Python
+INLINE = {**JIT, "inline": "always"}
 
 #: Array types of any layout (contiguous or strided), for the signatures of the kernels that
 #: other kernels call with slices and Python calls with whole arrays: declared with these,
@@ -32,8 +42,27 @@ LAZY_ENV = "TAICHITRACK_LAZY_KERNELS"
 def eager(*signatures):
     """``njit(**JIT)`` compiled for these signatures (tuples of argument types) when the
     module is imported, or loaded from the cache then, and for no others (a call of other
-    types converts to them). In the cold-start helper (LAZY_ENV) it compiles on first call
-    instead: the helper compiles only what the tracker needs last, and a kernel it does
-    not call would be compiled at import by both processes at once."""
-    lazy = os.environ.get(LAZY_ENV) == "1"
-    return njit(**JIT) if lazy else njit(list(signatures), **JIT)
+    types converts to them). In the cold-start helper (LAZY_ENV) it compiles when first
+    called or ``declared`` instead: the helper compiles only what the tracker needs last,
+    and a kernel it does not call would be compiled at import by both processes at once."""
+    if os.environ.get(LAZY_ENV) != "1":
+        return njit(list(signatures), **JIT)
+
+    def lazy(fn):
+        kernel = njit(**JIT)(fn)
+        kernel.declared_signatures = signatures  # for ``declared``
+        return kernel
+
+    return lazy
+
+
+def declared(*kernels) -> None:
+    """In the cold-start helper: compile these ``eager`` kernels for their declared
+    signatures (or load them from the cache) and for no others, as the tracker has them,
+    before the kernels that call them compile (else those would compile them for their own
+    argument types: code the tracker never loads). Elsewhere nothing to do."""
+    for kernel in kernels:
+        for sig in getattr(kernel, "declared_signatures", ()):
+            kernel.compile(sig)
+        if hasattr(kernel, "declared_signatures"):
+            kernel.disable_compile()

@@ -14,8 +14,8 @@ from taichitrack.filter import warmup
 ROOT = Path(__file__).resolve().parents[1]
 
 #: run in a fresh process on the cold cache the helper filled: track a few frames and
-#: report, for the LATE kernels and for every other kernel that ran, whether Numba
-#: compiled it or loaded it
+#: report, for the LATE kernels, whether Numba compiled or loaded them, and which kernels
+#: have more than one compiled version
 _PROBE = r"""
 import json, sys
 from taichitrack.filter import warmup
@@ -27,8 +27,12 @@ from taichitrack.session import Session
 with Session.open(sys.argv[1]) as s:
     track_session(s, TrackSettings(particles=20), progress=False, max_frames=4)
 late = {f"{m}.{k}": d.stats for (m, k), d in zip(warmup.LATE, warmup._dispatchers())}
+from numba.core.registry import CPUDispatcher
+twice = [f"{n}.{k}" for n, mod in list(sys.modules.items()) if n.startswith("taichitrack")
+         for k, d in vars(mod).items()
+         if isinstance(d, CPUDispatcher) and d.__module__ == n and len(d.signatures) > 1]
 print(json.dumps({
-    "was_cold": was_cold, "helper": helper is not None,
+    "was_cold": was_cold, "helper": helper is not None, "twice": twice,
     "late_misses": {k: sum(v.cache_misses.values()) for k, v in late.items()},
     "late_hits": {k: sum(v.cache_hits.values()) for k, v in late.items()},
 }))
@@ -52,9 +56,11 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     helper = subprocess.run([sys.executable, "-m", "taichitrack.filter.warmup"],
                             env=_env(cache), capture_output=True, text=True, timeout=600)
     assert helper.returncode == 0, helper.stderr
-    # kernels the helper does not call are left to the tracker, eager ones included (in
-    # the helper they compile on first call, not at import)
-    for kernel in ("silhouette._span_score", "shapes._torso_into", "shapes._body_into"):
+    # the kernels the tracker compiles first are left to it (the helper declares the eager
+    # ones it calls, compiled at the tracker's import, only when it gets there: here, alone,
+    # it compiles them; in the helper nothing compiles at import)
+    for kernel in ("shapes._torso_into", "kernels._segments", "background._gain",
+                   "background._segment_pixels"):
         assert not list(cache.glob(f"**/{kernel}-*.nbi")), kernel
     probe = subprocess.run([sys.executable, "-c", _PROBE, str(session)], env=_env(cache),
                            capture_output=True, text=True, timeout=600)
@@ -63,6 +69,9 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     assert not got["was_cold"] and not got["helper"]  # warm: no second helper
     assert got["late_misses"] == {k: 0 for k in got["late_misses"]}  # none compiled again
     assert all(v > 0 for v in got["late_hits"].values())  # and every one used
+    # every kernel has one compiled version: none is compiled again for another layout or
+    # a literal argument (a cold start's time)
+    assert got["twice"] == []
 
 
 def test_stop_ends_a_running_helper_and_ignores_none():
@@ -86,3 +95,20 @@ def test_the_cold_check_compiles_nothing(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=_env(tmp_path / "cache"),
                          capture_output=True, text=True, timeout=600)
     assert out.stdout.split() == ["True", "0"], out.stderr
+
+
+def test_declared_compiles_the_declared_signatures_alone(tmp_path):
+    """In the helper (lazy eager kernels), ``declared`` compiles an eager kernel for its
+    declared signature, and a later call with other array layouts uses that one."""
+    code = ("import os, numpy as np\n"
+            "from taichitrack.jit import LAZY_ENV, declared\n"
+            "os.environ[LAZY_ENV] = '1'\n"
+            "from taichitrack.body import kernels as k\n"
+            "assert k._chain_rotations.signatures == []\n"
+            "declared(k._chain_rotations)\n"
+            "k._chain_rotations(np.eye(3), np.zeros((2, 3, 3)), np.ones(2), np.zeros((5, 2)))\n"
+            "print(len(k._chain_rotations.signatures), k._chain_rotations.signatures[0][0].layout)")
+    r = subprocess.run([sys.executable, "-c", code], env=_env(tmp_path / "cache"),
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["1", "A"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..jit import F1, F2, F3, JIT, eager
+from ..jit import F1, F2, F3, INLINE, JIT, eager
 
 
 @njit(**JIT)
@@ -72,7 +72,7 @@ def _chain_rotations(R_base, consts, signs, q):
     return out
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _limb_origins(o_base, R_base, side, params):
     """Proximal joint (shoulder/hip) of every particle: o_base + R_base (-z, side*y, 0).
 
@@ -94,7 +94,7 @@ def _limb_origins(o_base, R_base, side, params):
     return out
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _segment_ends(origins, rotations, lengths):
     """Distal ends: origin - length * (segment z axis).
 
@@ -111,7 +111,7 @@ def _segment_ends(origins, rotations, lengths):
     return out
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _upper_frames(R_base, o_base, side, consts, signs, x):
     """Frames of N upper-segment (upper arm / thigh) hypotheses of one limb.
 
@@ -127,7 +127,7 @@ def _upper_frames(R_base, o_base, side, consts, signs, x):
     return R, o, _segment_ends(o, R, x[:, 5].copy())
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
     """Frames of N lower-segment (forearm / shank) hypotheses below one upper segment.
 
@@ -180,7 +180,7 @@ def _lower_frames_limbs(R_upper, lower_base, consts, signs, o_lower, lengths, q)
     return R, o, end
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _copy_frames(R, o, end, R_out, o_out, end_out):
     """Copy frames R (N, 3, 3), o and end (N, 3) into the same-shaped outputs."""
     for i in range(o.shape[0]):
@@ -212,7 +212,7 @@ def _carry_lower(R_up, o_lo, M, lengths):
     return R, end
 
 
-@eager((F2, F2, F2))
+@njit(**INLINE)
 def _mul3(A, B, out):
     """out = A @ B for (3, 3) arrays (out must not alias A or B)."""
     for r in range(3):

@@ -104,8 +104,9 @@ class PartGeometry:
         """The torso part's silhouette, 3 slots: cuboid (over the pelvis), head, neck;
         R (N, 3, 3), o (N, 3) the torso hypotheses."""
         out = Shapes.empty(S.ROUND_BODY[:3], o.shape[0])
-        S._torso_into(R, np.ascontiguousarray(o), self.dims, *self._cam, self.cam_center,
-                      out.a, out.b, out.ra, out.rb, 0)
+        c = np.ascontiguousarray  # the layout _body_into passes: one compile
+        S._torso_into(c(R), c(o), self.dims, *self._cam, self.cam_center, out.a, out.b, out.ra,
+                      out.rb, 0)
         return out
 
     def segment_shapes(self, seg_R: np.ndarray, seg_o: np.ndarray, seg_end: np.ndarray):
@@ -147,9 +148,11 @@ class PartGeometry:
         rel_o = (pose.seg_o - o0) @ Rt0
         rel_end = (pose.seg_end - o0) @ Rt0
         n = o_T.shape[0]
-        seg = np.empty((n, 9, 3, 3)), np.empty((n, 9, 3)), np.empty((n, 9, 3))
+        seg = np.empty((9, n, 3, 3)), np.empty((9, n, 3)), np.empty((9, n, 3))
         S._carry(R_T, np.ascontiguousarray(o_T), rel_R, rel_o, rel_end, *seg)
-        return seg
+        # views (N, 9, ...) of the segment-by-segment arrays: each segment's hypotheses
+        # contiguous, as the shape kernels read them (segment_shapes copies nothing)
+        return tuple(np.swapaxes(v, 0, 1) for v in seg)
 
     def carried_lower(self, R_up: np.ndarray, o_lo: np.ndarray, pose: Pose):
         """The four lower segments carried by hypotheses of their upper segments (R_up

@@ -7,7 +7,7 @@ import numpy as np
 from numba import njit
 
 from ..body.limits import nearer_limits
-from ..jit import JIT
+from ..jit import INLINE, JIT
 
 
 @njit(**JIT)
@@ -29,7 +29,7 @@ def _reflect_into(x, lo, hi):
                 x[i, j] = lo[j] + (r if r <= span else 2.0 * span - r)
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _systematic_resample(logw, u0):
     """Systematic resampling.
 
@@ -40,10 +40,15 @@ def _systematic_resample(logw, u0):
         (N,) int64 indices of the particles kept.
     """
     n = logw.shape[0]
-    m = logw.max()
-    w = np.exp(logw - m)
-    c = np.cumsum(w)
-    total = c[-1]
+    m = logw[0]  # the largest (NaN if any is), as logw.max()
+    for i in range(1, n):
+        if logw[i] > m or np.isnan(logw[i]):
+            m = logw[i]
+    c = np.empty(n)  # cumulative weights, np.cumsum(np.exp(logw - m)) in loops (NumPy's
+    total = 0.0      # functions in a kernel compile as functions of their own: 0.5 s cold)
+    for i in range(n):
+        total += np.exp(logw[i] - m)
+        c[i] = total
     idx = np.empty(n, np.int64)
     j = 0
     for i in range(n):

@@ -16,17 +16,12 @@ import numpy as np
 
 from ..body.limits import aligned, nearer_limits
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
-from ..likelihoods.accel import G, _accel_loglik, _accel_loglik_limbs
+from ..likelihoods.accel import G, _accel_loglik_limbs
 from ..likelihoods.extent import extent_loglik
 from ..likelihoods.shapes import BODY_SLOTS
 from ..likelihoods.silhouette import _claimable_cells
 from .geometry import PartGeometry, Shapes, shape_index
-from .particles import (
-    _systematic_resample,
-    _systematic_resample_groups,
-    estimate,
-    propagate,
-)
+from .particles import _systematic_resample_groups, estimate, propagate
 from .settings import TrackSettings
 
 _DEG = np.pi / 180
@@ -143,11 +138,14 @@ class Tracker:
         return ll
 
     def _acc(self, part: int, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
+        """The accelerometer term of N hypotheses R (N, 3, 3), o (N, 3) of one part: the
+        limbs' kernel on one filter (one kernel to compile for both, not two)."""
         m = self.model
-        return _accel_loglik(R, o, m.mount_p[part], m.mount_R[part], self.hist[0, part],
-                             self.hist[1, part], self.inv_dt2, obs.f[part], obs.sat[part],
-                             obs.sat_value[part],
-                             (self.inv_2var_a if dynamics else self.inv_2var_g)[part], dynamics)
+        return _accel_loglik_limbs(R[None], o[None], np.array([part], np.int64), m.mount_p,
+                                   m.mount_R, self.hist, self.inv_dt2, obs.f, obs.sat,
+                                   obs.sat_value, obs.valid,
+                                   self.inv_2var_a if dynamics else self.inv_2var_g,
+                                   dynamics)[0]
 
     def _gravity_weights(self, obs: FrameInput) -> np.ndarray:
         """(9,) 1 / (2 sigma^2) of each sensor this frame for the gravity-only term (eq 15).
@@ -308,7 +306,7 @@ class Tracker:
         xt, b = estimate(X, ll, s.estimator)
         est[0:6] = xt
         conf[0] = np.exp(ll[b])
-        self.p_torso = X[_systematic_resample(ll, rng.random())]
+        self.p_torso = X[_systematic_resample_groups(ll[None], np.array([rng.random()]))[0]]
         Rt, ot = g.torso_frames(xt[None])
         if cover:
             context.set_slots(slice(0, 3), g.torso_shapes(Rt, ot))

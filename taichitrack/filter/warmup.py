@@ -1,17 +1,18 @@
 """Compile the tracker's late kernels in a second process on a cold start.
 
 Numba compiles each kernel the first time it is called, one after another, on one core: a
-first ``taichitrack track`` after an install spends about 20 s compiling before it tracks.
+first ``taichitrack track`` after an install spends about 14 s compiling before it tracks.
 With a cold cache, ``start`` launches ``python -m taichitrack.filter.warmup``, which calls
-the kernels the tracker needs last (the limbs' stages: their kinematics, shapes,
-accelerometer terms and resampling) on the other core while the tracker compiles what it
-needs first. Numba looks in its cache before it compiles, so the tracker loads what the
-helper has finished and compiles the rest itself; the results do not depend on the helper
-(a helper that fails or lags only costs time).
+the kernels the tracker needs on its first frame (the torso's and the limbs' stages: their
+kinematics, shapes, silhouette cells, accelerometer terms and resampling), the last first,
+on the other core while the tracker compiles what it needs before (its eager kernels, the
+background model, the forward kinematics). Numba looks in its cache before it compiles,
+so the tracker loads what the helper has finished and compiles the rest itself; the
+results do not depend on the helper (a helper that fails or lags only costs time).
 
-The calls use the tracker's own methods (PartGeometry, Tracker._accel_limbs) on a default
-subject, so the argument types are the tracker's; tests/test_warmup.py checks that none of
-these kernels is compiled again when a session is tracked after the helper."""
+The calls use the tracker's own methods (PartGeometry, Tracker) on a default subject, so
+the argument types are the tracker's; tests/test_warmup.py checks that none of these
+kernels is compiled again when a session is tracked after the helper."""
 
 from __future__ import annotations
 
@@ -21,20 +22,31 @@ import sys
 
 import numpy as np
 
-#: (module, kernel) the helper compiles, the most costly first: the kernels of the limbs'
-#: stages, about 40 % of the tracker's compile time, all first needed after the rest (the
-#: tracker compiles any the helper has not finished when it gets there), then the
-#: silhouette residuals with which the refinement judges the filter's fit at the end
+#: (module, kernel) the helper compiles, in its order. The tracker, from its start, compiles
+#: in the order it first calls them: its eager kernels at import, the background model,
+#: the forward kinematics, the torso's shapes, then all of these at once, on the first
+#: frame. The helper starts from the last of them and works back, so that the two meet in
+#: the middle (the tracker compiles any the helper has not finished when it gets there and
+#: loads the rest); last, the silhouette residuals with which the refinement judges the
+#: filter's fit at the end of the run.
 LATE = (
-    ("taichitrack.body.kernels", "_upper_frames_limbs"),
-    ("taichitrack.body.kernels", "_lower_frames_limbs"),
-    ("taichitrack.body.kernels", "_carry_lower"),
-    ("taichitrack.likelihoods.shapes", "_limbs_into"),
-    ("taichitrack.filter.particles", "_systematic_resample"),
     ("taichitrack.likelihoods.silhouette", "_project"),
-    ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
-    ("taichitrack.filter.particles", "_systematic_resample_groups"),
+    ("taichitrack.body.kernels", "_lower_frames_limbs"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
+    ("taichitrack.likelihoods.shapes", "_limbs_into"),
+    ("taichitrack.likelihoods.shapes", "_limb_into"),
+    ("taichitrack.body.kernels", "_carry_lower"),
+    ("taichitrack.body.kernels", "_upper_frames_limbs"),
+    ("taichitrack.filter.particles", "_systematic_resample_groups"),
+    ("taichitrack.likelihoods.silhouette", "_row_prefix"),
+    ("taichitrack.likelihoods.silhouette", "_slot_cells"),
+    ("taichitrack.likelihoods.silhouette", "_claimable_cells"),
+    ("taichitrack.likelihoods.extent", "_column_edges"),
+    ("taichitrack.likelihoods.extent", "_extent_cost"),
+    ("taichitrack.likelihoods.shapes", "_sole_bottom"),
+    ("taichitrack.likelihoods.shapes", "_carry"),
+    ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
+    ("taichitrack.filter.particles", "_reflect_into"),
     ("taichitrack.refine.residuals", "_outside_distance"),
     ("taichitrack.refine.residuals", "_cover_distance"),
 )
@@ -46,7 +58,7 @@ LATE = (
 #: An install or an update rewrites every source file, so these go cold with the rest;
 #: after an edit elsewhere alone the tracker compiles the rest itself (only slower)
 PROBES = (
-    ("taichitrack.filter.particles", "_systematic_resample"),
+    ("taichitrack.filter.particles", "_systematic_resample_groups"),
     ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
 )
 
@@ -91,44 +103,62 @@ def stop(helper: subprocess.Popen | None) -> None:
 
 
 def warm(n: int = 8) -> None:
-    """Call every LATE kernel once, in LATE's order, as the tracker does, on n
-    hypotheses per limb of a default subject; nothing the tracker needs earlier is called
-    (the tracker compiles that itself meanwhile)."""
+    """Call every LATE kernel once, in LATE's order, as the tracker does (its methods, the
+    same argument types), on n hypotheses per filter of a default subject and a blank
+    frame; nothing the tracker compiles first is called."""
     from types import SimpleNamespace
 
+    from ..body import kernels
     from ..body.model import BodyModel
     from ..body.subject import Measurements, Subject
+    from ..jit import declared
+    from ..likelihoods import silhouette
     from ..likelihoods.accel import G
+    from ..likelihoods.extent import SilhouetteExtent, extent_loglik
+    from ..likelihoods.shapes import ROUND_BODY
     from ..simulate.session import default_camera
-    from .geometry import PartGeometry
-    from .particles import _systematic_resample, _systematic_resample_groups
+    from .geometry import PartGeometry, Shapes
+    from .particles import _systematic_resample_groups, propagate
     from .settings import TrackSettings
     from .tracker import _UPPER, FrameInput, Tracker
 
+    cam = default_camera()
     model = BodyModel(Subject(Measurements()))
-    geom = PartGeometry(model, default_camera())
+    geom = PartGeometry(model, cam)
     tracker = Tracker(model, geom, TrackSettings(particles=n), 0.1)
     tracker.hist = np.zeros((2, 9, 3))  # the sensors' last positions (Tracker.start)
     rng = np.random.default_rng(0)
+    eye9 = np.repeat(np.eye(3)[None], 9, axis=0)
+    pose = SimpleNamespace(seg_R=eye9, seg_o=np.zeros((9, 3)), seg_end=np.zeros((9, 3)))
+    R4, o4 = eye9[:4, None].repeat(n, axis=1), np.zeros((4, n, 3))  # the limbs' hypotheses
+    # in LATE's order
+    geom.project(np.zeros((4, 3)))
+    declared(kernels._chain_rotations)  # the tracker's first compile: by now in the cache
+    geom.lower_frames(eye9[:4].copy(), np.zeros((4, 3)), np.zeros((4, n, 2)))
+    geom.limbs_upper_capsules(o4, o4 + 0.3)
+    geom.limbs_shapes(R4, o4, o4 + 0.3, o4 + 0.6)
+    geom.carried_lower(R4, o4, pose)
     p_upper = np.zeros((4, n, 6))
     p_upper[:, :, 3:] = model.default_params().reshape(4, 1, 3)
-    p_lower = np.zeros((4, n, 2))
-    pose = SimpleNamespace(seg_R=np.repeat(np.eye(3)[None], 9, axis=0))
+    geom.upper_frames(np.eye(3), np.array([0.0, 0.0, 1.0]), p_upper)
+    _systematic_resample_groups(rng.normal(size=(4, n)), rng.random(4))
+    declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
+    mask = np.zeros((cam.height, cam.width), np.uint8)
+    cell = 4  # the tracker's (SilhouetteObserver)
+    fg = np.zeros((-(-cam.height // cell), -(-cam.width // cell)), np.uint8)
+    scorer = silhouette.SilhouetteScorer(mask, fg, cell, 1)
+    cells = scorer.cells(Shapes.empty(ROUND_BODY, 1)).astype(np.int16)
     f = np.zeros((9, 3))
     f[:, 2] = G
-    obs = FrameInput(None, None, f, np.zeros((9, 3), np.int8), np.zeros((9, 3)),
-                     np.ones(9, bool))
-    Rt, ot = np.eye(3), np.array([0.0, 0.0, 1.0])
-    # in LATE's order
-    R, o, end = geom.upper_frames(Rt, ot, p_upper)
-    geom.lower_frames(np.ascontiguousarray(R[:, 0]), np.ascontiguousarray(end[:, 0]), p_lower)
-    Rl, el = geom.carried_lower(R, end, pose)
-    geom.limbs_shapes(Rl, o, end, el)
-    _systematic_resample(rng.normal(size=n), float(rng.random()))
-    geom.project(o[:, 0])
-    tracker._accel_limbs(_UPPER, R, o, obs, False)
-    _systematic_resample_groups(rng.normal(size=(4, n)), rng.random(4))
-    geom.limbs_upper_capsules(o, end)
+    obs = FrameInput(scorer, np.zeros(fg.shape + (2,)), f, np.zeros((9, 3), np.int8),
+                     np.zeros((9, 3)), np.ones(9, bool))
+    tracker._claims(obs, SimpleNamespace(cells=cells, count=cells.sum(axis=0)), [(0, 3)])
+    seg_R, seg_end = eye9[None].repeat(n, axis=0), np.zeros((n, 9, 3))
+    extent_loglik(SilhouetteExtent(mask), np.zeros((n, 2)), np.ones(n),
+                  geom.sole_bottom(seg_R, seg_end), 4.0, 8.0)
+    geom.carried_body(R4[0], o4[0], pose)
+    tracker._accel_limbs(_UPPER, R4, o4, obs, False)
+    propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso, rng)
     _silhouette_residuals(model, geom)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..jit import JIT
+from ..jit import INLINE, JIT
 
 G = 9.80665
 GRAVITY_W = np.array([0.0, 0.0, -G])
@@ -29,7 +29,7 @@ def specific_force(acc_w: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
     return np.einsum("...ji,...j->...i", R_sensor, np.asarray(acc_w) - GRAVITY_W)
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _accel_loglik(seg_R, seg_o, mount_p, mount_R, p_prev1, p_prev2, inv_dt2, f_meas, sat,
                   sat_value, inv_2var, dynamics):
     """Log-likelihood (eq 13) of one sensor's reading for every particle.

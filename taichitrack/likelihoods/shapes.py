@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from ..body.model import LOWER_PART, UPPER_PART
-from ..jit import C1, C2, F2, F3, F4, JIT, eager, i8
+from ..jit import JIT
 
 # -- indices into ``dims`` ---------------------------------------------------------------
 TORSO_LENGTH, NECK_LENGTH, HEAD_RADIUS, NECK_RADIUS, HIP_DROP = 0, 1, 2, 3, 4
@@ -55,7 +55,7 @@ def _capsule_into(x0, y0, z0, x1, y1, z1, radius, R_cw, t_cw, K, a, b, ra, rb, p
         ra[p, i] = -1.0
 
 
-@eager((F3, F2, C1, C2, C1, C2, C1, F3, F3, F2, F2, i8))
+@njit(**JIT)
 def _torso_into(R, o, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, p0):
     """Slots p0..p0+2 of N torso hypotheses (R (N, 3, 3), pelvis o (N, 3)): the torso
     cuboid as a flat-ended quad from below the pelvis (hip_drop) to the neck, its
@@ -145,45 +145,54 @@ def _limbs_into(R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb, wit
     """``_limb_into`` of the four limbs (inputs (4, N, ...)) side by side: limb l's
     hypothesis i in slot column l * N + i."""
     n = o_lo.shape[1]
+    p0 = np.int64(0)  # not the literal 0: _limb_into compiles once, for this and _body_into
     for limb in range(4):
         _limb_into(limb, R_lo[limb], o_up[limb], o_lo[limb], end_lo[limb], dims, R_cw, t_cw,
-                   K, a, b, ra, rb, 0, with_upper, limb * n)
+                   K, a, b, ra, rb, p0, with_upper, limb * n)
 
 
-@eager((F4, F3, F3, C1, C2, C1, C2, C1, F3, F3, F2, F2))
 def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
     """All 15 slots (BODY_SLOTS, in the order of filter.geometry.shape_index) of N whole
-    bodies given their segment frames seg_R (N, 9, 3, 3), origins and ends (N, 9, 3)."""
-    _torso_into(seg_R[:, 0], seg_o[:, 0], dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, 0)
+    bodies given their segment frames seg_R (N, 9, 3, 3), origins and ends (N, 9, 3).
+
+    Kernel calls from Python, not a kernel of its own (which would compile all of
+    ``_torso_into`` and ``_limb_into`` again: 1.2 s of a cold start), on each segment's
+    frames as contiguous arrays: the kernels compile for one memory layout, the one the
+    torso's and the limbs' own stages pass (strided access is slower, and a batch of one
+    would be contiguous where others are not: two compiles). Frames stored segment by
+    segment (``_carry``'s) are passed as they are; others are copied, segment by segment."""
+    c = np.ascontiguousarray
+    _torso_into(c(seg_R[:, 0]), c(seg_o[:, 0]), dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, 0)
     for limb in range(4):
         iu, il = UPPER_PART[limb], LOWER_PART[limb]
-        _limb_into(limb, seg_R[:, il], seg_o[:, iu], seg_o[:, il], seg_end[:, il], dims,
-                   R_cw, t_cw, K, a, b, ra, rb, 3 + 3 * limb, True, 0)
+        _limb_into(limb, c(seg_R[:, il]), c(seg_o[:, iu]), c(seg_o[:, il]), c(seg_end[:, il]),
+                   dims, R_cw, t_cw, K, a, b, ra, rb, 3 + 3 * limb, True, 0)
 
 
 @njit(**JIT)
 def _carry(R_T, o_T, rel_R, rel_o, rel_end, seg_R, seg_o, seg_end):
     """Segments carried rigidly by N torso hypotheses: for every s of the 9,
-    seg_R[:, s] = R_T rel_R[s], seg_o[:, s] = o_T + R_T rel_o[s], seg_end likewise (with
-    rel_R[0] = I and rel_o[0] = 0, slot 0 is the torso hypothesis itself).
+    seg_R[s] = R_T rel_R[s], seg_o[s] = o_T + R_T rel_o[s], seg_end likewise (with
+    rel_R[0] = I and rel_o[0] = 0, segment 0 is the torso hypothesis itself).
 
     Args:
         R_T: (N, 3, 3) torso frames; o_T: (N, 3) pelvis positions (world m).
         rel_R: (9, 3, 3), rel_o, rel_end: (9, 3) segments in the torso frame (metres).
-        seg_R, seg_o, seg_end: (N, 9, 3, 3), (N, 9, 3), (N, 9, 3) outputs.
+        seg_R, seg_o, seg_end: (9, N, 3, 3), (9, N, 3), (9, N, 3) outputs, segment by
+            segment (each segment's N hypotheses contiguous, as the shape kernels read them).
     """
     n = o_T.shape[0]
-    for i in range(n):
-        for s in range(9):
+    for s in range(9):
+        for i in range(n):
             for r in range(3):
                 for c in range(3):
-                    seg_R[i, s, r, c] = (R_T[i, r, 0] * rel_R[s, 0, c]
+                    seg_R[s, i, r, c] = (R_T[i, r, 0] * rel_R[s, 0, c]
                                          + R_T[i, r, 1] * rel_R[s, 1, c]
                                          + R_T[i, r, 2] * rel_R[s, 2, c])
-                seg_o[i, s, r] = o_T[i, r] + (R_T[i, r, 0] * rel_o[s, 0]
+                seg_o[s, i, r] = o_T[i, r] + (R_T[i, r, 0] * rel_o[s, 0]
                                               + R_T[i, r, 1] * rel_o[s, 1]
                                               + R_T[i, r, 2] * rel_o[s, 2])
-                seg_end[i, s, r] = o_T[i, r] + (R_T[i, r, 0] * rel_end[s, 0]
+                seg_end[s, i, r] = o_T[i, r] + (R_T[i, r, 0] * rel_end[s, 0]
                                                 + R_T[i, r, 1] * rel_end[s, 1]
                                                 + R_T[i, r, 2] * rel_end[s, 2])
 

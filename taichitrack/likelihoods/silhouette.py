@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from .. import threads
-from ..jit import B1, F2, F3, I4_2, I8_1, I8_2, JIT, U1_3, b1, eager, i8
+from ..jit import B1, F2, F3, I4_2, I8_1, I8_2, INLINE, JIT, U1_3, b1, eager, i8
 
 
 @njit(**JIT)
@@ -39,7 +39,7 @@ def _project(points, R_cw, t_cw, K):
     return uv, z
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _edges(qx, qy, ylo, yhi, x0, y0, sl):
     """Scan-line form of a quad's edges (corners qx, qy (4,) px): each edge e spans rows
     ylo[e]..yhi[e] and crosses row y at x0[e] + (y - y0[e]) * sl[e]; horizontal edges get

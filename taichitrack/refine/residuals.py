@@ -16,7 +16,7 @@ from .. import threads
 from ..body.limits import nearest_set
 from ..body.model import BodyModel
 from ..filter.geometry import PartGeometry, Shapes
-from ..jit import JIT
+from ..jit import INLINE, JIT
 from ..likelihoods.accel import G
 from ..likelihoods.extent import _edge_misfits
 from .observations import FrameObs
@@ -32,7 +32,7 @@ _L_ANKLE, _R_ANKLE = 11, 14
 THREADED_FROM = 16
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _cover_one(a, b, ra, rb, q, out, i):
     """``_cover_distance`` of hypothesis i alone (row i of out)."""
     p_n = ra.shape[0]
@@ -69,7 +69,7 @@ def _cover_distance(a, b, ra, rb, q, out):
         _cover_one(a, b, ra, rb, q, out, i)
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _outside_one(a, b, ra, rb, dist, out, i):
     """``_outside_distance`` of hypothesis i alone (row i of out)."""
     p_n = ra.shape[0]
