@@ -212,7 +212,7 @@ def _carry_lower(R_up, o_lo, M, lengths):
     return R, end
 
 
-@njit(**INLINE)
+@eager((F2, F2, F2))
 def _mul3(A, B, out):
     """out = A @ B for (3, 3) arrays (out must not alias A or B)."""
     for r in range(3):
