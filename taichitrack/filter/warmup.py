@@ -133,7 +133,7 @@ def warm(n: int = 8) -> None:
     R4, o4 = eye9[:4, None].repeat(n, axis=1), np.zeros((4, n, 3))  # the limbs' hypotheses
     # in LATE's order
     geom.project(np.zeros((4, 3)))
-    declared(kernels._chain_rotations)  # the tracker's first compile: by now in the cache
+    declared(kernels._chain_rotations, kernels._mul3)  # compiled by the tracker first
     geom.lower_frames(eye9[:4].copy(), np.zeros((4, 3)), np.zeros((4, n, 2)))
     geom.limbs_upper_capsules(o4, o4 + 0.3)
     geom.limbs_shapes(R4, o4, o4 + 0.3, o4 + 0.6)
