@@ -44,14 +44,18 @@ def _env(cache: Path) -> dict:
             "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
 
 
+def _python(code: str, cache: Path, *args) -> subprocess.CompletedProcess:
+    """``python -c code args`` in a fresh process on the Numba cache ``cache``."""
+    return subprocess.run([sys.executable, "-c", code, *map(str, args)], env=_env(cache),
+                          capture_output=True, text=True, timeout=600)
+
+
 def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     session = tmp_path / "s.h5"
     ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", session,
        "--quiet")
     cache = tmp_path / "numba-cache"  # empty: a fresh install
-    probe = subprocess.run([sys.executable, "-c", "from taichitrack.filter import warmup; "
-                            "print(warmup.cold())"], env=_env(cache), capture_output=True,
-                           text=True, timeout=600)
+    probe = _python("from taichitrack.filter import warmup; print(warmup.cold())", cache)
     assert probe.stdout.split() == ["True"], probe.stderr  # cold: the tracker would start one
     helper = subprocess.run([sys.executable, "-m", "taichitrack.filter.warmup"],
                             env=_env(cache), capture_output=True, text=True, timeout=600)
@@ -62,8 +66,7 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     for kernel in ("shapes._torso_into", "kernels._segments", "background._gain",
                    "background._segment_pixels"):
         assert not list(cache.glob(f"**/{kernel}-*.nbi")), kernel
-    probe = subprocess.run([sys.executable, "-c", _PROBE, str(session)], env=_env(cache),
-                           capture_output=True, text=True, timeout=600)
+    probe = _python(_PROBE, cache, session)
     assert probe.returncode == 0, probe.stderr
     got = json.loads(probe.stdout.strip().splitlines()[-1])
     assert not got["was_cold"] and not got["helper"]  # warm: no second helper
@@ -92,8 +95,7 @@ def test_the_cold_check_compiles_nothing(tmp_path):
             "event.register('numba:compile', L())\n"
             "from taichitrack.filter import warmup\n"
             "print(warmup.cold(), len(n))")
-    out = subprocess.run([sys.executable, "-c", code], env=_env(tmp_path / "cache"),
-                         capture_output=True, text=True, timeout=600)
+    out = _python(code, tmp_path / "cache")
     assert out.stdout.split() == ["True", "0"], out.stderr
 
 
@@ -108,7 +110,6 @@ def test_declared_compiles_the_declared_signatures_alone(tmp_path):
             "declared(k._chain_rotations)\n"
             "k._chain_rotations(np.eye(3), np.zeros((2, 3, 3)), np.ones(2), np.zeros((5, 2)))\n"
             "print(len(k._chain_rotations.signatures), k._chain_rotations.signatures[0][0].layout)")
-    r = subprocess.run([sys.executable, "-c", code], env=_env(tmp_path / "cache"),
-                       capture_output=True, text=True, timeout=600)
+    r = _python(code, tmp_path / "cache")
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["1", "A"]
