@@ -25,10 +25,10 @@ import numpy as np
 #: (module, kernel) the helper compiles, in its order. The tracker, from its start, compiles
 #: in the order it first calls them: its eager kernels at import, the background model,
 #: the forward kinematics, the torso's shapes, then all of these at once, on the first
-#: frame. The helper starts from the last of them and works back, so that the two meet in
-#: the middle (the tracker compiles any the helper has not finished when it gets there and
-#: loads the rest); last, the silhouette residuals with which the refinement judges the
-#: filter's fit at the end of the run.
+#: frame (the silhouette cells first, the lower segments last). The helper starts from the
+#: last of them and works back, so that the two meet in the middle (the tracker compiles
+#: any the helper has not finished when it gets there and loads the rest); last, the
+#: silhouette residuals with which the refinement judges the filter's fit at the end.
 LATE = (
     ("taichitrack.likelihoods.silhouette", "_project"),
     ("taichitrack.body.kernels", "_lower_frames_limbs"),
@@ -38,8 +38,6 @@ LATE = (
     ("taichitrack.body.kernels", "_carry_lower"),
     ("taichitrack.body.kernels", "_upper_frames_limbs"),
     ("taichitrack.filter.particles", "_systematic_resample_groups"),
-    ("taichitrack.likelihoods.silhouette", "_row_prefix"),
-    ("taichitrack.likelihoods.silhouette", "_slot_cells"),
     ("taichitrack.likelihoods.silhouette", "_claimable_cells"),
     ("taichitrack.likelihoods.extent", "_column_edges"),
     ("taichitrack.likelihoods.extent", "_extent_cost"),
@@ -47,6 +45,8 @@ LATE = (
     ("taichitrack.likelihoods.shapes", "_carry"),
     ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
     ("taichitrack.filter.particles", "_reflect_into"),
+    ("taichitrack.likelihoods.silhouette", "_row_prefix"),
+    ("taichitrack.likelihoods.silhouette", "_slot_cells"),
     ("taichitrack.refine.residuals", "_outside_distance"),
     ("taichitrack.refine.residuals", "_cover_distance"),
 )
@@ -142,16 +142,14 @@ def warm(n: int = 8) -> None:
     p_upper[:, :, 3:] = model.default_params().reshape(4, 1, 3)
     geom.upper_frames(np.eye(3), np.array([0.0, 0.0, 1.0]), p_upper)
     _systematic_resample_groups(rng.normal(size=(4, n)), rng.random(4))
-    declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
     mask = np.zeros((cam.height, cam.width), np.uint8)
     cell = 4  # the tracker's (SilhouetteObserver)
     fg = np.zeros((-(-cam.height // cell), -(-cam.width // cell)), np.uint8)
-    scorer = silhouette.SilhouetteScorer(mask, fg, cell, 1)
-    cells = scorer.cells(Shapes.empty(ROUND_BODY, 1)).astype(np.int16)
     f = np.zeros((9, 3))
     f[:, 2] = G
-    obs = FrameInput(scorer, np.zeros(fg.shape + (2,)), f, np.zeros((9, 3), np.int8),
-                     np.zeros((9, 3)), np.ones(9, bool))
+    obs = FrameInput(SimpleNamespace(fg=fg), np.zeros(fg.shape + (2,)), f,
+                     np.zeros((9, 3), np.int8), np.zeros((9, 3)), np.ones(9, bool))
+    cells = np.zeros((len(ROUND_BODY),) + fg.shape, np.int16)
     tracker._claims(obs, SimpleNamespace(cells=cells, count=cells.sum(axis=0)), [(0, 3)])
     seg_R, seg_end = eye9[None].repeat(n, axis=0), np.zeros((n, 9, 3))
     extent_loglik(SilhouetteExtent(mask), np.zeros((n, 2)), np.ones(n),
@@ -159,6 +157,8 @@ def warm(n: int = 8) -> None:
     geom.carried_body(R4[0], o4[0], pose)
     tracker._accel_limbs(_UPPER, R4, o4, obs, False)
     propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso, rng)
+    declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
+    silhouette.SilhouetteScorer(mask, fg, cell, 1).cells(Shapes.empty(ROUND_BODY, 1))
     _silhouette_residuals(model, geom)
 
 
