@@ -101,9 +101,8 @@ def split(n: int, part, least: int = 1, most: int | None = None, weights=None) -
     ``least`` items (T = 1: one call ``part(0, 0, n)`` on this thread; so too while another
     thread's split is running). The slices hold equal numbers of items, or, given
     ``weights`` ((n,) float64, each item's expected cost; negative counts as 0), about
-    equal sums of them. The
-    calling thread takes slice 0; an exception in any slice is raised here once every
-    slice has ended."""
+    equal sums of them. The calling thread takes slice 0; an exception in any slice is
+    raised here once every slice has ended."""
     t = min(count(), n // max(least, 1), most or n)
     if t <= 1 or not _busy.acquire(blocking=False):
         part(0, 0, n)

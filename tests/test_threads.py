@@ -74,3 +74,20 @@ def test_thread_counts_are_checked():
     for bad in (0, -1, 1.5):
         with pytest.raises(ValueError, match="whole number of threads"):
             threads.set_count(bad)
+
+
+def test_a_split_while_another_runs_stays_on_its_own_thread():
+    """A split called while one is in flight (here from inside a slice) does not wait for
+    the workers the first one holds: it runs whole on the thread that called it."""
+    inner = {}
+
+    def part(k, lo, hi):
+        got = []
+        threads.split(6, lambda *a: got.append((threading.get_ident(), *a)))
+        inner[k] = (threading.get_ident(), got)
+
+    with threads.using(2):
+        threads.split(2, part)
+    assert sorted(inner) == [0, 1]
+    for ident, got in inner.values():
+        assert got == [(ident, 0, 0, 6)]  # one call, all items, on the slice's own thread
