@@ -57,12 +57,17 @@ class _Worker:
 _workers: list[_Worker] = []
 #: held by the split in flight: a split from another thread meanwhile runs on its own thread
 _busy = threading.Lock()
+#: ``ahead``'s worker (not one of split's: a split may run while it works) and its lock
+_ahead: list[_Worker] = []
+_ahead_busy = threading.Lock()
 
 
 def _forget_workers():  # a forked child has none of its parent's threads
-    global _busy
+    global _busy, _ahead_busy
     _workers.clear()
     _busy = threading.Lock()
+    _ahead.clear()
+    _ahead_busy = threading.Lock()
 
 
 if hasattr(os, "register_at_fork"):
@@ -127,3 +132,51 @@ def split(n: int, part, least: int = 1, most: int | None = None, weights=None) -
     for e in errors:
         if e is not None:
             raise e
+
+
+def ahead(items, fn):
+    """Yield ``fn(x)`` for each x of ``items``, in order, one item ahead: while the caller
+    works on one result, the next is computed on a worker thread (a pipeline of two
+    stages on two cores, for an ``fn`` that spends its time in code that releases the GIL:
+    OpenCV, the nogil kernels). With one thread (``count()``), or while another thread's
+    ``ahead`` runs, every ``fn(x)`` runs here, when its result is asked for. Results do not
+    depend on which: ``fn`` must not share state with the caller's work. An exception in
+    ``fn(x)`` is raised here where its result would have been yielded; a generator closed
+    early waits for the item in flight."""
+    if count() <= 1 or not _ahead_busy.acquire(blocking=False):
+        for x in items:
+            yield fn(x)
+        return
+    pending = False
+    try:
+        if not _ahead:
+            _ahead.append(_Worker())
+        worker, box = _ahead[0], [None]
+
+        def start(x):
+            def task():
+                box[0] = fn(x)
+            worker.start(task)
+
+        for x in items:
+            if pending:
+                error, result = worker.finish(), box[0]
+                pending = False
+                if error is not None:
+                    raise error
+                start(x)
+                pending = True
+                yield result
+            else:
+                start(x)
+                pending = True
+        if pending:
+            error, result = worker.finish(), box[0]
+            pending = False
+            if error is not None:
+                raise error
+            yield result
+    finally:
+        if pending:
+            worker.finish()
+        _ahead_busy.release()

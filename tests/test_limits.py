@@ -220,3 +220,42 @@ def test_smoothing_out_of_the_corner_keeps_the_poses(model):
     assert np.all(within_limits(out, model.limits) == out)
     # a linear motion is its own smoothing away from the ends
     np.testing.assert_allclose(model.joints(out)[8:-8], model.joints(S)[8:-8], atol=1e-9)
+
+
+def _excess_twin(x, lim):
+    return (np.maximum(lim[..., 0] - x, 0) + np.maximum(x - lim[..., 1], 0)).sum(-1)
+
+
+def _nearer_limits_twin(q, lim):
+    """nearer_limits computed for every pose (its definition)."""
+    alt = other_triple(q)
+    swap = ((_excess_twin(alt, lim) < _excess_twin(q, lim))
+            & (np.abs(alt[..., 1]) < np.abs(q[..., 1])))
+    return np.where(swap[..., None], alt, q)
+
+
+def _aligned_twin(q, ref):
+    alt = other_triple(q)
+    swap = ((alt - ref) ** 2).sum(-1) < ((q - ref) ** 2).sum(-1)
+    return np.where(swap[..., None], alt, q)
+
+
+@pytest.mark.parametrize("spread", [0.1, 1.0, 3.0])
+def test_nearer_limits_and_aligned_match_their_definitions(spread):
+    """Both compute the other set only where it can matter (outside the limits; far from
+    ref): the results are those of computing it everywhere, bit for bit."""
+    rng = np.random.default_rng(int(10 * spread))
+    lim = np.sort(rng.uniform(-2.5, 2.5, (4, 1, 3, 2)), axis=-1)
+    for shape in ((3,), (9, 3), (4, 60, 3)):
+        q = rng.uniform(-3.2, 3.2, shape) * spread
+        lm = lim[0, 0] if len(shape) < 3 else lim
+        got = nearer_limits(q, lm)
+        np.testing.assert_array_equal(got, _nearer_limits_twin(q, lm))
+        assert got is not q
+        ref = (q[..., :1, :] if len(shape) == 3 else q[:1]) + rng.normal(size=3) * spread
+        np.testing.assert_array_equal(aligned(q, ref), _aligned_twin(q, ref))
+    # a pose in its other set, far from ref in angles but the same pose: swapped back
+    ref = np.zeros(3)
+    q = other_triple(np.array([[0.1, 0.2, -0.1], [0.0, 0.0, 0.0]]))
+    np.testing.assert_array_equal(aligned(q, ref), _aligned_twin(q, ref))
+    np.testing.assert_allclose(aligned(q, ref)[1], 0.0, atol=1e-12)

@@ -91,3 +91,80 @@ def test_a_split_while_another_runs_stays_on_its_own_thread():
     assert sorted(inner) == [0, 1]
     for ident, got in inner.values():
         assert got == [(ident, 0, 0, 6)]  # one call, all items, on the slice's own thread
+
+
+def test_ahead_yields_every_result_in_order_one_item_ahead():
+    started = [threading.Event() for _ in range(5)]
+    ran_on = set()
+
+    def fn(x):
+        started[x].set()
+        ran_on.add(threading.get_ident())
+        return x * x
+
+    got = []
+    with threads.using(2):
+        for k, y in enumerate(threads.ahead(range(5), fn)):
+            got.append(y)
+            if k < 4:  # item k + 1 is on its way while item k is used
+                assert started[k + 1].wait(10)
+    assert got == [0, 1, 4, 9, 16]
+    assert ran_on and threading.get_ident() not in ran_on
+
+
+def test_ahead_on_one_thread_makes_each_item_when_asked_for():
+    order = []
+    with threads.using(1):
+        for y in threads.ahead(range(3), lambda x: order.append(("made", x)) or x):
+            order.append(("used", y))
+    assert order == [("made", 0), ("used", 0), ("made", 1), ("used", 1), ("made", 2),
+                     ("used", 2)]
+    assert list(threads.ahead([], lambda x: x)) == []
+
+
+def test_an_error_in_ahead_is_raised_where_its_result_was_due():
+    def fn(x):
+        if x == 2:
+            raise KeyError(x)
+        return x
+
+    got = []
+    with threads.using(2), pytest.raises(KeyError):
+        for y in threads.ahead(range(5), fn):
+            got.append(y)
+    assert got == [0, 1]
+
+
+def test_ahead_closed_early_waits_for_the_item_in_flight_and_frees_its_worker():
+    started, release = threading.Event(), threading.Event()
+    finished = []
+
+    def fn(x):
+        if x == 1:
+            started.set()
+            release.wait(10)
+        finished.append(x)
+        return x
+
+    with threads.using(2):
+        gen = threads.ahead(range(3), fn)
+        assert next(gen) == 0
+        assert started.wait(10)
+        threading.Timer(0.05, release.set).start()
+        gen.close()  # returns once item 1, in flight, is done
+        assert finished == [0, 1]
+        again = []  # the worker is free again: a new ahead makes its items ahead too
+        assert list(threads.ahead(range(3), lambda x: again.append(threading.get_ident())
+                                  or x)) == [0, 1, 2]
+        assert threading.get_ident() not in again
+
+
+def test_ahead_inside_another_ahead_runs_on_its_own_thread():
+    with threads.using(2):
+        outer = threads.ahead(range(2), lambda x: x)
+        assert next(outer) == 0
+        inner = []
+        assert list(threads.ahead(range(2), lambda x: inner.append(threading.get_ident())
+                                  or x)) == [0, 1]
+        assert inner == [threading.get_ident()] * 2
+        assert list(outer) == [1]

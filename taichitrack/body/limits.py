@@ -47,28 +47,63 @@ def other_triple(q: np.ndarray) -> np.ndarray:
                      _wrap(q[..., 2] + np.pi)], axis=-1)
 
 
+def _sum3(x: np.ndarray) -> np.ndarray:
+    """(..., 3) -> (...,) the sum over the last axis, as x.sum(-1) adds (the same numbers),
+    without a reduction's overhead (it costs more than the additions on a short axis)."""
+    return x[..., 0] + x[..., 1] + x[..., 2]
+
+
 def _excess(q: np.ndarray, lim: np.ndarray) -> np.ndarray:
     """(..., 3) angles, lim (..., 3, 2) -> (...,) summed distance outside the limits, rad."""
-    return (np.maximum(lim[..., 0] - q, 0) + np.maximum(q - lim[..., 1], 0)).sum(-1)
+    return _sum3(np.maximum(lim[..., 0] - q, 0) + np.maximum(q - lim[..., 1], 0))
 
 
 def nearer_limits(q: np.ndarray, lim: np.ndarray) -> np.ndarray:
     """(..., 3) shoulder or hip angles (rad) -> the same poses, each in its other set where
     that set lies nearer the limits lim (3, 2) rad (or (..., 3, 2), broadcast) and has
     the smaller |flexion| (the way out of the second set's corner, see above), otherwise
-    its own. No clipping."""
-    alt = other_triple(q)
-    swap = (_excess(alt, lim) < _excess(q, lim)) & (np.abs(alt[..., 1]) < np.abs(q[..., 1]))
-    return np.where(swap[..., None], alt, q)
+    its own. No clipping. Returns a new array.
+
+    Only a pose outside the limits can have its other set nearer them, so the other set
+    is computed for those alone (few of a filter's steps: the same result, 0.3 ms less
+    per step of the four limbs' 500 hypotheses)."""
+    q = np.asarray(q, dtype=np.float64)
+    ex = _excess(q, lim)
+    res = q.copy()
+    out = ex > 0
+    if out.any():
+        qo = q[out]
+        alt = other_triple(qo)
+        swap = ((_excess(alt, np.broadcast_to(lim, q.shape + (2,))[out]) < ex[out])
+                & (np.abs(alt[:, 1]) < np.abs(qo[:, 1])))
+        res[out] = np.where(swap[:, None], alt, qo)
+    return res
+
+
+#: squared distance (rad^2) within which a pose's own set is always the nearer: the two
+#: sets of a pose differ by pi or more in abduction and in rotation (other_triple), so
+#: |alt - q| >= pi sqrt(2), and alt is the nearer to ref only if |q - ref| > pi / sqrt(2),
+#: that is |q - ref|^2 > pi^2 / 2 (4.93); 4 leaves room for rounding
+_OWN_SET_NEARER = 4.0
 
 
 def aligned(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """(..., 3) shoulder or hip angles (rad) -> the same poses, each in whichever of its two
     sets is nearer ref (broadcast against q; squared distance in rad), so that they can
-    be averaged."""
-    alt = other_triple(q)
-    swap = ((alt - ref) ** 2).sum(-1) < ((q - ref) ** 2).sum(-1)
-    return np.where(swap[..., None], alt, q)
+    be averaged. Returns a new array; the other set is computed only for the poses far
+    enough from ref that it can be the nearer (``_OWN_SET_NEARER``)."""
+    q = np.asarray(q, dtype=np.float64)
+    ref = np.broadcast_to(ref, q.shape)
+    d = q - ref
+    d_own = _sum3(d * d)
+    res = q.copy()
+    far = d_own > _OWN_SET_NEARER
+    if far.any():
+        qf, rf = q[far], ref[far]
+        alt = other_triple(qf)
+        swap = _sum3((alt - rf) ** 2) < d_own[far]
+        res[far] = np.where(swap[:, None], alt, qf)
+    return res
 
 
 def within_limits(states: np.ndarray, limits: np.ndarray) -> np.ndarray:

@@ -113,12 +113,11 @@ class PartGeometry:
         """The 15 slots (order of :func:`shape_index`) of N bodies given their segment
         frames (seg_R (N, 9, 3, 3), seg_o and seg_end (N, 9, 3), world, as from
         :meth:`BodyModel.segments`)."""
-        n = seg_o.shape[0]
-        out = Shapes.empty(S.ROUND_BODY, n)
-        c = np.ascontiguousarray
-        args = (c(seg_R), c(seg_o), c(seg_end), self.dims, *self._cam, self.cam_center,
-                out.a, out.b, out.ra, out.rb)
-        S._body_into(*args)
+        out = Shapes.empty(S.ROUND_BODY, seg_o.shape[0])
+        # as they are: _body_into passes each segment on contiguous, copying only those
+        # that are not (the carried bodies' are: copying the whole first cost 0.2 ms)
+        S._body_into(seg_R, seg_o, seg_end, self.dims, *self._cam, self.cam_center, out.a,
+                     out.b, out.ra, out.rb)
         return out
 
     def body_shapes(self, states: np.ndarray) -> Shapes:

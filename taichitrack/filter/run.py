@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from tqdm import tqdm
 
+from .. import threads
 from ..body.limits import unwrapped, within_limits
 from ..body.model import BodyModel
 from ..errors import InputError
@@ -43,7 +44,10 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
                   max_frames: int | None = None) -> TrackResult:
     """Run the tracker over an open :class:`~taichitrack.session.reader.Session`."""
     t_start = time.perf_counter()
-    timings = {"decode": 0.0, "silhouette": 0.0, "filter": 0.0, "init": 0.0}
+    # decode, silhouette: the seconds spent on them (on a worker thread, threads.ahead);
+    # observations: those the tracking waited for them
+    timings = {"decode": 0.0, "silhouette": 0.0, "observations": 0.0, "filter": 0.0,
+               "init": 0.0}
     model = BodyModel(session.subject)
     geom = PartGeometry(model, session.camera)
     vt = session.video_times
@@ -103,18 +107,29 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
     passes = np.zeros(n, np.int64)
     bar = tqdm(total=n, desc=desc, unit="frame", disable=not progress, leave=False)
     centres = observer.cell_centres if observer is not None else None
-    t0 = time.perf_counter()
-    for i, _t, frame in session.iter_video_frames(0, n):
+
+    def observe(i):
+        """Frame i's observations: its decoded image's silhouette scorer and extent, and
+        the seconds spent decoding and on the silhouette."""
+        t0 = time.perf_counter()
+        frame = session.video_frame(i) if observer is not None else None
         t1 = time.perf_counter()
-        timings["decode"] += t1 - t0
         sil = extent = None
         if observer is not None:
             mask = observer.mask(frame)
             sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell, row_step,
                                    settings.use_censor)
             extent = SilhouetteExtent(mask) if settings.use_extent else None
+        return sil, extent, t1 - t0, time.perf_counter() - t1
+
+    # the next frame's observations are made on a worker thread while this one is tracked
+    frames = threads.ahead(range(n), observe)
+    t0 = time.perf_counter()
+    for i, (sil, extent, t_decode, t_sil) in enumerate(frames):
         t2 = time.perf_counter()
-        timings["silhouette"] += t2 - t1
+        timings["observations"] += t2 - t0
+        timings["decode"] += t_decode
+        timings["silhouette"] += t_sil
         fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],
                         extent)
         if i == 0:

@@ -84,7 +84,7 @@ def _with_disc(y, cx, cy, r, lo, hi):
     return lo, hi
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     """Claimable cells of cell row cy whose centre x lies in [lo, hi] and that ``tag`` has
     not stamped yet: stamps them and returns how many."""
