@@ -298,15 +298,20 @@ def test_claimable_cells(rng):
     assert want.sum() == 0 and got.sum() == 0  # r2 = 0: only a cell exactly at the centre
 
 
+def _resampled(lw, u0):
+    idx = np.full(lw.shape[0], -1, np.int64)
+    _systematic_resample(lw, u0, np.empty(lw.shape[0]), idx)
+    return idx
+
+
 def test_systematic_resample(rng):
     for _ in range(5):
         lw = rng.normal(size=100) * 3
         u0 = rng.random()
-        np.testing.assert_array_equal(_systematic_resample(lw, u0),
-                                      naive.systematic_resample(lw, u0))
+        np.testing.assert_array_equal(_resampled(lw, u0), naive.systematic_resample(lw, u0))
     lw = np.full(10, -np.inf)
     lw[7] = 0.0
-    assert set(_systematic_resample(lw, 0.3)) == {7}
+    assert set(_resampled(lw, 0.3)) == {7}
 
 
 def test_reflect_into(rng):
@@ -358,11 +363,14 @@ def test_carry_lower(rng):
 
 
 def test_resample_groups_are_each_group_alone(rng):
-    from taichitrack.filter.particles import _systematic_resample_groups
+    from taichitrack.filter.particles import _systematic_resample_groups, resample
 
     lw = rng.normal(size=(4, 50)) * 3
     u0 = rng.random(4)
-    got = _systematic_resample_groups(lw, u0)
+    out = np.empty((4, 50), np.int64)
+    got = _systematic_resample_groups(lw, u0, out)
+    assert got is out
+    np.testing.assert_array_equal(resample(lw, u0), got)
     for k in range(4):
         np.testing.assert_array_equal(got[k], naive.systematic_resample(lw[k], u0[k]))
 

@@ -144,10 +144,12 @@ def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
     R = _chain_rotations(Rb, consts, signs, q)
     n = q.shape[0]
     o = np.empty((n, 3))
+    lengths = np.empty(n)  # not np.full: a function of its own to compile
     for i in range(n):
+        lengths[i] = length
         for r in range(3):
             o[i, r] = o_lower[r]
-    return R, o, _segment_ends(o, R, np.full(n, length))
+    return R, o, _segment_ends(o, R, lengths)
 
 
 @njit(**JIT)
@@ -233,8 +235,17 @@ def _segments(x, R0, upper_consts, lower_base, lower_consts, signs, lower_length
         seg_R: (N, 9, 3, 3), seg_o, seg_end: (N, 9, 3) outputs, world, PARTS order.
     """
     n = x.shape[0]
-    Rt = _torso_rotations(np.ascontiguousarray(x[:, 3:6]))
-    eye = np.eye(3)
+    # copies and the identity by hand: np.ascontiguousarray and np.eye each compile as a
+    # function of their own (0.3 s of a cold start)
+    euler = np.empty((n, 3))
+    for i in range(n):
+        for r in range(3):
+            euler[i, r] = x[i, 3 + r]
+    Rt = _torso_rotations(euler)
+    eye = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            eye[r, c] = 1.0 if r == c else 0.0
     Rb = np.empty((3, 3))
     for i in range(n):
         for r in range(3):
@@ -247,10 +258,8 @@ def _segments(x, R0, upper_consts, lower_base, lower_consts, signs, lower_length
         iu = 1 + limb + 2 * (limb // 2)  # PARTS: 1, 2, 5, 6
         il = iu + 2  # 3, 4, 7, 8
         side = 1.0 if limb % 2 == 0 else -1.0
-        up = _chain_rotations(eye, upper_consts, signs[limb, :3],
-                              np.ascontiguousarray(x[:, a0:a0 + 3]))
-        lo = _chain_rotations(lower_base, lower_consts, signs[limb, 3:],
-                              np.ascontiguousarray(x[:, a0 + 3:a0 + 5]))
+        up = _chain_rotations(eye, upper_consts, signs[limb, :3], x[:, a0:a0 + 3])
+        lo = _chain_rotations(lower_base, lower_consts, signs[limb, 3:], x[:, a0 + 3:a0 + 5])
         for i in range(n):
             _mul3(Rt[i], R0, Rb)
             _mul3(Rb, up[i], seg_R[i, iu])

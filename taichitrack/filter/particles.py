@@ -30,46 +30,49 @@ def _reflect_into(x, lo, hi):
 
 
 @njit(**INLINE)
-def _systematic_resample(logw, u0):
+def _systematic_resample(logw, u0, c, idx):
     """Systematic resampling.
 
     Args:
         logw: (N,) float64 log-weights (unnormalised).
         u0: one uniform number in [0, 1), drawn by the caller.
-    Returns:
-        (N,) int64 indices of the particles kept.
+        c: (N,) float64 scratch. idx: (N,) int64 output, the indices of the particles kept.
     """
     n = logw.shape[0]
     m = logw[0]  # the largest (NaN if any is), as logw.max()
     for i in range(1, n):
         if logw[i] > m or np.isnan(logw[i]):
             m = logw[i]
-    c = np.empty(n)  # cumulative weights, np.cumsum(np.exp(logw - m)) in loops (NumPy's
-    total = 0.0      # functions in a kernel compile as functions of their own: 0.5 s cold)
+    # c: cumulative weights, np.cumsum(np.exp(logw - m)) in loops (NumPy's functions in a
+    # kernel compile as functions of their own: 0.5 s cold)
+    total = 0.0
     for i in range(n):
         total += np.exp(logw[i] - m)
         c[i] = total
-    idx = np.empty(n, np.int64)
     j = 0
     for i in range(n):
         u = (u0 + i) / n * total
         while j < n - 1 and c[j] < u:
             j += 1
         idx[i] = j
-    return idx
 
 
 @njit(**JIT)
-def _systematic_resample_groups(logw, u0):
+def _systematic_resample_groups(logw, u0, out):
     """``_systematic_resample`` of G filters side by side: logw (G, N), u0 (G,) ->
-    (G, N) int64 indices into each filter's own particles."""
+    out (G, N) int64 (the caller's: an int64 array made here would compile a function
+    of its own), the indices into each filter's own particles; returns out."""
     g, n = logw.shape
-    idx = np.empty((g, n), np.int64)
+    c = np.empty(n)
     for k in range(g):
-        ik = _systematic_resample(logw[k], u0[k])
-        for i in range(n):
-            idx[k, i] = ik[i]
-    return idx
+        _systematic_resample(logw[k], u0[k], c, out[k])
+    return out
+
+
+def resample(logw: np.ndarray, u0: np.ndarray) -> np.ndarray:
+    """Systematic resampling of G filters side by side: logw (G, N) float64 log-weights,
+    u0 (G,) uniform numbers in [0, 1) -> (G, N) int64 indices of the particles kept."""
+    return _systematic_resample_groups(logw, u0, np.empty(logw.shape, np.int64))
 
 
 def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray,

@@ -21,7 +21,7 @@ from ..likelihoods.extent import extent_loglik
 from ..likelihoods.shapes import BODY_SLOTS
 from ..likelihoods.silhouette import _claimable_cells
 from .geometry import PartGeometry, Shapes, shape_index
-from .particles import _systematic_resample_groups, estimate, propagate
+from .particles import estimate, propagate, resample
 from .settings import TrackSettings
 
 _DEG = np.pi / 180
@@ -306,7 +306,7 @@ class Tracker:
         xt, b = estimate(X, ll, s.estimator)
         est[0:6] = xt
         conf[0] = np.exp(ll[b])
-        self.p_torso = X[_systematic_resample_groups(ll[None], np.array([rng.random()]))[0]]
+        self.p_torso = X[resample(ll[None], np.array([rng.random()]))[0]]
         Rt, ot = g.torso_frames(xt[None])
         if cover:
             context.set_slots(slice(0, 3), g.torso_shapes(Rt, ot))
@@ -343,7 +343,7 @@ class Tracker:
         ang[:, :3] = xu[:, :3]
         est[26:38] = xu[:, 3:].reshape(-1)
         conf[_UPPER] = np.exp(ll[_LIMBS, b])
-        self.p_upper = U[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
+        self.p_upper = U[_LIMBS[:, None], resample(ll, rng.random(4))]
         Ru, ou, eu = (v[:, 0] for v in g.upper_frames(Rt[0], ot[0], xu[:, None]))
         if cover:
             context.set_slots([shape_index(li, "upper") for li in range(4)],
@@ -367,7 +367,7 @@ class Tracker:
         xl, b = estimate(V, ll, s.estimator)
         ang[:, 3:] = xl
         conf[_LOWER] = np.exp(ll[_LIMBS, b])
-        self.p_lower = V[_LIMBS[:, None], _systematic_resample_groups(ll, rng.random(4))]
+        self.p_lower = V[_LIMBS[:, None], resample(ll, rng.random(4))]
         self._tick("forearms and shanks", clock)
         return est, conf
 

@@ -118,7 +118,7 @@ def warm(n: int = 8) -> None:
     from ..likelihoods.shapes import ROUND_BODY
     from ..simulate.session import default_camera
     from .geometry import PartGeometry, Shapes
-    from .particles import _systematic_resample_groups, propagate
+    from .particles import propagate, resample
     from .settings import TrackSettings
     from .tracker import _UPPER, FrameInput, Tracker
 
@@ -141,7 +141,7 @@ def warm(n: int = 8) -> None:
     p_upper = np.zeros((4, n, 6))
     p_upper[:, :, 3:] = model.default_params().reshape(4, 1, 3)
     geom.upper_frames(np.eye(3), np.array([0.0, 0.0, 1.0]), p_upper)
-    _systematic_resample_groups(rng.normal(size=(4, n)), rng.random(4))
+    resample(rng.normal(size=(4, n)), rng.random(4))
     mask = np.zeros((cam.height, cam.width), np.uint8)
     cell = 4  # the tracker's (SilhouetteObserver)
     fg = np.zeros((-(-cam.height // cell), -(-cam.width // cell)), np.uint8)

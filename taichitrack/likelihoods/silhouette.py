@@ -85,6 +85,12 @@ def _with_disc(y, cx, cy, r, lo, hi):
 
 
 @njit(**INLINE)
+def _clamp(v, lo, hi):
+    """The int v within [lo, hi] (lo <= hi), without min and max."""
+    return lo if v < lo else (hi if v > hi else v)
+
+
+@njit(**INLINE)
 def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     """Claimable cells of cell row cy whose centre x lies in [lo, hi] and that ``tag`` has
     not stamped yet: stamps them and returns how many."""
@@ -92,8 +98,10 @@ def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     if cy < 0 or cy >= Hc or hi < lo:
         return 0.0
     inv = 1.0 / cs  # a power of 2: exact
-    cx0 = max(int(np.ceil((lo - half) * inv)), 0)
-    cx1 = min(int(np.floor((hi - half) * inv)), Wc - 1)
+    cx0 = int(np.ceil((lo - half) * inv))
+    cx1 = int(np.floor((hi - half) * inv))
+    cx0 = cx0 if cx0 > 0 else 0
+    cx1 = cx1 if cx1 < Wc - 1 else Wc - 1
     hit = 0.0
     for cx in range(cx0, cx1 + 1):
         if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
@@ -176,11 +184,13 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             _edges(qx, qy, ylo, yhi, ex, ey, sl)
             if rnd:  # the end edges are diameters of the end discs: inside them
                 ylo[1], yhi[1], ylo[3], yhi[3] = 1.0, -1.0, 1.0, -1.0
-            ymin = min(qy[0], qy[1], qy[2], qy[3])
-            ymax = max(qy[0], qy[1], qy[2], qy[3])
+            # min and max of two floats only: each arity and type of the builtins compiles
+            # as a function of its own (0.02 s each of a cold start)
+            ymin = min(min(qy[0], qy[1]), min(qy[2], qy[3]))
+            ymax = max(max(qy[0], qy[1]), max(qy[2], qy[3]))
             if rnd:
-                ymin = min(ymin, ay - r0, by - r1)
-                ymax = max(ymax, ay + r0, by + r1)
+                ymin = min(min(ymin, ay - r0), by - r1)
+                ymax = max(max(ymax, ay + r0), by + r1)
             cnt = 0.0
             bad = 0.0
             hit = 0.0
@@ -195,19 +205,19 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 if x1 >= x0:
                     k = x1 - x0 + 1
                     cnt += k
-                    yy = min(max(y, 0), H - 1) if censor else y
+                    yy = _clamp(y, 0, H - 1) if censor else y
                     if yy < 0 or yy >= H:
                         bad += k
                     else:
-                        c0 = max(x0, 0)
-                        c1 = min(x1, W - 1)
+                        c0 = x0 if x0 > 0 else 0
+                        c1 = x1 if x1 < W - 1 else W - 1
                         inside = prefix[yy, c1 + 1] - prefix[yy, c0] if c1 >= c0 else 0
                         if censor:
                             if x0 < 0:
-                                inside += (min(x1, -1) - x0 + 1) * (prefix[yy, 1]
+                                inside += ((x1 if x1 < -1 else -1) - x0 + 1) * (prefix[yy, 1]
                                                                     - prefix[yy, 0])
                             if x1 >= W:
-                                inside += (x1 - max(x0, W) + 1) * (prefix[yy, W]
+                                inside += (x1 - (x0 if x0 > W else W) + 1) * (prefix[yy, W]
                                                                    - prefix[yy, W - 1])
                         bad += k - inside
                     if shared and ((y - half) & (cs - 1)) == 0:  # cell centres too
@@ -219,8 +229,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 iy = int(np.floor(ay + 0.5 * dy + 0.5))
                 cnt = 1.0
                 if censor:
-                    ix = min(max(ix, 0), W - 1)
-                    iy = min(max(iy, 0), H - 1)
+                    ix = _clamp(ix, 0, W - 1)
+                    iy = _clamp(iy, 0, H - 1)
                 if ix < 0 or iy < 0 or ix >= W or iy >= H:
                     bad = 1.0
                 elif prefix[iy, ix + 1] == prefix[iy, ix]:
@@ -228,8 +238,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             out[i, 0] += bad
             out[i, 1] += cnt
             if cover and not shared:
-                cy0 = max(int(np.ceil((ymin - half) / cs)), 0)
-                cy1 = min(int(np.floor((ymax - half) / cs)), Hc - 1)
+                cy0 = int(np.ceil((ymin - half) / cs))
+                cy1 = int(np.floor((ymax - half) / cs))
+                cy0 = cy0 if cy0 > 0 else 0
+                cy1 = cy1 if cy1 < Hc - 1 else Hc - 1
                 for cy in range(cy0, cy1 + 1):
                     lo, hi = _span(float(cy * cs + half), ylo, yhi, ex, ey, sl, rnd, ax, ay,
                                    r0, bx, by, r1)
@@ -255,16 +267,16 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, clai
 
 
 @njit(**JIT)
-def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, stamp, base, cells):
+def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, stamp, base, ones, zero, out,
+                cells):
     """The cells each of P slots of hypothesis 0 covers, one slot at a time.
 
     Args: a, b, ra, rb, round_ends, prefix, cell_shift, stamp as ``_span_score`` (stamp
-    tags base .. base + P - 1 are used); cells: (P, Hc, Wc) uint8 output, 1 = covered.
+    tags base .. base + P - 1 are used); ones: (1, Hc, Wc) uint8 all 1, zero: (1,) int64
+    0, out: (1, 3) float64 scratch (the caller's: an array made here would compile a
+    function of its own for each kind); cells: (P, Hc, Wc) uint8 output, 1 = covered.
     """
     P = ra.shape[0]
-    ones = np.ones((1,) + cells.shape[1:], np.uint8)
-    zero = np.zeros(1, np.int64)
-    out = np.zeros((1, 3))
     for p in range(P):
         _span_score(a[p:p + 1, 0:1], b[p:p + 1, 0:1], ra[p:p + 1, 0:1], rb[p:p + 1, 0:1],
                     round_ends[p:p + 1], prefix, 1, ones, zero, True, cell_shift, stamp,
@@ -337,7 +349,8 @@ class SilhouetteScorer:
         """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers."""
         out = np.empty((shapes.ra.shape[0],) + self.fg.shape, np.uint8)
         _slot_cells(shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
-                    self.shift, self.stamp, self.base, out)
+                    self.shift, self.stamp, self.base, self._ones, _ZERO, np.zeros((1, 3)),
+                    out)
         self.base += shapes.ra.shape[0]
         return out
 
@@ -367,6 +380,8 @@ class SilhouetteScorer:
         self.base += n
         return out
 
+
+_ZERO = np.zeros(1, np.int64)  # the group of a single hypothesis
 
 #: hypotheses per call from which the scoring is split across threads (below, handing a
 #: slice to another thread costs more than it saves)
