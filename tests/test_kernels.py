@@ -7,9 +7,7 @@ import pytest
 from taichitrack import threads
 from taichitrack.body.kernels import (
     _chain_rotations,
-    _limb_origins,
     _lower_frames,
-    _segment_ends,
     _torso_rotations,
     _upper_frames,
 )
@@ -62,17 +60,12 @@ def test_segments(rng):
         np.testing.assert_allclose(g, w, atol=1e-12)
 
 
-def test_origins_and_ends(rng):
-    params = rng.uniform(0, 0.5, (30, 3))
-    Rb = _rot(rng, 1)[0]
-    o = rng.normal(size=3)
-    np.testing.assert_allclose(_limb_origins(o, Rb, -1.0, params),
-                               naive.limb_origins(o, Rb, -1.0, params), atol=1e-12)
-    R = _rot(rng, 30)
-    oo = rng.normal(size=(30, 3))
-    L = rng.uniform(0.1, 0.5, 30)
-    np.testing.assert_allclose(_segment_ends(oo, R, L), naive.segment_ends(oo, R, L),
-                               atol=1e-12)
+def _frames(kernel, *args):
+    """A one-limb frames kernel's outputs R (N, 3, 3), o, end (N, 3), N = len(args[-1])."""
+    n = args[-1].shape[0]
+    out = np.full((n, 3, 3), np.nan), np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    kernel(*args, *out)
+    return out
 
 
 def test_upper_and_lower_frames(rng):
@@ -80,13 +73,14 @@ def test_upper_and_lower_frames(rng):
     Rb = _rot(rng, 1)[0]
     o = rng.normal(size=3)
     x = np.c_[rng.uniform(-2, 2, (30, 3)), rng.uniform(0.05, 0.5, (30, 3))]
-    R, oo, end = _upper_frames(Rb, o, -1.0, m.upper_consts, SIGNS[1, :3], x)
+    R, oo, end = _frames(_upper_frames, Rb, o, -1.0, m.upper_consts, SIGNS[1, :3], x)
     np.testing.assert_allclose(R, naive.chain_rotations(Rb, m.upper_consts, SIGNS[1, :3],
                                                         x[:, :3]), atol=1e-12)
     np.testing.assert_allclose(oo, naive.limb_origins(o, Rb, -1.0, x[:, 3:5]), atol=1e-12)
     np.testing.assert_allclose(end, naive.segment_ends(oo, R, x[:, 5]), atol=1e-12)
     q = rng.uniform(-2, 2, (30, 2))
-    R, oo, end = _lower_frames(Rb, m.lower_base, m.lower_consts, SIGNS[2, 3:], o, 0.4, q)
+    R, oo, end = _frames(_lower_frames, Rb, m.lower_base, m.lower_consts, SIGNS[2, 3:], o,
+                         0.4, q)
     np.testing.assert_allclose(R, naive.chain_rotations(Rb @ m.lower_base, m.lower_consts,
                                                         SIGNS[2, 3:], q), atol=1e-12)
     np.testing.assert_array_equal(oo, np.tile(o, (30, 1)))
@@ -335,7 +329,7 @@ def test_four_limbs_at_once_are_each_limb_alone(rng):
     signs = np.ascontiguousarray(SIGNS[:, :3])
     got = _upper_frames_limbs(Rb, o, sides, m.upper_consts, signs, x)
     for k in range(4):
-        want = _upper_frames(Rb, o, sides[k], m.upper_consts, signs[k], x[k])
+        want = _frames(_upper_frames, Rb, o, sides[k], m.upper_consts, signs[k], x[k])
         for g, w in zip(got, want):
             np.testing.assert_array_equal(g[k], w)
     R_up, o_lo = _rot(rng, 4), rng.normal(size=(4, 3))
@@ -344,8 +338,8 @@ def test_four_limbs_at_once_are_each_limb_alone(rng):
     signs = np.ascontiguousarray(SIGNS[:, 3:])
     got = _lower_frames_limbs(R_up, m.lower_base, m.lower_consts, signs, o_lo, lengths, q)
     for k in range(4):
-        want = _lower_frames(R_up[k], m.lower_base, m.lower_consts, signs[k], o_lo[k],
-                             lengths[k], q[k])
+        want = _frames(_lower_frames, R_up[k], m.lower_base, m.lower_consts, signs[k],
+                       o_lo[k], lengths[k], q[k])
         for g, w in zip(got, want):
             np.testing.assert_array_equal(g[k], w)
 

@@ -73,83 +73,52 @@ def _chain_rotations(R_base, consts, signs, q):
 
 
 @njit(**INLINE)
-def _limb_origins(o_base, R_base, side, params):
-    """Proximal joint (shoulder/hip) of every particle: o_base + R_base (-z, side*y, 0).
-
-    Args:
-        o_base: (3,) torso origin (pelvis), world metres.
-        R_base: (3, 3) torso rotation times the CPC R_0, world.
-        side: +1 left limb, -1 right limb.
-        params: (N, 2+) per particle |y| lateral offset and z height, torso frame metres.
-    Returns:
-        (N, 3) world metres.
-    """
-    n = params.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        lx = -params[i, 1]
-        ly = side * params[i, 0]
-        for r in range(3):
-            out[i, r] = o_base[r] + R_base[r, 0] * lx + R_base[r, 1] * ly
-    return out
-
-
-@njit(**INLINE)
-def _segment_ends(origins, rotations, lengths):
-    """Distal ends: origin - length * (segment z axis).
-
-    Args:
-        origins: (N, 3) world metres. rotations: (N, 3, 3). lengths: (N,) metres.
-    Returns:
-        (N, 3) world metres.
-    """
-    n = origins.shape[0]
-    out = np.empty((n, 3))
-    for i in range(n):
-        for r in range(3):
-            out[i, r] = origins[i, r] - lengths[i] * rotations[i, r, 2]
-    return out
-
-
-@njit(**INLINE)
-def _upper_frames(R_base, o_base, side, consts, signs, x):
-    """Frames of N upper-segment (upper arm / thigh) hypotheses of one limb.
+def _upper_frames(R_base, o_base, side, consts, signs, x, R, o, end):
+    """Frames of N upper-segment (upper arm / thigh) hypotheses of one limb, written into
+    R, o and end (no arrays of its own beyond the chain's: each kind of array a kernel
+    makes or copies compiles as a function of its own).
 
     Args:
         R_base: (3, 3) torso rotation times the CPC R_0; o_base: (3,) pelvis, world m.
         side: +1 left, -1 right. consts, signs: as ``_chain_rotations`` (3 joints).
         x: (N, 6) particles: 3 joint angles (rad), |y| offset, z height, length (m).
-    Returns:
-        R (N, 3, 3) segment frames, o (N, 3) shoulder/hip and end (N, 3) elbow/knee, world.
+        R: (N, 3, 3) segment frames, o: (N, 3) shoulder/hip (o_base + R_base (-z, side y,
+            0)) and end: (N, 3) elbow/knee (o - length * the segment's z axis), world:
+            outputs.
     """
-    o = _limb_origins(o_base, R_base, side, x[:, 3:5])
-    R = _chain_rotations(R_base, consts, signs, x[:, 0:3])
-    return R, o, _segment_ends(o, R, x[:, 5].copy())
+    rot = _chain_rotations(R_base, consts, signs, x[:, 0:3])
+    for i in range(x.shape[0]):
+        lx = -x[i, 4]
+        ly = side * x[i, 3]
+        for r in range(3):
+            o[i, r] = o_base[r] + R_base[r, 0] * lx + R_base[r, 1] * ly
+            for c in range(3):
+                R[i, r, c] = rot[i, r, c]
+            end[i, r] = o[i, r] - x[i, 5] * R[i, r, 2]
 
 
 @njit(**INLINE)
-def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q):
-    """Frames of N lower-segment (forearm / shank) hypotheses below one upper segment.
+def _lower_frames(R_upper, lower_base, consts, signs, o_lower, length, q, R, o, end):
+    """Frames of N lower-segment (forearm / shank) hypotheses below one upper segment,
+    written into R, o and end.
 
     Args:
         R_upper: (3, 3) the upper segment's frame; lower_base: (3, 3) the constant
             rotation from it to the base of the lower chain. consts, signs: as
             ``_chain_rotations`` (2 joints). o_lower: (3,) elbow/knee, world m.
         length: the lower segment's length, m. q: (N, 2) joint angles, rad.
-    Returns:
-        R (N, 3, 3), o (N, 3) (all o_lower) and end (N, 3) wrist/ankle, world.
+        R: (N, 3, 3), o: (N, 3) (all o_lower) and end: (N, 3) wrist/ankle (o - length *
+            the segment's z axis), world: outputs.
     """
     Rb = np.empty((3, 3))
     _mul3(R_upper, lower_base, Rb)
-    R = _chain_rotations(Rb, consts, signs, q)
-    n = q.shape[0]
-    o = np.empty((n, 3))
-    lengths = np.empty(n)  # not np.full: a function of its own to compile
-    for i in range(n):
-        lengths[i] = length
+    rot = _chain_rotations(Rb, consts, signs, q)
+    for i in range(q.shape[0]):
         for r in range(3):
             o[i, r] = o_lower[r]
-    return R, o, _segment_ends(o, R, lengths)
+            for c in range(3):
+                R[i, r, c] = rot[i, r, c]
+            end[i, r] = o[i, r] - length * R[i, r, 2]
 
 
 @njit(**JIT)
@@ -161,8 +130,7 @@ def _upper_frames_limbs(R_base, o_base, sides, consts, signs, x):
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
     for k in range(L):
-        Rk, ok, ek = _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k])
-        _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
+        _upper_frames(R_base, o_base, sides[k], consts, signs[k], x[k], R[k], o[k], end[k])
     return R, o, end
 
 
@@ -176,21 +144,9 @@ def _lower_frames_limbs(R_upper, lower_base, consts, signs, o_lower, lengths, q)
     o = np.empty((L, n, 3))
     end = np.empty((L, n, 3))
     for k in range(L):
-        Rk, ok, ek = _lower_frames(R_upper[k], lower_base, consts, signs[k], o_lower[k],
-                                   lengths[k], q[k])
-        _copy_frames(Rk, ok, ek, R[k], o[k], end[k])
+        _lower_frames(R_upper[k], lower_base, consts, signs[k], o_lower[k], lengths[k],
+                      q[k], R[k], o[k], end[k])
     return R, o, end
-
-
-@njit(**INLINE)
-def _copy_frames(R, o, end, R_out, o_out, end_out):
-    """Copy frames R (N, 3, 3), o and end (N, 3) into the same-shaped outputs."""
-    for i in range(o.shape[0]):
-        for r in range(3):
-            o_out[i, r] = o[i, r]
-            end_out[i, r] = end[i, r]
-            for c in range(3):
-                R_out[i, r, c] = R[i, r, c]
 
 
 @njit(**JIT)
