@@ -172,13 +172,12 @@ def render(res: dict) -> str:
 
 
 # -- stages -----------------------------------------------------------------------------------
-#: (label, seconds of a run): track_session's own timers (TrackResult.timings: "decode",
-#: "silhouette", "filter", "init", and Tracker.timing's per-stage "filter: ..." sums, which
-#: include the first frame's settling iterations), the rest of the wall time, and
-#: write_tracking timed by the benchmark
+#: (label, seconds of a run): track_session's own timers (TrackResult.timings:
+#: "observations", "filter", "init", and Tracker.timing's per-stage "filter: ..." sums,
+#: which include the first frame's settling iterations), the rest of the wall time, and
+#: write_tracking timed by the benchmark; they add up to the wall time
 STAGES = (
-    ("decoding (JPEG)", lambda r, t: t["decode"]),
-    ("silhouettes (background, mask, scorer)", lambda r, t: t["silhouette"]),
+    ("waiting for the frame's observations", lambda r, t: t["observations"]),
     ("torso filter", lambda r, t: t["filter: torso"]),
     ("upper arms and thighs filters", lambda r, t: t["filter: upper arms and thighs"]),
     ("forearms and shanks filters", lambda r, t: t["filter: forearms and shanks"]),
@@ -186,16 +185,24 @@ STAGES = (
      - t["filter: upper arms and thighs"] - t["filter: forearms and shanks"]),
     ("refinement (judging the fit; refining where it is poor)",
      lambda r, t: t.get("refine", 0.0)),
-    ("setup and the rest", lambda r, t: r["wall_s"] - t["decode"] - t["silhouette"]
-     - t["filter"] - t["init"] - t.get("refine", 0.0)),
+    ("setup and the rest", lambda r, t: r["wall_s"] - t["observations"] - t["filter"]
+     - t["init"] - t.get("refine", 0.0)),
     ("writing results", lambda r, t: r["write_s"]),
+)
+#: the observations' own work, on a worker thread one frame ahead of the filters
+#: (threads.ahead): beside the stages above, not in their total
+ALONGSIDE = (
+    ("decoding (JPEG), on the worker thread", lambda r, t: t["decode"]),
+    ("silhouettes (background, mask, scorer), on the worker thread",
+     lambda r, t: t["silhouette"]),
 )
 
 
-def stages(run: dict) -> dict:
-    """Seconds per frame of each of STAGES in one run (summary of ``_timed``)."""
+def stages(run: dict, which=STAGES) -> dict:
+    """Seconds per frame of each of ``which`` (STAGES or ALONGSIDE) in one run (summary of
+    ``_timed``)."""
     n = run["frames"]
-    return {label: f(run, run["timings"]) / n for label, f in STAGES}
+    return {label: f(run, run["timings"]) / n for label, f in which}
 
 
 def _stage_table(res: dict) -> list[str]:
@@ -211,12 +218,19 @@ def _stage_table(res: dict) -> list[str]:
     totals = [sum(c.values()) for c in cols]
     rows.append(["**total**", *(f"**{num(1000 * t, 2)}**" for t in totals), "100 %"])
     rows.append(["frames/s with writing", *(num(1 / t, 1) for t in totals), ""])
+    side = [stages(r, ALONGSIDE) for r in runs]
+    rows += [[f"*{label}*", *(num(1000 * c[label], 2) for c in side), ""]
+             for label, _ in ALONGSIDE]
     p = res["particles"]
     return [
         "Stages, milliseconds per frame, against the particle count per part (the same "
-        "best runs as the particle-count table below). *Decoding*, *silhouettes* "
-        "(background subtraction, undistortion, dilated and eroded masks, the scorer's row "
-        "sums and the extent's column edges) and the filters are `track_session`'s own "
+        "best runs as the particle-count table below). Each frame's observations (decoding "
+        "the JPEG; the silhouette: background subtraction, undistortion, dilated and "
+        "eroded masks, the scorer's row sums and the extent's column edges) are made on a "
+        "worker thread one frame ahead of the filters (`threads.ahead`): *waiting for the "
+        "frame's observations* is how long the filters waited for them, and the last two "
+        "rows, in italics and not in the total, are the worker's own time on them. They "
+        "and the filters are `track_session`'s own "
         "timers (`TrackResult.timings`; each group of filters is `Tracker.timing`, summed "
         "over all passes over a frame and including the first frame's settling "
         "iterations); *other filter work* is the rest of the filter's and the first "

@@ -149,12 +149,14 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
     P, n = ra.shape
     H = prefix.shape[0]
     W = prefix.shape[1] - 1
-    Hc = claims.shape[1]
     cs = 1 << cell_shift
     half = cs // 2
-    # rows y = (cs // 2) mod row_step: when row_step divides cs, the rows of the cell
-    # centres are among them, and one span per such row serves both terms
-    shared = cover and cs % row_step == 0
+    # the rows counted are y = (cs // 2) mod row_step; with the coverage, the cell centres'
+    # rows y = (cs // 2) mod cs are visited too: when row_step divides cs (the default)
+    # they are among the rows counted, and the rows are visited row_step apart, else
+    # every row is visited (one loop and one span per row for both terms either way)
+    off = half % row_step
+    step = row_step if (not cover or cs % row_step == 0) else 1
     qx = np.empty(4)
     qy = np.empty(4)
     ylo, yhi, ex, ey, sl = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
@@ -194,36 +196,39 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             cnt = 0.0
             bad = 0.0
             hit = 0.0
-            off = half % row_step
             y = int(np.ceil(ymin))
-            y += (off - y) % row_step
+            y += (off - y) % step
             ylast = int(np.floor(ymax))
             while y <= ylast:
-                lo, hi = _span(float(y), ylo, yhi, ex, ey, sl, rnd, ax, ay, r0, bx, by, r1)
-                x0 = int(np.ceil(lo))
-                x1 = int(np.floor(hi))
-                if x1 >= x0:
-                    k = x1 - x0 + 1
-                    cnt += k
-                    yy = _clamp(y, 0, H - 1) if censor else y
-                    if yy < 0 or yy >= H:
-                        bad += k
-                    else:
-                        c0 = x0 if x0 > 0 else 0
-                        c1 = x1 if x1 < W - 1 else W - 1
-                        inside = prefix[yy, c1 + 1] - prefix[yy, c0] if c1 >= c0 else 0
-                        if censor:
-                            if x0 < 0:
-                                inside += ((x1 if x1 < -1 else -1) - x0 + 1) * (prefix[yy, 1]
-                                                                    - prefix[yy, 0])
-                            if x1 >= W:
-                                inside += (x1 - (x0 if x0 > W else W) + 1) * (prefix[yy, W]
-                                                                   - prefix[yy, W - 1])
-                        bad += k - inside
-                    if shared and ((y - half) & (cs - 1)) == 0:  # cell centres too
+                counted = step == row_step or (y - off) % row_step == 0
+                centres = cover and ((y - half) & (cs - 1)) == 0
+                if counted or centres:
+                    lo, hi = _span(float(y), ylo, yhi, ex, ey, sl, rnd, ax, ay, r0, bx, by,
+                                   r1)
+                    x0 = int(np.ceil(lo))
+                    x1 = int(np.floor(hi))
+                    if counted and x1 >= x0:
+                        k = x1 - x0 + 1
+                        cnt += k
+                        yy = _clamp(y, 0, H - 1) if censor else y
+                        if yy < 0 or yy >= H:
+                            bad += k
+                        else:
+                            c0 = x0 if x0 > 0 else 0
+                            c1 = x1 if x1 < W - 1 else W - 1
+                            inside = prefix[yy, c1 + 1] - prefix[yy, c0] if c1 >= c0 else 0
+                            if censor:
+                                if x0 < 0:
+                                    inside += (((x1 if x1 < -1 else -1) - x0 + 1)
+                                               * (prefix[yy, 1] - prefix[yy, 0]))
+                                if x1 >= W:
+                                    inside += ((x1 - (x0 if x0 > W else W) + 1)
+                                               * (prefix[yy, W] - prefix[yy, W - 1]))
+                            bad += k - inside
+                    if centres:  # a cell centre is a pixel: none where the row has none
                         hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
                                           tag, cs, half)
-                y += row_step
+                y += step
             if cnt == 0.0:  # smaller than one pixel row: test the pixel at its centre
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
                 iy = int(np.floor(ay + 0.5 * dy + 0.5))
@@ -237,15 +242,6 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                     bad = 1.0
             out[i, 0] += bad
             out[i, 1] += cnt
-            if cover and not shared:
-                cy0 = int(np.ceil((ymin - half) / cs))
-                cy1 = int(np.floor((ymax - half) / cs))
-                cy0 = cy0 if cy0 > 0 else 0
-                cy1 = cy1 if cy1 < Hc - 1 else Hc - 1
-                for cy in range(cy0, cy1 + 1):
-                    lo, hi = _span(float(cy * cs + half), ylo, yhi, ex, ey, sl, rnd, ax, ay,
-                                   r0, bx, by, r1)
-                    hit += _claim_row(cy, lo, hi, claim, stamp, tag, cs, half)
             out[i, 2] += hit
 
 
