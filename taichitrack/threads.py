@@ -10,6 +10,9 @@ millisecond or so are split: the span scorer's and the refinement's distance ker
 
 Every slice is computed by the serial kernel, so results do not depend on how many threads
 there are or which one took which slice.
+
+``ahead`` pipelines a loop instead: the next item's work (the tracker's next frame's
+observations) on a worker thread while the caller works on this one's.
 """
 
 from __future__ import annotations

@@ -124,26 +124,29 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
 
     # the next frame's observations are made on a worker thread while this one is tracked
     frames = threads.ahead(range(n), observe)
-    t0 = time.perf_counter()
-    for i, (sil, extent, t_decode, t_sil) in enumerate(frames):
-        t2 = time.perf_counter()
-        timings["observations"] += t2 - t0
-        timings["decode"] += t_decode
-        timings["silhouette"] += t_sil
-        fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],
-                        extent)
-        if i == 0:
-            state0 = _start_state(model, geom, sil, settings)
-            tracker.start(state0, spread=1.5)
-            tracker.settle(fi, settings.init_iterations)
-            t2b = time.perf_counter()
-            timings["init"] += t2b - t2
-            t2 = t2b
-        states[i], conf[i] = tracker.step(fi)
-        passes[i] = tracker.passes
+    try:
         t0 = time.perf_counter()
-        timings["filter"] += t0 - t2
-        bar.update(1)
+        for i, (sil, extent, t_decode, t_sil) in enumerate(frames):
+            t2 = time.perf_counter()
+            timings["observations"] += t2 - t0
+            timings["decode"] += t_decode
+            timings["silhouette"] += t_sil
+            fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],
+                            extent)
+            if i == 0:
+                state0 = _start_state(model, geom, sil, settings)
+                tracker.start(state0, spread=1.5)
+                tracker.settle(fi, settings.init_iterations)
+                t2b = time.perf_counter()
+                timings["init"] += t2b - t2
+                t2 = t2b
+            states[i], conf[i] = tracker.step(fi)
+            passes[i] = tracker.passes
+            t0 = time.perf_counter()
+            timings["filter"] += t0 - t2
+            bar.update(1)
+    finally:  # an error mid-way: the frame in flight ends, the worker is free again
+        frames.close()
     bar.close()
     return states, conf, passes, tracker
 
