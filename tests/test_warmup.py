@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 from clitools import ok
 
 from taichitrack.filter import warmup
@@ -113,3 +114,12 @@ def test_declared_compiles_the_declared_signatures_alone(tmp_path):
     r = _python(code, tmp_path / "cache")
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["1", "A"]
+
+
+def test_the_helpers_body_is_defined():
+    """The helper's stand-in body has defined, small values (uninitialised memory once sent
+    the span scorer over billions of rows: the helper ran for minutes)."""
+    shapes = warmup._one_body()
+    for v in (shapes.a, shapes.b, shapes.ra, shapes.rb):
+        np.testing.assert_array_equal(v, 1.0)
+    assert shapes.ra.shape == (len(shapes.round_ends), 1)

@@ -117,7 +117,7 @@ def warm(n: int = 8) -> None:
     from ..likelihoods.extent import SilhouetteExtent, extent_loglik
     from ..likelihoods.shapes import ROUND_BODY
     from ..simulate.session import default_camera
-    from .geometry import PartGeometry, Shapes
+    from .geometry import PartGeometry
     from .particles import propagate, resample
     from .settings import TrackSettings
     from .tracker import _UPPER, FrameInput, Tracker
@@ -158,7 +158,7 @@ def warm(n: int = 8) -> None:
     tracker._accel_limbs(_UPPER, R4, o4, obs, False)
     propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso, rng)
     declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
-    silhouette.SilhouetteScorer(mask, fg, cell, 1).cells(Shapes.empty(ROUND_BODY, 1))
+    silhouette.SilhouetteScorer(mask, fg, cell, 1).cells(_one_body())
     _silhouette_residuals(model, geom)
 
 
@@ -167,18 +167,26 @@ def _silhouette_residuals(model, geom) -> None:
     against a blank frame: the distance kernels, without the body's shapes (the tracker
     compiles those first; here they would compile again, for the helper's argument types)."""
     from ..likelihoods.extent import SilhouetteExtent
-    from ..likelihoods.shapes import ROUND_BODY
     from ..refine.observations import FrameObs
     from ..refine.residuals import Residuals
     from ..refine.settings import RefineSettings
-    from .geometry import Shapes
 
     mask = np.zeros((geom.cam.height, geom.cam.width), np.uint8)
     obs = FrameObs(mask.astype(np.float32), np.zeros((1, 2)), SilhouetteExtent(mask))
+    Residuals(model, geom, RefineSettings(), 0.1)._silhouette(obs, _one_body(), 4.0)
+
+
+def _one_body():
+    """One body's 15 slots, every end at pixel (1, 1), every half-width 1 px: defined
+    values (uninitialised ones, wild numbers, once sent the span scorer over billions of
+    rows)."""
+    from ..likelihoods.shapes import ROUND_BODY
+    from .geometry import Shapes
+
     shapes = Shapes.empty(ROUND_BODY, 1)
     for v in (shapes.a, shapes.b, shapes.ra, shapes.rb):
         v[...] = 1.0
-    Residuals(model, geom, RefineSettings(), 0.1)._silhouette(obs, shapes, 4.0)
+    return shapes
 
 
 if __name__ == "__main__":
