@@ -228,6 +228,9 @@ def _instrumented(rec: _Recorder):
 
         patch(Tracker, "step", timed_step)
         if rec.record:
+            # the frames' observations on the tracker's own thread: the recorder keeps one
+            # call at a time and files it under the frame being tracked
+            patch(importlib.import_module("taichitrack.threads"), "ahead", _serial)
             for mod_name, name in BINDINGS:
                 mod = importlib.import_module(mod_name)
                 patch(mod, name, _recording(rec, name, getattr(mod, name)))
@@ -238,6 +241,12 @@ def _instrumented(rec: _Recorder):
     finally:
         for owner, name, old in reversed(saved):
             setattr(owner, name, old)
+
+
+def _serial(items, fn):
+    """``threads.ahead`` without the worker thread: each item when asked for."""
+    for x in items:
+        yield fn(x)
 
 
 def _recording(rec, name, fn):
@@ -507,7 +516,8 @@ def render(res: dict) -> str:
         "computation) that times `Tracker.step`, the tracker's likelihood methods "
         f"(`Tracker.{'`, `Tracker.'.join(LIKELIHOOD_METHODS)}`: the kernels with their "
         "inputs' preparation and the terms' arithmetic) and the frames end to end "
-        "(decoding and silhouettes included):", "",
+        "(the filter and the wait for each frame's observations, made one frame ahead on "
+        "a worker thread; the recorded run made them on the tracker's thread):", "",
         md_table(["what, per frame", "ms/frame", "frames/s", "× bare kernels"], [
             ["bare likelihood kernels (the ceiling)", num(1e3 * bare, 2), num(1 / bare, 0),
              "1.00"],
@@ -515,7 +525,7 @@ def render(res: dict) -> str:
              num(like / bare, 2)],
             ["the tracker's filter (`Tracker.step`, all parts)", num(1e3 * step, 2),
              num(1 / step, 0), f"**{num(step / bare, 2)}**"],
-            ["end to end (decoding, silhouettes, filter)", num(1e3 * e2e, 2),
+            ["end to end (filter, waiting for the observations)", num(1e3 * e2e, 2),
              num(1 / e2e, 0), num(e2e / bare, 2)]]), "",
         f"The tracker's filter takes {num(step / bare, 2)} times the bare likelihood "
         f"kernels' time: {verdict} the {TARGET:g}× target (end to end "

@@ -52,6 +52,9 @@ class _Worker:
         self._go.release()
 
     def finish(self) -> BaseException | None:
+        """Wait for the task started last (none: return at once); its exception or None."""
+        if self._task is None:
+            return None
         self._done.acquire()
         self._task = None
         return self._error
@@ -157,28 +160,30 @@ def ahead(items, fn):
         worker, box = _ahead[0], [None]
 
         def start(x):
+            nonlocal pending
+
             def task():
                 box[0] = fn(x)
             worker.start(task)
+            pending = True
 
-        for x in items:
-            if pending:
-                error, result = worker.finish(), box[0]
-                pending = False
-                if error is not None:
-                    raise error
-                start(x)
-                pending = True
-                yield result
-            else:
-                start(x)
-                pending = True
-        if pending:
-            error, result = worker.finish(), box[0]
+        def take():
+            nonlocal pending
+            error = worker.finish()
             pending = False
             if error is not None:
                 raise error
+            return box[0]
+
+        for x in items:
+            if not pending:  # the first item
+                start(x)
+                continue
+            result = take()
+            start(x)
             yield result
+        if pending:
+            yield take()
     finally:
         if pending:
             worker.finish()

@@ -176,9 +176,11 @@ def test_span_score(rng, height):
     ra[1, 2] = rb[1, 2] = 0.3
     ra[1, 3] = -1.0  # behind the camera
     rnd = np.array([True, False, True])
-    # row steps 1, 2, 4 share the cells' rows; 3 does not (a pass of its own)
+    # row steps 1, 2, 4 hold the cells' rows (cells of 4 px); with 3 every row is visited,
+    # with 6 every second, with 8 every fourth (the rows of both terms)
     _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of,
-                              ((1, True), (2, True), (3, False), (3, True), (4, True)), False)
+                              ((1, True), (2, True), (3, False), (3, True), (4, True),
+                               (6, True), (8, True)), False)
 
 
 @pytest.mark.parametrize("height", [60, 62])

@@ -116,10 +116,34 @@ def test_declared_compiles_the_declared_signatures_alone(tmp_path):
     assert r.stdout.split() == ["1", "A"]
 
 
-def test_the_helpers_body_is_defined():
-    """The helper's stand-in body has defined, small values (uninitialised memory once sent
-    the span scorer over billions of rows: the helper ran for minutes)."""
-    shapes = warmup._one_body()
-    for v in (shapes.a, shapes.b, shapes.ra, shapes.rb):
-        np.testing.assert_array_equal(v, 1.0)
-    assert shapes.ra.shape == (len(shapes.round_ends), 1)
+def test_the_helper_scores_defined_bodies(monkeypatch):
+    """Every body the helper scores has defined values: its stand-ins are filled in, not
+    left as Shapes.empty made them (uninitialised memory once sent the span scorer over
+    billions of rows: the helper ran for minutes). Here Shapes.empty fills NaN, and the
+    silhouette cells and the refinement's residuals see what the helper passes them."""
+    from taichitrack.filter import geometry
+    from taichitrack.likelihoods import silhouette
+    from taichitrack.refine.residuals import Residuals
+
+    empty, seen = geometry.Shapes.empty, []
+
+    def nan_empty(cls, round_ends, n):
+        out = empty(round_ends, n)
+        for v in (out.a, out.b, out.ra, out.rb):
+            v[...] = np.nan
+        return out
+
+    def spy(name):
+        def record(self, *args):
+            seen.append((name, args[-2 if name == "residuals" else 0]))
+            return {"cells": np.zeros((15, 1, 1), np.uint8), "residuals": np.zeros(1)}[name]
+        return record
+
+    monkeypatch.setattr(geometry.Shapes, "empty", classmethod(nan_empty))
+    monkeypatch.setattr(silhouette.SilhouetteScorer, "cells", spy("cells"))
+    monkeypatch.setattr(Residuals, "_silhouette", spy("residuals"))
+    warmup.warm()
+    assert sorted(name for name, _ in seen) == ["cells", "residuals"]
+    for _, shapes in seen:
+        for v in (shapes.a, shapes.b, shapes.ra, shapes.rb):
+            assert np.isfinite(v).all()

@@ -60,7 +60,7 @@ def _excess(q: np.ndarray, lim: np.ndarray) -> np.ndarray:
 
 def nearer_limits(q: np.ndarray, lim: np.ndarray) -> np.ndarray:
     """(..., 3) shoulder or hip angles (rad) -> the same poses, each in its other set where
-    that set lies nearer the limits lim (3, 2) rad (or (..., 3, 2), broadcast) and has
+    that set lies nearer the limits lim (3, 2) rad (or (..., 3, 2), broadcast to q's) and has
     the smaller |flexion| (the way out of the second set's corner, see above), otherwise
     its own. No clipping. Returns a new array.
 
@@ -89,8 +89,8 @@ _OWN_SET_NEARER = 4.0
 
 def aligned(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """(..., 3) shoulder or hip angles (rad) -> the same poses, each in whichever of its two
-    sets is nearer ref (broadcast against q; squared distance in rad), so that they can
-    be averaged. Returns a new array; the other set is computed only for the poses far
+    sets is nearer ref (broadcast to q's shape; squared distance in rad), so that they
+    can be averaged. Returns a new array; the other set is computed only for the poses far
     enough from ref that it can be the nearer (``_OWN_SET_NEARER``)."""
     q = np.asarray(q, dtype=np.float64)
     ref = np.broadcast_to(ref, q.shape)

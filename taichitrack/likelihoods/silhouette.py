@@ -152,11 +152,16 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
     cs = 1 << cell_shift
     half = cs // 2
     # the rows counted are y = (cs // 2) mod row_step; with the coverage, the cell centres'
-    # rows y = (cs // 2) mod cs are visited too: when row_step divides cs (the default)
-    # they are among the rows counted, and the rows are visited row_step apart, else
-    # every row is visited (one loop and one span per row for both terms either way)
+    # rows y = (cs // 2) mod cs are visited too. Both lie on y = (cs // 2) mod g, g the
+    # greatest common divisor of row_step and cs (a power of 2): the rows visited, one
+    # loop and one span per row for both terms (g = row_step when it divides cs: 2 for a
+    # 240-row image; 6 for a 720-row one visits every second row)
     off = half % row_step
-    step = row_step if (not cover or cs % row_step == 0) else 1
+    step = row_step
+    if cover:
+        step = cs
+        while row_step % step != 0:
+            step //= 2
     qx = np.empty(4)
     qy = np.empty(4)
     ylo, yhi, ex, ey, sl = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
@@ -197,7 +202,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             bad = 0.0
             hit = 0.0
             y = int(np.ceil(ymin))
-            y += (off - y) % step
+            y += (half - y) % step
             ylast = int(np.floor(ymax))
             while y <= ylast:
                 counted = step == row_step or (y - off) % row_step == 0
