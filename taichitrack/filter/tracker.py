@@ -141,7 +141,7 @@ class Tracker:
         """The accelerometer term of N hypotheses R (N, 3, 3), o (N, 3) of one part: the
         limbs' kernel on one filter (one kernel to compile for both, not two)."""
         m = self.model
-        return _accel_loglik_limbs(R[None], o[None], np.array([part], np.int64), m.mount_p,
+        return _accel_loglik_limbs(R[None], o[None], _ONE_PART[part], m.mount_p,
                                    m.mount_R, self.hist, self.inv_dt2, obs.f, obs.sat,
                                    obs.sat_value, obs.valid,
                                    self.inv_2var_a if dynamics else self.inv_2var_g,
@@ -406,6 +406,8 @@ class Tracker:
 
 
 _LIMBS = np.arange(4)
+#: (1,) int64 each part's index alone, for the limbs' kernels on one filter (Tracker._acc)
+_ONE_PART = [np.array([k], np.int64) for k in range(9)]
 _UPPER = np.array(UPPER_PART, np.int64)
 _LOWER = np.array(LOWER_PART, np.int64)
 
