@@ -9,7 +9,10 @@ import os
 from numba import njit
 from numba import types as _t
 
-JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+#: no_cfunc_wrapper: no C-callable wrapper (``kernel.cfunc``, for ctypes and cffi), which
+#: nothing here uses: 0.4-1.2 s less compile work on a cold start (of 12)
+JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy",
+       "no_cfunc_wrapper": True}
 
 #: for the small kernels that only other kernels call, at one or a few places: Numba
 #: inlines them into each caller (in its own IR, before typing) instead of compiling each

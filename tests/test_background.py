@@ -292,6 +292,7 @@ def test_views_and_bad_frames(scene):
 def test_fit_needs_two_frames_of_one_shape():
     rng = np.random.default_rng(16)
     f = to_uint8(smooth_background(rng, 24, 32))
+    f[0, 0] = 10  # a dark pixel: the floor of 2 grey levels (elsewhere 2.2 % of the mean)
     with pytest.raises(TaichitrackError, match="at least 2"):
         BackgroundModel.fit([])
     with pytest.raises(TaichitrackError, match="at least 2"):
@@ -300,10 +301,58 @@ def test_fit_needs_two_frames_of_one_shape():
         BackgroundModel.fit([f, f[:10]])
     with pytest.raises(TaichitrackError, match="min_sigma"):
         BackgroundModel.fit([f, f], BackgroundSettings(min_sigma=0.0))
+    with pytest.raises(TaichitrackError, match="uint8"):
+        BackgroundModel.fit([f, f.astype(np.float32)])
+    with pytest.raises(TaichitrackError, match="relative_sigma"):
+        BackgroundModel.fit([f, f], BackgroundSettings(relative_sigma=-0.1))
     m = BackgroundModel.fit(iter([f, f]))  # any iterable; a tiny image uses every pixel
     assert m.mean.dtype == np.float32 and m.mean.shape == (24, 32, 3)
-    assert np.all(m.sigma == 2.0)  # identical frames: the floor
+    assert np.array_equal(m.mean, f.astype(np.float32))
+    # identical frames: 2.2 % of the mean, at least 2 grey levels
+    np.testing.assert_allclose(m.sigma, np.maximum(2.0, 0.022 * m.mean), rtol=1e-6)
+    assert np.all(m.sigma[0, 0] == 2.0) and (m.sigma > 2.0).mean() > 0.9
     assert m.segment(f).sum() == 0
+    m = BackgroundModel.fit([f, f], BackgroundSettings(relative_sigma=0.0))
+    assert np.all(m.sigma == 2.0)
+
+
+def steady_and_flickering_fits(rng, bg, amplitude=0.12, frames=20):
+    """Fits of the same scene on background frames under a steady light and under a
+    flickering one (global gains 1 + amplitude sin(...), as the simulator draws them)."""
+    gains = 1.0 + amplitude * np.sin(np.linspace(0.0, 3 * np.pi, frames))
+    steady = BackgroundModel.fit(shot(rng, bg) for _ in range(frames))
+    flicker = BackgroundModel.fit(shot(rng, bg, g) for g in gains)
+    return steady, flicker, gains
+
+
+def test_fit_divides_out_the_flicker_of_the_background_frames():
+    rng = np.random.default_rng(18)
+    bg = smooth_background(rng)
+    steady, flicker, gains = steady_and_flickering_fits(rng, bg)
+    # the mean at the frames' average gain, the spread that of the noise alone
+    # (the noise of a mean of 20 frames alone is 0.36 grey levels on average)
+    err_steady = np.abs(steady.mean - bg).mean()
+    assert np.abs(flicker.mean - gains.mean() * bg).mean() < 1.1 * gains.mean() * err_steady
+    assert np.median(flicker.sigma) < 1.05 * np.median(steady.sigma)
+    # without the normalisation every pixel's spread takes the lighting's: 12 % of the
+    # grey levels' 60..200, sin's RMS 0.7, about 10 grey levels against noise's 2
+    plain = np.std([shot(rng, bg, g).astype(np.float64) for g in gains], axis=0, ddof=1)
+    assert np.median(plain) > 2.5 * np.median(flicker.sigma)
+
+
+@pytest.mark.parametrize("gain", [0.88, 1.0, 1.12])
+def test_a_subject_near_the_background_survives_its_flicker(gain):
+    # a shirt 30 grey levels off the background in two channels: some 8 spreads of noise
+    # and floor, and within 5 of the spreads a flicker-widened model would have (before
+    # the fit divided out the background frames' gains the subject was lost: IoU 0.0)
+    rng = np.random.default_rng(19)
+    bg = smooth_background(rng)
+    steady, flicker, _ = steady_and_flickering_fits(rng, bg)
+    img = bg.copy()
+    img[RECT] += (0.0, 30.0, -30.0)
+    frame = to_uint8(gain * img + rng.normal(0, NOISE, img.shape))
+    for model in (steady, flicker):
+        assert iou(model.segment(frame), subject_mask()) > 0.95
 
 
 def test_segment_is_fast(scene, capsys):

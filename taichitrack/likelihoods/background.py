@@ -17,6 +17,10 @@ frame and g the global gain:
              and not near
 
 then a 3x3 opening and closing, and connected components under ``min_blob_px`` dropped.
+The spread is the measured one and ``relative_sigma`` times the mean in quadrature, at least
+``min_sigma``. The background
+frames are brought to one brightness before the mean and spread are taken (``fit``): the
+lighting's flicker while they were recorded would otherwise count as every pixel's noise.
 The per-pixel part runs in one Numba kernel (``_segment_pixels``) on constants precomputed
 in ``__init__``; the gain's median is taken over a fixed subsample (every 7th pixel) from a
 histogram (``_gain``, within 0.05 % of the exact median); the morphology and the blob filter
@@ -51,11 +55,29 @@ _K3 = np.ones((3, 3), np.uint8)
 @dataclass(frozen=True)
 class BackgroundSettings:
     min_sigma: float = 2.0         # grey levels: floor of the per-pixel spread (> 0)
+    #: a spread relative to the pixel's mean (>= 0), added to the measured one in
+    #: quadrature: the share of a lighting change that one global gain does not explain
+    #: (a real room's flicker and auto-exposure are not quite uniform). The background
+    #: frames' own flicker no longer widens the spread (``fit``). 2.2 % is what the
+    #: simulated room's default flicker (3 %) added before: the default scene's masks,
+    #: and what was calibrated on them, stay as they were (docs/method.md, "Background
+    #: frames under flicker")
+    relative_sigma: float = 0.022
     chroma_threshold: float = 6.0  # CD above this (in spreads) is foreground
     dark_threshold: float = 0.55   # alpha below this is foreground (too dark to be a shadow)
     bright_threshold: float = 1.35  # alpha above this is foreground
     diff_threshold: float = 5.0    # |I - mu| below this many spreads is always background
     min_blob_px: int = 40          # connected components smaller than this are dropped
+
+
+def _gain_reference(mean: np.ndarray) -> tuple[np.ndarray, int]:
+    """``_gain``'s reference of a background mean (H, W, 3) float64 BGR, grey levels:
+    1 / (mean_c mu + 1) at the sampled pixels, (ceil(H W / stride),) float64, C-contiguous,
+    and the stride (every pixel for images under _GAIN_MIN_PIXELS)."""
+    H, W, _ = mean.shape
+    stride = GAIN_STRIDE if H * W >= _GAIN_MIN_PIXELS else 1
+    gray = (mean.mean(axis=2) + 1.0).ravel()[::stride]
+    return np.ascontiguousarray(1.0 / gray), stride
 
 
 @njit(**JIT)
@@ -183,6 +205,9 @@ class BackgroundModel:
         if not self.settings.min_sigma > 0:
             raise TaichitrackError(
                 f"BackgroundSettings.min_sigma must be > 0, got {self.settings.min_sigma}")
+        if not self.settings.relative_sigma >= 0:
+            raise TaichitrackError("BackgroundSettings.relative_sigma must be >= 0, got "
+                                   f"{self.settings.relative_sigma}")
         mean = np.asarray(mean)
         sigma = np.asarray(sigma)
         if mean.ndim != 3 or mean.shape[2] != 3 or sigma.shape != mean.shape:
@@ -190,7 +215,9 @@ class BackgroundModel:
                 f"background mean and sigma must both be (H, W, 3), got {mean.shape} and "
                 f"{sigma.shape}")
         self.mean = mean.astype(np.float32)
-        self.sigma = np.maximum(sigma.astype(np.float32), np.float32(self.settings.min_sigma))
+        rel = np.float32(self.settings.relative_sigma) * self.mean
+        self.sigma = np.maximum(np.sqrt(sigma.astype(np.float32) ** 2 + rel * rel),
+                                np.float32(self.settings.min_sigma))
         H, W, _ = self.mean.shape
         mu = self.mean.astype(np.float64)
         inv_sig = 1.0 / self.sigma.astype(np.float64)
@@ -200,9 +227,7 @@ class BackgroundModel:
         planes[3:6] = inv_sig.reshape(H * W, 3).T
         planes[6] = (1.0 / den).ravel()
         self._planes = planes
-        self._stride = GAIN_STRIDE if H * W >= _GAIN_MIN_PIXELS else 1
-        gray = (mu.mean(axis=2) + 1.0).ravel()[::self._stride]
-        self._inv_gray_mean = np.ascontiguousarray(1.0 / gray)
+        self._inv_gray_mean, self._stride = _gain_reference(mu)
         # After the 3x3 opening (outside the image counts as set when eroding) each component
         # holds a 3x3 square centred in the image, and squares of two components are not
         # 8-adjacent: at most (H + 3)(W + 3) / 16 components; the closing only merges. So
@@ -211,22 +236,38 @@ class BackgroundModel:
 
     @classmethod
     def fit(cls, frames: Iterable[np.ndarray], settings: BackgroundSettings | None = None):
-        """Train on background frames, each (H, W, 3) uint8 BGR; needs at least 2."""
-        s1 = s2 = None
-        n = 0
+        """Train on background frames, each (H, W, 3) uint8 BGR; needs at least 2.
+
+        Each frame is first brought to a common brightness: its global gain against the
+        first frame (``_gain``, as ``segment`` takes it) is divided out, and the mean and
+        spread are then scaled to the frames' average gain. Flicker or an exposure drift
+        while the empty scene was recorded would otherwise widen every pixel's spread by
+        the lighting's (14 grey levels against 2 of noise at 12 % flicker), and a subject
+        within that many spreads of the background would be lost."""
+        s1 = s2 = ref = None
+        gains = []
         for f in frames:
-            f = f.astype(np.float64)
+            if f.ndim != 3 or f.shape[2] != 3 or f.dtype != np.uint8:
+                raise TaichitrackError(f"background frames must be (H, W, 3) uint8 BGR, got "
+                                       f"{f.shape} {f.dtype}")
             if s1 is not None and f.shape != s1.shape:
                 raise TaichitrackError(f"background frames differ in shape: {f.shape} after "
                                        f"{s1.shape}")
-            s1 = f if s1 is None else s1 + f
-            s2 = f * f if s2 is None else s2 + f * f
-            n += 1
+            f = np.ascontiguousarray(f)
+            if ref is None:
+                ref = _gain_reference(f.astype(np.float64))
+            g = float(_gain(f, ref[0], ref[1], _GAIN_RANGE[0], _GAIN_RANGE[1], _GAIN_BINS))
+            x = f.astype(np.float64) / g
+            s1 = x if s1 is None else s1 + x
+            s2 = x * x if s2 is None else s2 + x * x
+            gains.append(g)
+        n = len(gains)
         if n < 2:
             raise TaichitrackError("the background model needs at least 2 background frames")
+        g = float(np.mean(gains))
         mean = s1 / n
         var = np.maximum(s2 / n - mean * mean, 0.0) * n / (n - 1)
-        return cls(mean, np.sqrt(var), settings)
+        return cls(g * mean, g * np.sqrt(var), settings)
 
     def gain(self, frame: np.ndarray) -> float:
         """Global gain of a frame against the background, dimensionless, in [0.5, 2].
