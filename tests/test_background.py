@@ -332,12 +332,29 @@ def test_fit_divides_out_the_flicker_of_the_background_frames():
     # the mean at the frames' average gain, the spread that of the noise alone
     # (the noise of a mean of 20 frames alone is 0.36 grey levels on average)
     err_steady = np.abs(steady.mean - bg).mean()
-    assert np.abs(flicker.mean - gains.mean() * bg).mean() < 1.1 * gains.mean() * err_steady
+    g = gains.mean()
+    assert np.abs(flicker.mean - g * bg).mean() < 1.1 * g * err_steady
     assert np.median(flicker.sigma) < 1.05 * np.median(steady.sigma)
     # without the normalisation every pixel's spread takes the lighting's: 12 % of the
     # grey levels' 60..200, sin's RMS 0.7, about 10 grey levels against noise's 2
     plain = np.std([shot(rng, bg, g).astype(np.float64) for g in gains], axis=0, ddof=1)
     assert np.median(plain) > 2.5 * np.median(flicker.sigma)
+
+
+@pytest.mark.parametrize("first", [0.3, 0.45])
+def test_fit_survives_a_first_frame_still_settling_its_exposure(first):
+    # a webcam's first frames are often dark while its exposure settles; every other
+    # frame's gain is taken against the first: 1 / 0.3 and 1 / 0.45 are outside the gain
+    # range of segmentation (0.5 to 2), inside the fit's (1/4 to 4)
+    rng = np.random.default_rng(20)
+    bg = smooth_background(rng)
+    steady = BackgroundModel.fit(shot(rng, bg) for _ in range(20))
+    settling = BackgroundModel.fit(shot(rng, bg, g) for g in [first] + [1.0] * 19)
+    # the first frame's noise and rounding, scaled by 1 / first, widen the spread a little;
+    # the mean is the scene's at the frames' average gain (the first frame's counts)
+    assert np.median(settling.sigma) < 1.1 * np.median(steady.sigma)
+    g = (first + 19.0) / 20.0
+    assert np.abs(settling.mean - g * bg).mean() < 1.5 * g * np.abs(steady.mean - bg).mean()
 
 
 @pytest.mark.parametrize("gain", [0.88, 1.0, 1.12])

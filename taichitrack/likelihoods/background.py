@@ -17,10 +17,10 @@ frame and g the global gain:
              and not near
 
 then a 3x3 opening and closing, and connected components under ``min_blob_px`` dropped.
-The spread is the measured one and ``relative_sigma`` times the mean in quadrature, at least
-``min_sigma``. The background
-frames are brought to one brightness before the mean and spread are taken (``fit``): the
-lighting's flicker while they were recorded would otherwise count as every pixel's noise.
+The spread is the measured one and ``relative_sigma`` times the mean in quadrature, at
+least ``min_sigma``; the background frames are brought to one brightness before the mean
+and the spread are taken (``fit``): the lighting's flicker while they were recorded would
+otherwise count as every pixel's noise.
 The per-pixel part runs in one Numba kernel (``_segment_pixels``) on constants precomputed
 in ``__init__``; the gain's median is taken over a fixed subsample (every 7th pixel) from a
 histogram (``_gain``, within 0.05 % of the exact median); the morphology and the blob filter
@@ -45,6 +45,10 @@ GAIN_STRIDE = 7
 #: Images smaller than this many pixels use every pixel for the gain.
 _GAIN_MIN_PIXELS = GAIN_STRIDE * 1024
 _GAIN_RANGE = (0.5, 2.0)
+#: The range of a background frame's gain against the first one (``fit``) where it is
+#: outside _GAIN_RANGE: a camera whose exposure is still settling as the empty scene's
+#: recording starts
+_FIT_GAIN_RANGE = (0.25, 4.0)
 
 #: Gain histogram bins over _GAIN_RANGE: resolution 1.5 / 3072 ~ 0.05 %.
 _GAIN_BINS = 3072
@@ -239,8 +243,9 @@ class BackgroundModel:
         """Train on background frames, each (H, W, 3) uint8 BGR; needs at least 2.
 
         Each frame is first brought to a common brightness: its global gain against the
-        first frame (``_gain``, as ``segment`` takes it) is divided out, and the mean and
-        spread are then scaled to the frames' average gain. Flicker or an exposure drift
+        first frame (``_gain``, as ``segment`` takes it, within 1/4 to 4) is divided out,
+        and the mean and spread are then scaled to the frames' average gain (whatever the
+        scale, each tracked frame's gain is measured against it). Flicker or an exposure drift
         while the empty scene was recorded would otherwise widen every pixel's spread by
         the lighting's (14 grey levels against 2 of noise at 12 % flicker), and a subject
         within that many spreads of the background would be lost."""
@@ -256,7 +261,9 @@ class BackgroundModel:
             f = np.ascontiguousarray(f)
             if ref is None:
                 ref = _gain_reference(f.astype(np.float64))
-            g = float(_gain(f, ref[0], ref[1], _GAIN_RANGE[0], _GAIN_RANGE[1], _GAIN_BINS))
+            g = float(_gain(f, ref[0], ref[1], *_GAIN_RANGE, _GAIN_BINS))
+            if not _GAIN_RANGE[0] < g < _GAIN_RANGE[1]:  # clamped: exposure still settling
+                g = float(_gain(f, ref[0], ref[1], *_FIT_GAIN_RANGE, _GAIN_BINS))
             x = f.astype(np.float64) / g
             s1 = x if s1 is None else s1 + x
             s2 = x * x if s2 is None else s2 + x * x
