@@ -245,10 +245,10 @@ class BackgroundModel:
         Each frame is first brought to a common brightness: its global gain against the
         first frame (``_gain``, as ``segment`` takes it, within 1/4 to 4) is divided out,
         and the mean and spread are then scaled to the frames' average gain (whatever the
-        scale, each tracked frame's gain is measured against it). Flicker or an exposure drift
-        while the empty scene was recorded would otherwise widen every pixel's spread by
-        the lighting's (14 grey levels against 2 of noise at 12 % flicker), and a subject
-        within that many spreads of the background would be lost."""
+        scale, each tracked frame's gain is measured against it). Flicker or an exposure
+        drift while the empty scene was recorded would otherwise widen every pixel's
+        spread by the lighting's (14 grey levels against 2 of noise at 12 % flicker), and
+        a subject within that many spreads of the background would be lost."""
         s1 = s2 = ref = None
         gains = []
         for f in frames:
