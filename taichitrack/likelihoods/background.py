@@ -259,12 +259,13 @@ class BackgroundModel:
                 raise TaichitrackError(f"background frames differ in shape: {f.shape} after "
                                        f"{s1.shape}")
             f = np.ascontiguousarray(f)
+            x = f.astype(np.float64)
             if ref is None:
-                ref = _gain_reference(f.astype(np.float64))
+                ref = _gain_reference(x)
             g = float(_gain(f, ref[0], ref[1], *_GAIN_RANGE, _GAIN_BINS))
             if not _GAIN_RANGE[0] < g < _GAIN_RANGE[1]:  # clamped: exposure still settling
                 g = float(_gain(f, ref[0], ref[1], *_FIT_GAIN_RANGE, _GAIN_BINS))
-            x = f.astype(np.float64) / g
+            x /= g
             s1 = x if s1 is None else s1 + x
             s2 = x * x if s2 is None else s2 + x * x
             gains.append(g)
