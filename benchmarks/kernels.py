@@ -129,13 +129,13 @@ def _oracles(nv):
         "_limbs_into": (lambda a: (limbs, a), None),
         "_body_into": (lambda a: (nv.body_shapes, a[:8]), None),
         "_capsules_into": (lambda a: (nv.capsule, a[:6]), None),
-        "_sole_bottom": (lambda a: (nv.sole_bottom, sole(*a)), None),
+        "_soles": (lambda a: (nv.soles, sole(*a)), None),
         "_claimable_cells": (lambda a: (nv.claimable_cells, a[:9]), None),
         "_systematic_resample_groups": (lambda a: (resample_groups, a[:2]), None),
         "_reflect_into": (lambda a: (nv.reflect_into, a), None),
         "_row_prefix": (lambda a: (nv.row_prefix, a), None),
         "_column_edges": (lambda a: (nv.column_edges, a[:1]), None),
-        "_extent_cost": (lambda a: (nv.extent_cost, a[:8]), None),
+        "_extent_cost": (lambda a: (nv.extent_cost, a[:7]), None),
     }
 
 
@@ -159,7 +159,7 @@ BINDINGS = (
     ("taichitrack.likelihoods.shapes", "_body_into"),
     ("taichitrack.likelihoods.shapes", "_carry"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
-    ("taichitrack.likelihoods.shapes", "_sole_bottom"),
+    ("taichitrack.likelihoods.shapes", "_soles"),
     ("taichitrack.likelihoods.extent", "_column_edges"),
     ("taichitrack.likelihoods.extent", "_extent_cost"),
     ("taichitrack.body.model", "_segments"),
@@ -340,7 +340,7 @@ def _hypotheses(name, args) -> int | None:
               "_limbs_into": lambda a: a[2].shape[0] * a[2].shape[1],
               "_body_into": lambda a: a[1].shape[0],
               "_capsules_into": lambda a: a[0].shape[0],
-              "_sole_bottom": lambda a: a[1].shape[0],
+              "_soles": lambda a: a[1].shape[0],
               "_systematic_resample_groups": lambda a: a[0].size,
               "_reflect_into": lambda a: a[0].shape[0],
               "_extent_cost": lambda a: a[1].shape[0]}

@@ -301,46 +301,59 @@ def segments(model, states):
     return seg_R, seg_o, seg_end
 
 
-def sole_bottom(seg_R, seg_end, sole, R, t, K):
-    """Lowest image row of both soles' corners (N,)."""
-    rows = []
-    for s in (7, 8):  # the shanks
+def soles(seg_R, seg_end, sole, R, t, K):
+    """(N, 2, 3) per foot (the shanks' ends) its sole corners' lowest row, leftmost and
+    rightmost column, px."""
+    out = np.empty((seg_end.shape[0], 2, 3))
+    for k, s in enumerate((7, 8)):  # the shanks
         corners = seg_end[:, s, None, :] + np.einsum("nij,kj->nki", seg_R[:, s], sole)
         uv, _ = project(corners.reshape(-1, 3), R, t, K)
-        rows.append(uv[:, 1].reshape(-1, len(sole)).max(axis=1))
-    return np.maximum(*rows)
+        uv = uv.reshape(-1, len(sole), 2)
+        out[:, k] = np.stack([uv[..., 1].max(1), uv[..., 0].min(1), uv[..., 0].max(1)], 1)
+    return out
 
 
 def column_edges(mask):
-    """Upper edge per column (first row - 0.5, H + 0.5 if empty) and the last row with
-    a nonzero pixel (-1: none)."""
+    """Upper and lower edge per column: first row - 0.5 (H + 0.5 if empty) and last row
+    + 0.5 (-0.5 if empty)."""
     m = mask != 0
     h = m.shape[0]
     top = np.where(m.any(axis=0), m.argmax(axis=0), h + 1) - 0.5
-    rows = np.flatnonzero(m.any(axis=1))
-    return top, (rows[-1] if rows.size else -1)
+    bottom = np.where(m.any(axis=0), h - 1 - m[::-1].argmax(axis=0), -1) + 0.5
+    return top, bottom
 
 
-def extent_cost(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, c2):
-    w = col_top.size
-    out = np.zeros(head_r.size)
-    for i in range(head_r.size):
-        half = 0.5 * head_r[i]
-        cols = np.arange(w)
-        near = np.abs(cols - np.rint(head[i, 0])) <= half
-        top = col_top[near].min() if near.any() else height + 0.5
-        d = 0.0
-        if top <= height:
-            d = head[i, 1] - head_r[i] - top
-            if top <= -0.5:
-                d = max(d, 0.0)
-        out[i] = np.log1p(d * d / c2)
-        if not np.isnan(bottom):
-            d = sole_bottom[i] - bottom
-            if bottom_clipped:
-                d = min(d, 0.0)
-            out[i] += np.log1p(d * d / c2)
-    return out
+def _head_misfit(u, v, r, col_top, height):
+    cols = np.arange(col_top.size)
+    near = np.abs(cols - np.rint(u)) <= 0.5 * r
+    top = col_top[near].min() if near.any() else height + 0.5
+    if top > height:
+        return 0.0
+    d = v - r - top
+    return max(d, 0.0) if top <= -0.5 else d
+
+
+def _foot_misfit(k, soles, col_bottom, height):
+    """Foot k's lowest row less the lowest observed lower edge over the columns whose
+    pixels [c - 0.5, c + 0.5) meet its span, less those meeting the span, widened by a
+    quarter of its width either side, of a foot predicted lower; soles (L, 3)."""
+    v, left, right = soles[k]
+    c = np.arange(col_bottom.size)
+    under = (c + 0.5 > left) & (c - 0.5 <= right)
+    for o_v, o_left, o_right in soles:
+        m = 0.25 * (o_right - o_left)
+        if o_v > v:
+            under &= ~((c + 0.5 > o_left - m) & (c - 0.5 <= o_right + m))
+    low = col_bottom[under].max() if under.any() else -0.5
+    if low < 0:
+        return 0.0
+    d = v - low
+    return min(d, 0.0) if low >= height - 0.5 else d
+
+
+def extent_cost(head, head_r, soles, col_top, col_bottom, height, c2):
+    d = edge_misfits(head, head_r, soles, col_top, col_bottom, height)
+    return np.log1p(d * d / c2).sum(axis=1)
 
 
 def cover_distance(a, b, ra, rb, q):
@@ -388,18 +401,11 @@ def outside_distance(a, b, ra, rb, dist):
     return out
 
 
-def edge_misfits(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped):
-    """(N, 2) head top and sole misfits against the silhouette's edges, px."""
-    out = np.zeros((len(head_r), 2))
-    w = len(col_top)
-    for i, ((u, v), r) in enumerate(zip(head, head_r)):
-        cols = [c for c in range(w) if abs(c - np.rint(u)) <= 0.5 * r]
-        top = min([col_top[c] for c in cols], default=height + 0.5)
-        top = min(top, height + 0.5)
-        if top <= height:
-            d = v - r - top
-            out[i, 0] = 0.0 if (top <= -0.5 and d < 0) else d
-        if not np.isnan(bottom):
-            d = sole_bottom[i] - bottom
-            out[i, 1] = 0.0 if (bottom_clipped and d > 0) else d
+def edge_misfits(head, head_r, soles, col_top, col_bottom, height):
+    """(N, 1 + L) head top and per-foot sole misfits against the silhouette's edges, px."""
+    out = np.zeros((len(head_r), 1 + soles.shape[1]))
+    for i in range(len(head_r)):
+        out[i, 0] = _head_misfit(head[i, 0], head[i, 1], head_r[i], col_top, height)
+        for k in range(soles.shape[1]):
+            out[i, 1 + k] = _foot_misfit(k, soles[i], col_bottom, height)
     return out

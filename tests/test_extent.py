@@ -26,7 +26,7 @@ def _loglik(mask, states, sigma=2.0, robust=4.0):
     seg_R, seg_o, seg_end = MODEL.segments(states)
     shapes = GEOM.segment_shapes(seg_R, seg_o, seg_end)
     return extent_loglik(SilhouetteExtent(mask), shapes.a[1], shapes.ra[1],
-                         GEOM.sole_bottom(seg_R, seg_end), sigma, robust)
+                         GEOM.soles(seg_R, seg_end), sigma, robust)
 
 
 def _along_sight(offsets):
@@ -39,9 +39,11 @@ def _along_sight(offsets):
 def test_edges_of_a_rendered_silhouette(mask):
     ext = SilhouetteExtent(mask)
     rows = np.flatnonzero(mask.any(axis=1))
-    assert ext.bottom == rows[-1] + 0.5 and not ext.bottom_clipped
+    assert ext.col_bottom.max() == rows[-1] + 0.5
     assert ext.col_top.min() == rows[0] - 0.5
-    assert (ext.col_top[~mask.any(axis=0)] == mask.shape[0] + 0.5).all()
+    empty = ~mask.any(axis=0)
+    assert (ext.col_top[empty] == mask.shape[0] + 0.5).all()
+    assert (ext.col_bottom[empty] == -0.5).all()
 
 
 def test_the_extent_finds_the_depth(mask):
@@ -59,21 +61,24 @@ def test_the_extent_finds_the_depth(mask):
 def test_a_cut_off_edge_counts_one_way(mask):
     """The image ends at the soles: a body whose soles are predicted below the border is
     not penalised; one whose soles end inside the image is."""
-    cut = mask.copy()
     rows = np.flatnonzero(mask.any(axis=1))
-    cut = cut[: rows[-1] - 3]  # the lowest 4 rows of the body are outside the image
+    cut = mask[: rows[-1] - 3]  # the lowest 4 rows of the body are outside the image
     ext = SilhouetteExtent(cut)
-    assert ext.bottom_clipped
+    border = cut.shape[0] - 0.5
+    assert ext.col_bottom.max() == border
     x = _along_sight(np.zeros(1))
     seg_R, seg_o, seg_end = MODEL.segments(x)
     sh = GEOM.segment_shapes(seg_R, seg_o, seg_end)
+    soles = GEOM.soles(seg_R, seg_end)
 
     def at(row):
-        return extent_loglik(ext, sh.a[1], sh.ra[1], np.array([row]), 2.0, 4.0)
+        s = soles.copy()
+        s[..., 0] = row
+        return extent_loglik(ext, sh.a[1], sh.ra[1], s, 2.0, 4.0)
 
-    below, above, level = at(ext.bottom + 5.0), at(ext.bottom - 5.0), at(ext.bottom)
+    below, above, level = at(border + 5.0), at(border - 5.0), at(border)
     assert below[0] == pytest.approx(level[0])
-    assert above[0] < level[0] - 1.0
+    assert above[0] < level[0] - 2.0  # both feet
 
 
 def test_a_hand_above_the_head_costs_a_bounded_amount(mask):
@@ -94,3 +99,37 @@ def test_a_hand_above_the_head_costs_a_bounded_amount(mask):
 def test_an_empty_silhouette_says_nothing():
     ll = _loglik(np.zeros((CAM.height, CAM.width), np.uint8), _along_sight([0.0, 0.2]))
     np.testing.assert_array_equal(ll, 0.0)
+
+
+def test_each_foot_is_measured_under_its_own_columns():
+    """Two feet whose lower edges differ by 4 px (the nearer foot lower): a hypothesis
+    with the higher foot 4 px too low pays for it, though the lowest of its soles is
+    right; the higher foot's columns leave out the lower foot's (widened by a quarter of
+    its width), where the silhouette's lowest pixels are that foot's."""
+    mask = np.zeros((60, 80), np.uint8)
+    mask[40:50, 10:21] = 1  # lower edge 49.5
+    mask[36:46, 40:51] = 1  # lower edge 45.5
+    ext = SilhouetteExtent(mask)
+    head, head_r = np.array([[70.0, 10.0]] * 4), np.full(4, 3.0)  # over empty columns
+    soles = np.array([[[49.5, 10.0, 20.0], [45.5, 40.0, 50.0]],  # both right
+                      [[49.5, 10.0, 20.0], [49.5, 40.0, 50.0]],  # the higher one too low
+                      [[49.5, 10.0, 20.0], [45.5, 15.0, 50.0]],  # spans overlapping
+                      [[49.5, 10.0, 20.0], [45.5, 12.0, 21.0]]])  # within the lower's
+    ll = extent_loglik(ext, head, head_r, soles, 2.0, 4.0)
+    cauchy_4px = 16.0 * np.log1p(4.0**2 / 16.0) / (2 * 2.0**2)
+    np.testing.assert_allclose(ll, [0.0, -cauchy_4px, 0.0, 0.0], atol=1e-12)
+
+
+def test_a_turned_subject_s_feet_tell_its_heading_from_its_mirror():
+    """Turned 20 degrees from the camera, one foot stands nearer, so lower in the image.
+    The mirror heading (-20 degrees: the same outline, the other foot nearer) puts the
+    feet's edges the other way round and costs more than half a nat; the lowest sole
+    alone is the same for both."""
+    true = MODEL.reference_state(0.0, 0.0, np.radians(20.0))
+    mirror = MODEL.reference_state(0.0, 0.0, np.radians(-20.0))
+    mask = Renderer(MODEL, CAM).model_mask(true, include_extras=True)
+    ll = _loglik(mask, np.stack([true, mirror]))
+    assert ll[0] - ll[1] > 0.5
+    seg_R, _, seg_end = MODEL.segments(np.stack([true, mirror]))
+    lowest = GEOM.soles(seg_R, seg_end)[:, :, 0].max(axis=1)
+    assert abs(lowest[0] - lowest[1]) < 0.05

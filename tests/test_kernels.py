@@ -393,27 +393,35 @@ def test_column_edges(rng):
     for shape, p in [((40, 30), 0.02), ((12, 9), 0.0), ((20, 25), 0.5)]:
         mask = (rng.random(shape) < p).astype(np.uint8) * rng.integers(1, 255, shape,
                                                                           dtype=np.uint8)
-        top = np.empty(shape[1])
-        last = _column_edges(mask, top)
-        want_top, want_last = naive.column_edges(mask)
+        top, bottom = np.empty(shape[1]), np.empty(shape[1])
+        _column_edges(mask, top, bottom)
+        want_top, want_bottom = naive.column_edges(mask)
         np.testing.assert_array_equal(top, want_top)
-        assert last == want_last
+        np.testing.assert_array_equal(bottom, want_bottom)
 
 
-@pytest.mark.parametrize("clipped", [False, True])
-def test_extent_cost(rng, clipped):
-    col_top = rng.uniform(-0.5, 30, 50)
-    col_top[rng.random(50) < 0.2] = 40.5  # empty columns
+def test_extent_cost(rng):
+    w, h = 50, 40.0
+    col_top = rng.uniform(-0.5, 30, w)
+    empty = rng.random(w) < 0.2
+    col_top[empty] = h + 0.5
     col_top[:3] = -0.5  # the silhouette reaches the top border there
-    n = 200
+    col_bottom = rng.uniform(20, h - 0.5, w)
+    col_bottom[empty] = -0.5
+    col_bottom[40:44] = h - 0.5  # and the bottom border there
+    n = 300
     head = np.stack([rng.uniform(-5, 55, n), rng.uniform(-5, 40, n)], axis=1)
     head_r = rng.uniform(0, 8, n)
-    sole = rng.uniform(20, 50, n)
-    for bottom in (38.5, np.nan):
-        got = np.empty(n)
-        _extent_cost(head, head_r, sole, col_top, 40.0, bottom, clipped, 16.0, got)
-        want = naive.extent_cost(head, head_r, sole, col_top, 40.0, bottom, clipped, 16.0)
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    left = rng.uniform(-10, 55, (n, 2))
+    soles = np.stack([rng.uniform(20, 50, (n, 2)), left, left + rng.uniform(0, 12, (n, 2))],
+                     axis=2)
+    soles[:5, 0, 1:] = [-20.0, -0.6]  # a foot left of the image
+    soles[5:10, 1, 1:] = [w - 0.5, w + 9.0]  # right of it
+    soles[10, 0, 1:] = [-0.5, -0.5]  # touching column 0's pixel
+    got = np.empty(n)
+    _extent_cost(head, head_r, soles, col_top, col_bottom, h, 16.0, got)
+    want = naive.extent_cost(head, head_r, soles, col_top, col_bottom, h, 16.0)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 
 def test_tracking_never_starts_numbas_thread_team(tmp_path):

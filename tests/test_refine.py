@@ -141,21 +141,24 @@ def test_the_distance_dispatchers_give_the_serial_kernels_results():
             np.testing.assert_array_equal(got, want)
 
 
-@pytest.mark.parametrize("bottom, clipped", [(70.5, False), (79.5, True), (np.nan, False)])
-def test_edge_misfits_match_their_numpy_twin(bottom, clipped):
+def test_edge_misfits_match_their_numpy_twin():
     rng = np.random.default_rng(7)
-    n, w, h = 30, 50, 80
+    n, w, h = 60, 50, 80
     col_top = rng.uniform(-0.5, h + 0.5, w)
     col_top[:5] = h + 0.5  # empty columns
     col_top[20:23] = -0.5  # cut off at the top
+    col_bottom = rng.uniform(50, h - 0.5, w)
+    col_bottom[:5] = -0.5
+    col_bottom[30:34] = h - 0.5  # cut off at the bottom
     head = np.stack([rng.uniform(-5, w + 5, n), rng.uniform(-10, 40, n)], 1)
     head_r = rng.uniform(2, 9, n)
-    sole = rng.uniform(60, 90, n)
-    out = np.empty((n, 2))
-    _edge_misfits(head, head_r, sole, col_top, float(h), bottom, clipped, out)
-    want = naive.edge_misfits(head, head_r, sole, col_top, float(h), bottom, clipped)
+    left = rng.uniform(-5, w, (n, 2))
+    soles = np.stack([rng.uniform(60, 90, (n, 2)), left, left + rng.uniform(0, 9, (n, 2))], 2)
+    out = np.empty((n, 3))
+    _edge_misfits(head, head_r, soles, col_top, col_bottom, float(h), out)
+    want = naive.edge_misfits(head, head_r, soles, col_top, col_bottom, float(h))
     np.testing.assert_allclose(out, want, atol=1e-12)
-    assert (out[:, 0] != 0).any()
+    assert (out[:, 0] != 0).any() and (out[:, 1:] != 0).any() and (out[:, 1:] == 0).any()
 
 
 def test_band_solve_matches_a_dense_solve():

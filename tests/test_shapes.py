@@ -140,21 +140,26 @@ def test_four_limbs_shapes_side_by_side_are_the_body_slots(rng):
     np.testing.assert_array_equal(flat.a[21, 0], caps.a[0, 21])
 
 
-def test_sole_bottom(rng):
+def test_soles(rng):
     seg_R, _, seg_end = MODEL.segments(_states(rng, 40))
-    want = naive.sole_bottom(seg_R, seg_end, GEOM._sole, CAM.R, CAM.t, CAM.K)
-    np.testing.assert_allclose(GEOM.sole_bottom(seg_R, seg_end), want, rtol=1e-12)
+    want = naive.soles(seg_R, seg_end, GEOM._sole, CAM.R, CAM.t, CAM.K)
+    np.testing.assert_allclose(GEOM.soles(seg_R, seg_end), want, rtol=1e-12)
 
 
-def test_sole_bottom_is_the_toes_on_the_floor():
-    """Standing in the reference pose facing the camera, the lowest sole points are the
-    front corners: foot_length ahead of the ankles, on the floor."""
+def test_the_soles_lowest_points_are_the_toes_on_the_floor():
+    """Standing in the reference pose facing the camera, each foot's lowest sole points
+    are its front corners, foot_length ahead of the ankle on the floor, and its columns
+    span at least theirs."""
     x = MODEL.reference_state(0.0, 0.0, 0.0)
     seg_R, _, seg_end = MODEL.segments(x[None])
     sh = MODEL.subject.shape
-    ankles = seg_end[0, [7, 8]]
-    toes = ankles[:, None] + [[sh.foot_length, sh.foot_radius, 0.0],
-                              [sh.foot_length, -sh.foot_radius, 0.0]]
-    toes[..., 2] = 0.0
-    uv, _ = GEOM.project(toes.reshape(-1, 3))
-    assert GEOM.sole_bottom(seg_R, seg_end)[0] == pytest.approx(uv[:, 1].max(), abs=1e-9)
+    soles = GEOM.soles(seg_R, seg_end)[0]
+    for k, ankle in enumerate(seg_end[0, [7, 8]]):
+        toes = ankle + np.array([[sh.foot_length, sh.foot_radius, 0.0],
+                                 [sh.foot_length, -sh.foot_radius, 0.0]])
+        toes[:, 2] = 0.0
+        uv, _ = GEOM.project(toes)
+        assert soles[k, 0] == pytest.approx(uv[:, 1].max(), abs=1e-9)
+        assert soles[k, 1] <= uv[:, 0].min() + 1e-9
+        assert uv[:, 0].max() - 1e-9 <= soles[k, 2] < soles[k, 1] + 12.0
+    assert soles[0, 1] > soles[1, 2]  # the left foot is right of the right one in the image

@@ -128,14 +128,16 @@ class PartGeometry:
         """:meth:`segment_shapes` of one pose."""
         return self.segment_shapes(pose.seg_R[None], pose.seg_o[None], pose.seg_end[None])
 
-    def sole_bottom(self, seg_R: np.ndarray, seg_end: np.ndarray) -> np.ndarray:
-        """(N,) the lowest image row (px, ideal image) of the two feet's soles of N bodies
-        (segment frames seg_R (N, 9, 3, 3), seg_end (N, 9, 3), world): each sole a
-        rectangle ``ankle_height`` below the ankle in the shank's frame, from
-        foot_length / 4 behind the ankle to foot_length ahead, 2 foot_radius wide."""
-        out = np.empty(seg_end.shape[0])
-        S._sole_bottom(np.ascontiguousarray(seg_R[:, _SHANKS]),
-                       np.ascontiguousarray(seg_end[:, _SHANKS]), self._sole, *self._cam, out)
+    def soles(self, seg_R: np.ndarray, seg_end: np.ndarray) -> np.ndarray:
+        """(N, 2, 3) where the two feet's soles of N bodies (segment frames seg_R
+        (N, 9, 3, 3), seg_end (N, 9, 3), world) lie in the image (px, ideal image): per
+        foot (the left leg's, the right leg's) the lowest row, the leftmost and the rightmost
+        column of its corners. Each sole is a rectangle ``ankle_height`` below the ankle
+        in the shank's frame, from foot_length / 4 behind the ankle to foot_length ahead,
+        2 foot_radius wide."""
+        out = np.empty((seg_end.shape[0], 2, 3))
+        S._soles(np.ascontiguousarray(seg_R[:, _SHANKS]),
+                 np.ascontiguousarray(seg_end[:, _SHANKS]), self._sole, *self._cam, out)
         return out
 
     def carried_body(self, R_T: np.ndarray, o_T: np.ndarray, pose: Pose):

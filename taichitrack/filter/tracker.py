@@ -294,9 +294,11 @@ class Tracker:
                     ankles = seg_end[:, [LOWER_PART[li] for li in legs]].transpose(1, 0, 2)
                     ll += self._stance(ankles).sum(axis=0)
                 if s.use_extent and obs.extent is not None:
-                    ll += extent_loglik(obs.extent, shapes.a[1], shapes.ra[1],
-                                        g.sole_bottom(seg_R, seg_end), s.sigma_extent_px,
-                                        s.robust_extent_px)
+                    soles = g.soles(seg_R, seg_end)
+                    if legs:  # the feet that stand: a lifted one's edge is no floor's
+                        soles = np.ascontiguousarray(soles[:, [li - 2 for li in legs]])
+                    ll += extent_loglik(obs.extent, shapes.a[1], shapes.ra[1], soles,
+                                        s.sigma_extent_px, s.robust_extent_px)
             else:
                 shapes = g.torso_shapes(R, o)
             claims = None

@@ -40,7 +40,7 @@ LATE = (
     ("taichitrack.filter.particles", "_systematic_resample_groups"),
     ("taichitrack.likelihoods.silhouette", "_claimable_cells"),
     ("taichitrack.likelihoods.extent", "_column_edges"),
-    ("taichitrack.likelihoods.shapes", "_sole_bottom"),
+    ("taichitrack.likelihoods.shapes", "_soles"),
     ("taichitrack.likelihoods.extent", "_extent_cost"),
     ("taichitrack.likelihoods.shapes", "_carry"),
     ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
@@ -153,7 +153,7 @@ def warm(n: int = 8) -> None:
     tracker._claims(obs, SimpleNamespace(cells=cells, count=cells.sum(axis=0)), [(0, 3)])
     seg_R, seg_end = eye9[None].repeat(n, axis=0), np.zeros((n, 9, 3))
     extent_loglik(SilhouetteExtent(mask), np.zeros((n, 2)), np.ones(n),
-                  geom.sole_bottom(seg_R, seg_end), 4.0, 8.0)
+                  geom.soles(seg_R, seg_end), 4.0, 8.0)
     geom.carried_body(R4[0], o4[0], pose)
     tracker._accel_limbs(_UPPER, R4, o4, obs, False)
     propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso, rng)

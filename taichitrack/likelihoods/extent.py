@@ -5,8 +5,11 @@ predicted pixels, squared) barely changes when a standing body moves 10 cm along
 of sight: its edges move by about a pixel. Two edges of the silhouette tell depth directly
 because the body's size and the floor are known: the top of the head and the soles of the
 standing feet. This term compares, per hypothesis, the predicted head top with the observed
-silhouette's upper edge over the head's columns, and the predicted lowest sole corner with
-the silhouette's lower edge (docs/method.md).
+silhouette's upper edge over the head's columns, and each foot's lowest sole corner with the
+silhouette's lower edge under that foot's columns (docs/method.md). The feet one by one,
+not the lowest of them: a subject who stands turned has one foot nearer than the other,
+and the floor's perspective puts the nearer lower in the image, so both edges together tell
+how the feet stand, and with them the body's heading.
 
 Pixel convention: pixel (u, v) covers [u - 0.5, u + 0.5) x [v - 0.5, v + 0.5); an edge of
 the observed mask is therefore half a pixel beyond its first or last foreground pixel.
@@ -17,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..jit import JIT
+from ..jit import INLINE, JIT
 
 
 class SilhouetteExtent:
@@ -29,22 +32,21 @@ class SilhouetteExtent:
     Attributes:
         col_top: (W,) float64 upper edge of the silhouette per column, px (H + 0.5 where
             the column is empty).
-        bottom: lower edge of the whole silhouette, px (nan when it is empty).
-        bottom_clipped: the silhouette reaches the image's lower border (the true lower
-            edge may be below it).
+        col_bottom: (W,) float64 lower edge of the silhouette per column, px (-0.5 where
+            the column is empty).
+        height: H, px.
     """
 
     def __init__(self, mask: np.ndarray):
         h, w = mask.shape
         self.height = h
         self.col_top = np.empty(w)
-        last = _column_edges(np.ascontiguousarray(mask, np.uint8), self.col_top)
-        self.bottom = last + 0.5 if last >= 0 else np.nan
-        self.bottom_clipped = last >= h - 1
+        self.col_bottom = np.empty(w)
+        _column_edges(np.ascontiguousarray(mask, np.uint8), self.col_top, self.col_bottom)
 
 
 def extent_loglik(obs: SilhouetteExtent, head: np.ndarray, head_r: np.ndarray,
-                  sole_bottom: np.ndarray, sigma_px: float, robust_px: float) -> np.ndarray:
+                  soles: np.ndarray, sigma_px: float, robust_px: float) -> np.ndarray:
     """(N,) log-likelihood of N hypotheses' vertical extent.
 
     Args:
@@ -52,48 +54,52 @@ def extent_loglik(obs: SilhouetteExtent, head: np.ndarray, head_r: np.ndarray,
         head, head_r: (N, 2) the predicted head disc's centre (u, v) and (N,) its radius,
             px (ideal image, v down): its top is v - r, compared with the observed upper
             edge highest over the columns within r / 2 of u.
-        sole_bottom: (N,) predicted lowest point of the soles, px.
+        soles: (N, L, 3) the predicted feet's soles (PartGeometry.soles), px: each
+            foot's lowest row, compared with the observed lower edge lowest over the
+            columns between its leftmost and rightmost column, less those of any foot
+            predicted lower (``_foot_misfit``).
         sigma_px: standard deviation of an edge, px.
-        robust_px: scale of the Cauchy loss, px: a hand raised above the head or a foot
-            lifted off the floor makes an edge an outlier, which then costs little.
+        robust_px: scale of the Cauchy loss, px: a hand raised above the head, a foot
+            lifted off the floor or the other foot in the same columns makes an edge an
+            outlier, which then costs little.
 
     Edges the image cuts off count only one way (the prediction must not end inside the
-    image); an empty head window or an empty silhouette contributes nothing.
+    image); a window without silhouette (head or foot) contributes nothing.
     """
     out = np.empty(head_r.shape[0])
-    _extent_cost(np.ascontiguousarray(head), np.ascontiguousarray(head_r), sole_bottom,
-                 obs.col_top, float(obs.height), obs.bottom, obs.bottom_clipped,
+    _extent_cost(np.ascontiguousarray(head), np.ascontiguousarray(head_r),
+                 np.ascontiguousarray(soles), obs.col_top, obs.col_bottom, float(obs.height),
                  robust_px * robust_px, out)
     return out * (-(robust_px * robust_px) / (2.0 * sigma_px * sigma_px))
 
 
+#: share of a foot's width in the image by which its columns widen on either side where they
+#: are left out of a higher foot's (``_foot_misfit``)
+_FOOT_MARGIN = 0.25
+
+
 @njit(**JIT)
-def _column_edges(mask, col_top):
-    """Upper edge per column into col_top (W,) (first nonzero row - 0.5; H + 0.5 where the
-    column is empty) of the (H, W) uint8 mask; returns its last row holding a nonzero
-    pixel (-1: none)."""
+def _column_edges(mask, col_top, col_bottom):
+    """Upper and lower edge per column into col_top and col_bottom (W,) of the (H, W) uint8
+    mask: its first nonzero row - 0.5 and its last + 0.5 (H + 0.5 and -0.5 where the
+    column is empty)."""
     h, w = mask.shape
-    last = -1
     for x in range(w):
         col_top[x] = h + 0.5
+        col_bottom[x] = -0.5
     for y in range(h):
-        row_has = False
         for x in range(w):
             if mask[y, x] != 0:
-                row_has = True
                 if col_top[x] > h:
                     col_top[x] = y - 0.5
-        if row_has:
-            last = y
-    return last
+                col_bottom[x] = y + 0.5
 
 
-@njit(**JIT)
-def _misfits(u, v, r, sole_bottom, col_top, height, bottom, bottom_clipped):
-    """One hypothesis's edge misfits, px: the head disc's top (centre u, v, radius r) less
-    the observed upper edge highest over the columns within r / 2 of u, and the lowest
-    sole point less the observed lower edge. An edge the image cuts off counts one way
-    only; an empty head window or an empty silhouette (bottom nan) gives 0."""
+@njit(**INLINE)
+def _head_misfit(u, v, r, col_top, height):
+    """The head disc's top (centre u, v, radius r, px) less the observed upper edge highest
+    over the columns within r / 2 of u; 0 for an empty window, and where the image cuts
+    the edge off only a disc too low counts."""
     w = col_top.shape[0]
     uc, half = np.rint(u), 0.5 * r
     top = height + 0.5
@@ -102,33 +108,65 @@ def _misfits(u, v, r, sole_bottom, col_top, height, bottom, bottom_clipped):
         c = int(uc) + j
         if abs(j) <= half and 0 <= c < w and col_top[c] < top:
             top = col_top[c]
-    d_top = 0.0
-    if top <= height:
-        d_top = v - r - top
-        if top <= -0.5 and d_top < 0.0:  # cut off at the top: only too low counts
-            d_top = 0.0
-    d_bottom = 0.0
-    if not np.isnan(bottom):
-        d_bottom = sole_bottom - bottom
-        if bottom_clipped and d_bottom > 0.0:  # cut off at the bottom: only too high counts
-            d_bottom = 0.0
-    return d_top, d_bottom
+    if top > height:
+        return 0.0
+    d = v - r - top
+    if top <= -0.5 and d < 0.0:  # cut off at the top: only too low counts
+        return 0.0
+    return d
+
+
+@njit(**INLINE)
+def _foot_misfit(sole, others, col_bottom, height):
+    """A sole's lowest row less the observed lower edge lowest over the columns of pixels
+    its span reaches, leaving out those within the span of a foot predicted lower (in
+    them the lowest silhouette pixels are that foot's: it stands nearer, or this foot is
+    lifted), widened by _FOOT_MARGIN of its width on either side (a shoe is larger than
+    the model's sole). sole (3,) and others (L, 3): rows of ``PartGeometry.soles``
+    (others may include sole itself). 0 where no column is left or none has
+    silhouette; where the image cuts the edge off, only a sole too high counts."""
+    w = col_bottom.shape[0]
+    v, left, right = sole[0], sole[1], sole[2]
+    if not (left <= right) or right < -0.5 or left >= w - 0.5:  # NaN too
+        return 0.0
+    c0 = 0 if left < 0.0 else int(np.floor(left + 0.5))
+    c1 = w - 1 if right > w - 1 else int(np.floor(right + 0.5))
+    low = -0.5
+    for c in range(c0, c1 + 1):
+        mine = True
+        for o in range(others.shape[0]):
+            m = _FOOT_MARGIN * (others[o, 2] - others[o, 1])
+            if others[o, 0] > v and others[o, 1] - m - 0.5 < c <= others[o, 2] + m + 0.5:
+                mine = False
+        if mine and col_bottom[c] > low:
+            low = col_bottom[c]
+    if low < 0.0:
+        return 0.0
+    d = v - low
+    if low >= height - 0.5 and d > 0.0:  # cut off at the bottom: only too high counts
+        return 0.0
+    return d
 
 
 @njit(**JIT)
-def _extent_cost(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, c2,
-                 out):
-    """out (N,): log1p(d_top^2 / c2) + log1p(d_bottom^2 / c2) (see extent_loglik)."""
+def _extent_cost(head, head_r, soles, col_top, col_bottom, height, c2, out):
+    """out (N,): the sum of log1p(d^2 / c2) over the head's misfit d and each foot's (see
+    extent_loglik); soles (N, L, 3)."""
     for i in range(head_r.shape[0]):
-        d_top, d_bottom = _misfits(head[i, 0], head[i, 1], head_r[i], sole_bottom[i],
-                                   col_top, height, bottom, bottom_clipped)
-        out[i] = np.log1p(d_top * d_top / c2) + np.log1p(d_bottom * d_bottom / c2)
+        d = _head_misfit(head[i, 0], head[i, 1], head_r[i], col_top, height)
+        cost = np.log1p(d * d / c2)
+        for s in range(soles.shape[1]):
+            d = _foot_misfit(soles[i, s], soles[i], col_bottom, height)
+            cost += np.log1p(d * d / c2)
+        out[i] = cost
 
 
 @njit(**JIT)
-def _edge_misfits(head, head_r, sole_bottom, col_top, height, bottom, bottom_clipped, out):
-    """out (N, 2): the misfits (``_misfits``) of N hypotheses, px: head disc centres head
-    (N, 2) and radii head_r (N,), lowest sole points sole_bottom (N,)."""
+def _edge_misfits(head, head_r, soles, col_top, col_bottom, height, out):
+    """out (N, 1 + L): the misfits of N hypotheses, px: the head's (``_head_misfit``; disc
+    centres head (N, 2), radii head_r (N,)), then each foot's (``_foot_misfit``; soles
+    (N, L, 3))."""
     for i in range(head_r.shape[0]):
-        out[i, 0], out[i, 1] = _misfits(head[i, 0], head[i, 1], head_r[i], sole_bottom[i],
-                                        col_top, height, bottom, bottom_clipped)
+        out[i, 0] = _head_misfit(head[i, 0], head[i, 1], head_r[i], col_top, height)
+        for s in range(soles.shape[1]):
+            out[i, 1 + s] = _foot_misfit(soles[i, s], soles[i], col_bottom, height)

@@ -206,22 +206,27 @@ def _capsules_into(p0, p1, radius, R_cw, t_cw, K, a, b, ra, rb, p):
 
 
 @njit(**JIT)
-def _sole_bottom(R_shank, ankle, sole, R_cw, t_cw, K, out):
-    """out (N,): the lowest image row (px, ideal image) of L feet's soles of N hypotheses.
+def _soles(R_shank, ankle, sole, R_cw, t_cw, K, out):
+    """out (N, L, 3): where each of L feet's soles of N hypotheses lies in the image (px,
+    ideal image): the lowest row, the leftmost and the rightmost column of its corners.
 
     Args:
         R_shank: (N, L, 3, 3) the shanks' frames; ankle: (N, L, 3) the ankles (world m).
         sole: (4, 3) the sole's corners in the shank's frame relative to the ankle, m.
     """
     for i in range(ankle.shape[0]):
-        lowest = -np.inf
         for s in range(ankle.shape[1]):
             R, e = R_shank[i, s], ankle[i, s]
+            lowest, left, right = -np.inf, np.inf, -np.inf
             for k in range(sole.shape[0]):
                 x = e[0] + R[0, 0] * sole[k, 0] + R[0, 1] * sole[k, 1] + R[0, 2] * sole[k, 2]
                 y = e[1] + R[1, 0] * sole[k, 0] + R[1, 1] * sole[k, 1] + R[1, 2] * sole[k, 2]
                 z = e[2] + R[2, 0] * sole[k, 0] + R[2, 1] * sole[k, 1] + R[2, 2] * sole[k, 2]
-                v = _pixel(x, y, z, R_cw, t_cw, K)[1]
+                u, v, _ = _pixel(x, y, z, R_cw, t_cw, K)
                 if v > lowest:
                     lowest = v
-        out[i] = lowest
+                if u < left:
+                    left = u
+                if u > right:
+                    right = u
+            out[i, s, 0], out[i, s, 1], out[i, s, 2] = lowest, left, right

@@ -22,7 +22,7 @@ class FrameObs:
             px (0 on the silhouette).
         points: (Q, 2) float64 (u, v) px, the centres of the cells inside the silhouette
             eroded by a pixel (the coverage cells of the particle filter).
-        extent: the silhouette's upper edge per column and lower edge.
+        extent: the silhouette's upper and lower edge per column.
     """
 
     dist_out: np.ndarray

@@ -14,7 +14,7 @@ from numba import njit
 
 from .. import threads
 from ..body.limits import nearest_set
-from ..body.model import BodyModel
+from ..body.model import LOWER_PART, BodyModel
 from ..filter.geometry import PartGeometry, Shapes
 from ..jit import INLINE, JIT
 from ..likelihoods.accel import G
@@ -200,16 +200,18 @@ class Residuals:
         return cauchy(np.concatenate([outside, cover], axis=1) / sigma_px, self.s.robust)
 
     def _extent(self, obs: FrameObs, sh: Shapes, seg_R, seg_end) -> np.ndarray:
-        """(N, 2): the head disc's top against the silhouette's upper edge over the
-        columns within half its radius, and the lowest sole corner against the lower edge
-        (likelihoods.extent: an edge the image cuts off counts one way only)."""
+        """(N, 3): the head disc's top against the silhouette's upper edge over the
+        columns within half its radius, and each standing foot's lowest sole corner
+        against the lower edge under its columns, 0 for a lifted one (the lower ankle
+        stands, both when level within 2 cm, as in the filter; likelihoods.extent: an
+        edge the image cuts off counts one way only)."""
         ob = obs.extent
-        d = np.empty((sh.ra.shape[1], 2))
-        bottom = float(ob.bottom)
-        sole = (self.geom.sole_bottom(seg_R, seg_end) if not np.isnan(bottom)
-                else np.zeros(d.shape[0]))
-        _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]), sole,
-                      ob.col_top, float(ob.height), bottom, bool(ob.bottom_clipped), d)
+        d = np.empty((sh.ra.shape[1], 3))
+        _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]),
+                      self.geom.soles(seg_R, seg_end), ob.col_top, ob.col_bottom,
+                      float(ob.height), d)
+        z = seg_end[:, [LOWER_PART[2], LOWER_PART[3]], 2]
+        d[:, 1:] *= z <= z.min(axis=1, keepdims=True) + 0.02  # the feet that stand
         return cauchy(d, self.s.robust_extent_px) / self.s.sigma_extent_px
 
     # -- the accelerometers over three frames ----------------------------------------------
