@@ -593,3 +593,23 @@ def test_reseeding_searches_only_around_frames_the_silhouette_does_not_fit(sim):
     assert len(summed) == 1
     fresh = Reseeder(win, np.random.default_rng(0))
     np.testing.assert_array_equal(fresh.poorly_fit(lost, sigma), rs.poorly_fit(lost, sigma))
+
+
+def test_the_refinement_scores_the_standing_feet_alone(sim):
+    """A foot lifted 10 cm is 5 px or more above the silhouette's lower edge under it: the
+    refinement's extent leaves it out (its residual 0), as the filter does, and scores
+    the standing foot as before."""
+    model, geom, obs = sim["model"], sim["geom"], sim["obs"][0]
+    res = Residuals(model, geom, RefineSettings(), sim["dt"])
+    seg_R, seg_o, seg_end = model.segments(sim["truth"][:1])
+    sh = geom.segment_shapes(seg_R, seg_o, seg_end)
+    both = res._extent(obs, sh, seg_R, seg_end)
+    lifted = seg_end.copy()
+    lifted[:, 7, 2] += 0.10  # the left shank's end, the ankle
+    one = res._extent(obs, sh, seg_R, lifted)
+    assert one[0, 1] == 0.0 and one[0, 2] == both[0, 2] and one[0, 0] == both[0, 0]
+    d = np.empty((1, 3))
+    _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]),
+                  geom.soles(seg_R, lifted), obs.extent.col_top, obs.extent.col_bottom,
+                  float(obs.extent.height), d)
+    assert d[0, 1] < -5.0
