@@ -35,6 +35,15 @@ LEG_LIMITS = np.array([[-30, 45], [-30, 120], [-45, 45], [0, 140], [-30, 30]]) *
 #: Torso pitch and roll limits, radians.
 TORSO_LIMITS = np.array([[-30, 80], [-40, 40]]) * _DEG
 
+#: two ankles whose heights differ by at most this (m) both stand (``standing``)
+STANCE_LEVEL_M = 0.02
+
+
+def standing(ankle_z: np.ndarray) -> np.ndarray:
+    """(..., 2) bool: which of two feet stand on the floor, from their ankles' heights
+    ankle_z (..., 2) (m, world z): the lower one, both when level within STANCE_LEVEL_M."""
+    return ankle_z <= ankle_z.min(axis=-1, keepdims=True) + STANCE_LEVEL_M
+
 
 def _R(b) -> np.ndarray:
     return cpc.r_of_b(b)[:3, :3]

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from ..body.limits import aligned, nearer_limits
-from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel
+from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel, standing
 from ..likelihoods.accel import G, _accel_loglik_limbs
 from ..likelihoods.extent import extent_loglik
 from ..likelihoods.shapes import BODY_SLOTS
@@ -403,8 +403,8 @@ class Tracker:
         within 2 cm): their foot stands on the floor."""
         if not self.s.use_stance:
             return []
-        z = pose.seg_end[[LOWER_PART[2], LOWER_PART[3]], 2]
-        return [2 + k for k in range(2) if z[k] <= z.min() + 0.02]
+        up = standing(pose.seg_end[[LOWER_PART[2], LOWER_PART[3]], 2])
+        return [2 + k for k in range(2) if up[k]]
 
 
 _LIMBS = np.arange(4)

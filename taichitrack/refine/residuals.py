@@ -14,7 +14,7 @@ from numba import njit
 
 from .. import threads
 from ..body.limits import nearest_set
-from ..body.model import LOWER_PART, BodyModel
+from ..body.model import LOWER_PART, BodyModel, standing
 from ..filter.geometry import PartGeometry, Shapes
 from ..jit import INLINE, JIT
 from ..likelihoods.accel import G
@@ -210,8 +210,7 @@ class Residuals:
         _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]),
                       self.geom.soles(seg_R, seg_end), ob.col_top, ob.col_bottom,
                       float(ob.height), d)
-        z = seg_end[:, [LOWER_PART[2], LOWER_PART[3]], 2]
-        d[:, 1:] *= z <= z.min(axis=1, keepdims=True) + 0.02  # the feet that stand
+        d[:, 1:] *= standing(seg_end[:, [LOWER_PART[2], LOWER_PART[3]], 2])
         return cauchy(d, self.s.robust_extent_px) / self.s.sigma_extent_px
 
     # -- the accelerometers over three frames ----------------------------------------------
