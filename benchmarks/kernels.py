@@ -135,7 +135,7 @@ def _oracles(nv):
         "_reflect_into": (lambda a: (nv.reflect_into, a), None),
         "_row_prefix": (lambda a: (nv.row_prefix, a), None),
         "_column_edges": (lambda a: (nv.column_edges, a[:1]), None),
-        "_extent_cost": (lambda a: (nv.extent_cost, a[:7]), None),
+        "_edge_misfits": (lambda a: (nv.edge_misfits, a[:6]), None),
     }
 
 
@@ -161,7 +161,7 @@ BINDINGS = (
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
     ("taichitrack.likelihoods.shapes", "_soles"),
     ("taichitrack.likelihoods.extent", "_column_edges"),
-    ("taichitrack.likelihoods.extent", "_extent_cost"),
+    ("taichitrack.likelihoods.extent", "_edge_misfits"),
     ("taichitrack.body.model", "_segments"),
 )
 
@@ -343,7 +343,7 @@ def _hypotheses(name, args) -> int | None:
               "_soles": lambda a: a[1].shape[0],
               "_systematic_resample_groups": lambda a: a[0].size,
               "_reflect_into": lambda a: a[0].shape[0],
-              "_extent_cost": lambda a: a[1].shape[0]}
+              "_edge_misfits": lambda a: a[1].shape[0]}
     f = shapes.get(name)
     return None if f is None else int(f(args))
 

@@ -15,7 +15,7 @@ from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
-from taichitrack.likelihoods.extent import _column_edges, _extent_cost
+from taichitrack.likelihoods.extent import SilhouetteExtent, _column_edges, extent_loglik
 from taichitrack.likelihoods.silhouette import (
     _claimable_cells,
     _project,
@@ -400,7 +400,7 @@ def test_column_edges(rng):
         np.testing.assert_array_equal(bottom, want_bottom)
 
 
-def test_extent_cost(rng):
+def test_extent_loglik(rng):
     w, h = 50, 40.0
     col_top = rng.uniform(-0.5, 30, w)
     empty = rng.random(w) < 0.2
@@ -418,9 +418,11 @@ def test_extent_cost(rng):
     soles[:5, 0, 1:] = [-20.0, -0.6]  # a foot left of the image
     soles[5:10, 1, 1:] = [w - 0.5, w + 9.0]  # right of it
     soles[10, 0, 1:] = [-0.5, -0.5]  # touching column 0's pixel
-    got = np.empty(n)
-    _extent_cost(head, head_r, soles, col_top, col_bottom, h, 16.0, got)
-    want = naive.extent_cost(head, head_r, soles, col_top, col_bottom, h, 16.0)
+    ext = SilhouetteExtent(np.zeros((int(h), w), np.uint8))
+    ext.col_top, ext.col_bottom = col_top, col_bottom
+    got = extent_loglik(ext, head, head_r, soles, 2.0, 4.0)
+    want = -16.0 / (2 * 2.0**2) * naive.extent_cost(head, head_r, soles, col_top, col_bottom,
+                                                     h, 16.0)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
 
 

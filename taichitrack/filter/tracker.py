@@ -296,7 +296,7 @@ class Tracker:
                 if s.use_extent and obs.extent is not None:
                     soles = g.soles(seg_R, seg_end)
                     if legs:  # the feet that stand: a lifted one's edge is no floor's
-                        soles = np.ascontiguousarray(soles[:, [li - 2 for li in legs]])
+                        soles = soles[:, [li - 2 for li in legs]]
                     ll += extent_loglik(obs.extent, shapes.a[1], shapes.ra[1], soles,
                                         s.sigma_extent_px, s.robust_extent_px)
             else:

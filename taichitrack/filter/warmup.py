@@ -41,7 +41,7 @@ LATE = (
     ("taichitrack.likelihoods.silhouette", "_claimable_cells"),
     ("taichitrack.likelihoods.extent", "_column_edges"),
     ("taichitrack.likelihoods.shapes", "_soles"),
-    ("taichitrack.likelihoods.extent", "_extent_cost"),
+    ("taichitrack.likelihoods.extent", "_edge_misfits"),
     ("taichitrack.likelihoods.shapes", "_carry"),
     ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
     ("taichitrack.filter.particles", "_reflect_into"),

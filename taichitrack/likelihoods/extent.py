@@ -66,11 +66,12 @@ def extent_loglik(obs: SilhouetteExtent, head: np.ndarray, head_r: np.ndarray,
     Edges the image cuts off count only one way (the prediction must not end inside the
     image); a window without silhouette (head or foot) contributes nothing.
     """
-    out = np.empty(head_r.shape[0])
-    _extent_cost(np.ascontiguousarray(head), np.ascontiguousarray(head_r),
-                 np.ascontiguousarray(soles), obs.col_top, obs.col_bottom, float(obs.height),
-                 robust_px * robust_px, out)
-    return out * (-(robust_px * robust_px) / (2.0 * sigma_px * sigma_px))
+    d = np.empty((head_r.shape[0], 1 + soles.shape[1]))
+    _edge_misfits(np.ascontiguousarray(head), np.ascontiguousarray(head_r),
+                  np.ascontiguousarray(soles), obs.col_top, obs.col_bottom, float(obs.height),
+                  d)
+    c2 = robust_px * robust_px
+    return np.log1p(d * d / c2).sum(axis=1) * (-c2 / (2.0 * sigma_px * sigma_px))
 
 
 #: share of a foot's width in the image by which its columns widen on either side where they
@@ -146,19 +147,6 @@ def _foot_misfit(sole, others, col_bottom, height):
     if low >= height - 0.5 and d > 0.0:  # cut off at the bottom: only too high counts
         return 0.0
     return d
-
-
-@njit(**JIT)
-def _extent_cost(head, head_r, soles, col_top, col_bottom, height, c2, out):
-    """out (N,): the sum of log1p(d^2 / c2) over the head's misfit d and each foot's (see
-    extent_loglik); soles (N, L, 3)."""
-    for i in range(head_r.shape[0]):
-        d = _head_misfit(head[i, 0], head[i, 1], head_r[i], col_top, height)
-        cost = np.log1p(d * d / c2)
-        for s in range(soles.shape[1]):
-            d = _foot_misfit(soles[i, s], soles[i], col_bottom, height)
-            cost += np.log1p(d * d / c2)
-        out[i] = cost
 
 
 @njit(**JIT)
