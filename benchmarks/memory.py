@@ -15,6 +15,8 @@ CLI = "`taichitrack track`"
 CHILD = "`track_session`"
 IMPORTS = "imports"
 IMPORT_CODE = "import taichitrack.cli, taichitrack.filter.run, taichitrack.session"
+#: target: the long session's peak within this factor of the short one's, both tracked whole
+TARGET = 1.2
 
 
 def _child_cmd(session, particles: int, seed: int, max_frames: int) -> list[str]:
@@ -106,13 +108,17 @@ def render(res: dict) -> str:
         a = next(r for r in rows if r["kind"] == CLI and r["seconds"] == short)
         b = next(r for r in rows if r["kind"] == CLI and r["seconds"] == long)
         per = (b["max_rss_mib"] - a["max_rss_mib"]) / max(1, b["tracked"] - a["tracked"])
-        lines.append(f"The {_length(long)} session was also tracked whole (`--full`): "
-                     f"{b['max_rss_mib'] - a['max_rss_mib']:+.1f} MiB peak against the "
-                     f"{_length(short)} one, {1024 * per:.1f} KiB per extra frame.")
+        ratio = b["max_rss_mib"] / a["max_rss_mib"]
+        verdict = "within" if ratio <= TARGET else "**over**"
+        lines.append(f"Both sessions tracked whole by {CLI}: the {_length(long)} one's peak "
+                     f"is **{ratio:.3f}×** the {_length(short)} one's "
+                     f"({b['max_rss_mib'] - a['max_rss_mib']:+.1f} MiB, "
+                     f"{1024 * per:.2f} KiB per extra frame), {verdict} the {TARGET:g}× "
+                     "target.")
     else:
         lines.append(f"The {_length(long)} session was tracked for its first "
                      f"{res['max_frames']} frames only; the whole-session run was **not** "
-                     "measured (run the benchmark with `--full`).")
+                     "measured (the benchmark ran with `--no-full` or `--quick`).")
     sims = ", ".join(f"{_length(s)} {'cached' if not t else f'{t:.0f} s'}"
                      for s, t in res["sim_s"].items())
     lines += ["", f"Section time {res['wall_s']:.0f} s (simulating the sessions, done "

@@ -1,8 +1,8 @@
 """taichitrack benchmarks: accuracy, speed and peak memory; prints the numbers and writes
 docs/benchmarks.md (``make bench``).
 
-    .venv/bin/python benchmarks/run.py                  # everything (about 9 min on 2 cores)
-    .venv/bin/python benchmarks/run.py --full           # + the whole 10-minute memory run
+    .venv/bin/python benchmarks/run.py                  # everything (about 40 min on 2 cores)
+    .venv/bin/python benchmarks/run.py --no-full        # memory: 600 frames of the 10-min session
     .venv/bin/python benchmarks/run.py --quick          # smoke test (about 2 min)
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
 
@@ -76,9 +76,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="speed runs per particle count, best kept (default 2; --quick 1)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="worker processes for the accuracy section (default: up to 2)")
-    ap.add_argument("--full", action="store_true",
+    ap.add_argument("--full", action=argparse.BooleanOptionalAction, default=None,
                     help="memory: also track the whole 10-minute session (6001 frames; about "
-                         "3 min more at 35 frames/s)")
+                         "1.5 min at 75 frames/s); the default, except with --quick")
     ap.add_argument("--idle-wait", type=float, default=60.0, metavar="SECONDS",
                     help="before the speed section, wait up to this long for other processes "
                          "to leave the CPUs idle (default 60; 0: do not wait)")
@@ -109,7 +109,8 @@ def make_plan(args) -> Plan:
     from taichitrack.simulate.motions import BUILTIN
 
     p = Plan(sections=args.only or SECTIONS, particles=args.particles, seed=args.seed,
-             jobs=args.jobs, full=args.full, quick=args.quick, repeats=args.repeats or 2,
+             jobs=args.jobs, full=not args.quick if args.full is None else args.full,
+             quick=args.quick, repeats=args.repeats or 2,
              motions=tuple(BUILTIN), clips=bvh_clips(), idle_wait_s=args.idle_wait)
     p.robust_motions, p.robust_variants = robustness.selection(args.quick)
     if args.quick:

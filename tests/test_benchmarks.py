@@ -26,3 +26,34 @@ def test_kernel_section_replays_the_trackers_calls(tmp_path):
             assert rows[name]["oracle_s"] > 0 and rows[name]["ratio"] > 0, rows[name]
     assert any(n.startswith("_span_score") for n in rows)
     assert res["bare_s"] > 0 and res["step_s"] > 0
+
+
+def _bench(name):
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import importlib
+    return importlib.import_module(f"benchmarks.{name}")
+
+
+def test_memory_tracks_the_long_session_whole_unless_told_not_to():
+    run = _bench("run")
+    assert run.make_plan(run.parse_args([])).full
+    assert not run.make_plan(run.parse_args(["--no-full"])).full
+    assert not run.make_plan(run.parse_args(["--quick"])).full
+    assert run.make_plan(run.parse_args(["--quick", "--full"])).full
+
+
+def _mem_rows(short_mib, long_mib):
+    row = {"kind": _bench("memory").CLI, "run": "whole session", "file_mb": 1.0,
+           "wall_s": 1.0}
+    return [dict(row, seconds=60.0, session_frames=601, tracked=601, max_rss_mib=short_mib),
+            dict(row, seconds=600.0, session_frames=6001, tracked=6001, max_rss_mib=long_mib)]
+
+
+def test_memory_report_judges_the_long_session_against_the_target():
+    memory = _bench("memory")
+    base = {"full": True, "max_frames": 600, "particles": 500, "sim_s": {}, "wall_s": 1.0}
+    flat = memory.render(dict(base, rows=_mem_rows(200.0, 210.0)))
+    assert "**1.050×**" in flat and "within the 1.2× target" in flat
+    grown = memory.render(dict(base, rows=_mem_rows(200.0, 250.0)))
+    assert "**1.250×**" in grown and "**over** the 1.2× target" in grown
