@@ -135,7 +135,7 @@ def _oracles(nv):
         "_reflect_into": (lambda a: (nv.reflect_into, a), None),
         "_row_prefix": (lambda a: (nv.row_prefix, a), None),
         "_column_edges": (lambda a: (nv.column_edges, a[:1]), None),
-        "_edge_misfits": (lambda a: (nv.edge_misfits, a[:6]), None),
+        "_edge_misfits": (lambda a: (nv.edge_misfits, a[:10]), None),
     }
 
 

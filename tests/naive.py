@@ -323,9 +323,30 @@ def column_edges(mask):
     return top, bottom
 
 
-def _head_misfit(u, v, r, col_top, height):
+def _shape_top(c, a, b, ra, rb):
+    """The top (least row) in column c of a shape (ends a, b (2,), half-widths ra, rb)
+    taken as 9 discs along its axis; inf where none covers c's centre."""
+    t = np.linspace(0.0, 1.0, 9)
+    x, y = a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])
+    r = ra + t * (rb - ra)
+    inside = np.abs(c - x) < r
+    if not inside.any():
+        return np.inf
+    x, y, r = x[inside], y[inside], r[inside]
+    return (y - np.sqrt(r * r - (c - x) ** 2)).min()
+
+
+def _head_misfit(u, v, r, col_top, height, over=()):
+    """The head's top less the highest edge over its window, less the columns whose edge
+    a shape of ``over`` ((a, b, ra, rb) each) makes: its top there above 2 px below the
+    head's top, the edge no more than 2 px below it."""
     cols = np.arange(col_top.size)
     near = np.abs(cols - np.rint(u)) <= 0.5 * r
+    for c in cols[near]:
+        for a, b, ra, rb in over:
+            top = _shape_top(c, a, b, ra, rb) if ra >= 0 else np.inf
+            if top < v - r + 2.0 and col_top[c] <= top + 2.0:
+                near[c] = False
     top = col_top[near].min() if near.any() else height + 0.5
     if top > height:
         return 0.0
@@ -351,8 +372,8 @@ def _foot_misfit(k, soles, col_bottom, height):
     return min(d, 0.0) if low >= height - 0.5 else d
 
 
-def extent_cost(head, head_r, soles, col_top, col_bottom, height, c2):
-    d = edge_misfits(head, head_r, soles, col_top, col_bottom, height)
+def extent_cost(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, height, c2):
+    d = edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, height)
     return np.log1p(d * d / c2).sum(axis=1)
 
 
@@ -401,11 +422,13 @@ def outside_distance(a, b, ra, rb, dist):
     return out
 
 
-def edge_misfits(head, head_r, soles, col_top, col_bottom, height):
-    """(N, 1 + L) head top and per-foot sole misfits against the silhouette's edges, px."""
+def edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, height):
+    """(N, 1 + L) head top and per-foot sole misfits against the silhouette's edges, px;
+    oa, ob (Q, N, 2), ora, orb (Q, N) the shapes that may reach over the head."""
     out = np.zeros((len(head_r), 1 + soles.shape[1]))
     for i in range(len(head_r)):
-        out[i, 0] = _head_misfit(head[i, 0], head[i, 1], head_r[i], col_top, height)
+        over = [(oa[q, i], ob[q, i], ora[q, i], orb[q, i]) for q in range(len(ora))]
+        out[i, 0] = _head_misfit(head[i, 0], head[i, 1], head_r[i], col_top, height, over)
         for k in range(soles.shape[1]):
             out[i, 1 + k] = _foot_misfit(k, soles[i], col_bottom, height)
     return out

@@ -96,6 +96,46 @@ def test_a_hand_above_the_head_costs_a_bounded_amount(mask):
     assert clean - raised == pytest.approx(cauchy, abs=1.0)
 
 
+def test_the_hypothesis_s_own_hand_over_the_head_leaves_its_columns_out(mask):
+    """A hand raised over one side of the head's window: where the hypothesis puts its own
+    hand there (reaching above the head's top), those columns are left out and the head's
+    top is read from the rest, as on the clean silhouette; where it does not, the hand's
+    edge is an outlier (about the Cauchy cost of its 30 px), as where the hypothesis puts
+    its hand over the head higher than the edge (nothing of it was seen there)."""
+    x = _along_sight(np.zeros(1))
+    seg_R, seg_o, seg_end = MODEL.segments(x)
+    sh = GEOM.segment_shapes(seg_R, seg_o, seg_end)
+    u, v, r = sh.a[1, 0, 0], sh.a[1, 0, 1], sh.ra[1, 0]
+    c0 = int(np.rint(u)) + 2  # the window's right side: columns u + 2 .. u + 4
+    top = int(np.floor(v - r))
+    hand = mask.copy()
+    hand[top - 30:top + 3, c0:c0 + 3] = 1
+    ext, soles = SilhouetteExtent(hand), GEOM.soles(seg_R, seg_end)
+    over = (np.array([[[c0 + 1.0, top - 28.0]]]), np.array([[[c0 + 1.0, top + 2.0]]]),
+            np.array([[1.6]]), np.array([[1.6]]))
+    own = extent_loglik(ext, sh.a[1], sh.ra[1], soles, 2.0, 4.0, over)
+    clean = extent_loglik(SilhouetteExtent(mask), sh.a[1], sh.ra[1], soles, 2.0, 4.0)
+    np.testing.assert_allclose(own, clean, atol=1e-12)
+    unpredicted = extent_loglik(ext, sh.a[1], sh.ra[1], soles, 2.0, 4.0)
+    assert clean[0] - unpredicted[0] == pytest.approx(
+        16.0 * np.log1p(30.0**2 / 16.0) / (2 * 2.0**2), abs=1.0)
+    # a shape lower than 2 px under the head's top leaves every column in
+    low = tuple(np.array(o) for o in over[:2])
+    low[0][..., 1] = low[1][..., 1] = v - r + 4.0
+    kept = extent_loglik(ext, sh.a[1], sh.ra[1], soles, 2.0, 4.0, (*low, *over[2:]))
+    np.testing.assert_array_equal(kept, unpredicted)
+    # a hand put 10 px higher than the observed edge (not seen there) leaves them in too
+    high = tuple(np.array(o) for o in over[:2])
+    high[0][..., 1] -= 10.0
+    kept = extent_loglik(ext, sh.a[1], sh.ra[1], soles, 2.0, 4.0, (*high, *over[2:]))
+    np.testing.assert_array_equal(kept, unpredicted)
+    # one whose top is 10 px under the observed edge (the seen hand is larger) does not
+    short = tuple(np.array(o) for o in over[:2])
+    short[0][..., 1] += 10.0
+    kept = extent_loglik(ext, sh.a[1], sh.ra[1], soles, 2.0, 4.0, (*short, *over[2:]))
+    np.testing.assert_allclose(kept, clean, atol=1e-12)
+
+
 def test_an_empty_silhouette_says_nothing():
     ll = _loglik(np.zeros((CAM.height, CAM.width), np.uint8), _along_sight([0.0, 0.2]))
     np.testing.assert_array_equal(ll, 0.0)

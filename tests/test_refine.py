@@ -9,13 +9,15 @@ import naive
 import numpy as np
 import pytest
 
+from taichitrack.body.camera import look_at_camera
 from taichitrack.body.model import BodyModel
-from taichitrack.filter.geometry import PartGeometry
+from taichitrack.body.subject import Subject
+from taichitrack.filter.geometry import PartGeometry, arms_over
 from taichitrack.filter.init import calibrate_mounting
 from taichitrack.filter.run import track_session
 from taichitrack.filter.settings import TrackSettings
 from taichitrack.likelihoods.background import BackgroundModel
-from taichitrack.likelihoods.extent import _edge_misfits
+from taichitrack.likelihoods.extent import SilhouetteExtent, _edge_misfits
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
 from taichitrack.refine.reseed import Reseeder, viterbi2
@@ -33,6 +35,7 @@ from taichitrack.refine.run import refine as refine_with_source
 from taichitrack.refine.settings import RefineSettings
 from taichitrack.refine.solver import ND, Window, band_solve
 from taichitrack.session import Session
+from taichitrack.simulate.render import Renderer
 from taichitrack.simulate.session import SimOptions, simulate_session
 
 SECONDS = 4
@@ -154,10 +157,25 @@ def test_edge_misfits_match_their_numpy_twin():
     head_r = rng.uniform(2, 9, n)
     left = rng.uniform(-5, w, (n, 2))
     soles = np.stack([rng.uniform(60, 90, (n, 2)), left, left + rng.uniform(0, 9, (n, 2))], 2)
+    oa = np.stack([rng.uniform(-5, w + 5, (3, n)), rng.uniform(-10, 40, (3, n))], axis=2)
+    ob = oa + rng.uniform(-12, 12, (3, n, 2))
+    ora = rng.uniform(1, 5, (3, n))
+    orb = ora * rng.uniform(0.5, 1.5, (3, n))
+    ora[0, :5] = -1.0  # behind the camera
+    c = np.clip(np.rint(head[:, 0]), 0, w - 1).astype(int)  # one shape's top at the edge
+    oa[1, :, 0] = ob[1, :, 0] = c
+    oa[1, :, 1] = col_top[c] + ora[1] + rng.uniform(-1.5, 1.5, n)
+    ob[1, :, 1] = oa[1, :, 1] + 8.0
+    orb[1] = ora[1]
     out = np.empty((n, 3))
-    _edge_misfits(head, head_r, soles, col_top, col_bottom, float(h), out)
-    want = naive.edge_misfits(head, head_r, soles, col_top, col_bottom, float(h))
+    _edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, float(h), out)
+    want = naive.edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom,
+                              float(h))
     np.testing.assert_allclose(out, want, atol=1e-12)
+    alone = np.empty((n, 3))
+    _edge_misfits(head, head_r, *[np.empty((0, n, 2))] * 2, *[np.empty((0, n))] * 2, soles,
+                  col_top, col_bottom, float(h), alone)
+    assert (alone[:, 0] != out[:, 0]).any()
     assert (out[:, 0] != 0).any() and (out[:, 1:] != 0).any() and (out[:, 1:] == 0).any()
 
 
@@ -610,6 +628,32 @@ def test_the_refinement_scores_the_standing_feet_alone(sim):
     assert one[0, 1] == 0.0 and one[0, 2] == both[0, 2] and one[0, 0] == both[0, 0]
     d = np.empty((1, 3))
     _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]),
-                  geom.soles(seg_R, lifted), obs.extent.col_top, obs.extent.col_bottom,
-                  float(obs.extent.height), d)
+                  *arms_over(sh), geom.soles(seg_R, lifted), obs.extent.col_top,
+                  obs.extent.col_bottom, float(obs.extent.height), d)
     assert d[0, 1] < -5.0
+
+
+def test_the_refinement_leaves_out_the_head_columns_its_own_hand_reaches_over():
+    """The left hand raised in front of the head (rendered): in the refinement's residuals
+    the head's top is read beside the hand, as for hands at the sides (0.58 px, the
+    renderer's boundary pixels); the same kernel without the arms reads the hand's top,
+    5 px higher."""
+    cam = look_at_camera((3.3, 0.0, 1.15), (0.0, 0.0, 0.95))
+    model = BodyModel(Subject())
+    geom = PartGeometry(model, cam)
+    x = model.reference_state(0.0, 0.0, 0.0)
+    x[6], x[9] = np.radians(-150.0), np.radians(90.0)  # left shoulder and elbow
+    mask = Renderer(model, cam).model_mask(x, include_extras=True)
+    obs = FrameObs(np.zeros(mask.shape, np.float32), np.zeros((0, 2)),
+                   SilhouetteExtent(mask))
+    res = Residuals(model, geom, RefineSettings(), 0.1)
+    seg_R, seg_o, seg_end = model.segments(x[None])
+    sh = geom.segment_shapes(seg_R, seg_o, seg_end)
+    head = res._extent(obs, sh, seg_R, seg_end)[0, 0] * res.s.sigma_extent_px
+    assert 0.3 < head < 1.0
+    d = np.empty((1, 3))
+    none = np.empty((0, 1, 2)), np.empty((0, 1, 2)), np.empty((0, 1)), np.empty((0, 1))
+    _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]), *none,
+                  geom.soles(seg_R, seg_end), obs.extent.col_top, obs.extent.col_bottom,
+                  float(obs.extent.height), d)
+    assert d[0, 0] > 5.0

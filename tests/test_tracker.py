@@ -1,9 +1,10 @@
 """The tracker: its weighting of the accelerometers, the torso drift, the stance foot,
-the passes over a frame."""
+the passes over a frame, the arms it gives the extent term."""
 
 import numpy as np
 import pytest
 
+import taichitrack.filter.tracker as tracker_module
 from taichitrack.body.camera import look_at_camera
 from taichitrack.body.model import BodyModel
 from taichitrack.body.subject import Subject
@@ -11,6 +12,11 @@ from taichitrack.filter.geometry import PartGeometry
 from taichitrack.filter.settings import TrackSettings
 from taichitrack.filter.tracker import FrameInput, Tracker
 from taichitrack.likelihoods.accel import G
+from taichitrack.likelihoods.background import BackgroundModel
+from taichitrack.likelihoods.extent import SilhouetteExtent, extent_loglik
+from taichitrack.likelihoods.observation import SilhouetteObserver
+from taichitrack.likelihoods.silhouette import SilhouetteScorer
+from taichitrack.simulate.render import Renderer
 
 
 def _tracker(particles=10, **kw):
@@ -220,3 +226,44 @@ def test_mounting_calibration_recovers_a_sensor_tilted_on_its_segment():
     a, b = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
     assert np.allclose(_rotation_between(a, b) @ a, b)
     assert np.allclose(_rotation_between(a, a), np.eye(3))
+
+
+def test_the_torso_stage_reads_the_head_beside_the_hand_it_carries(monkeypatch):
+    """The left hand raised in front of the head (rendered): the torso stage gives the
+    extent term the arms its hypotheses carry (each one's hand over its head), which
+    leaves the hand's columns out of the head's window: the head's top is read beside
+    the hand (0.58 px off, the renderer's boundary pixels), not at the hand's (5.58)."""
+    t = _tracker(particles=50, noise_torso_pos_m=0.0, noise_torso_rot_deg=0.0)
+    x = t.model.reference_state(0.0, 0.0, 0.0)
+    x[6], x[9] = np.radians(-150.0), np.radians(90.0)  # left shoulder and elbow
+    cam = t.geom.cam
+    mask = Renderer(t.model, cam).model_mask(x, include_extras=True)
+    grey = np.full((cam.height, cam.width, 3), 128, np.uint8)
+    observer = SilhouetteObserver(cam, BackgroundModel.fit([grey, grey]))
+    sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell,
+                           t.s.row_step(cam.height), t.s.use_censor)
+    pose = t.model.forward(x)
+    f = np.einsum("sji,j->si", pose.sensor_R, [0.0, 0.0, G])
+    fi = FrameInput(sil, observer.cell_centres, f, np.zeros((9, 3), np.int8),
+                    np.zeros((9, 3)), np.ones(9, bool), SilhouetteExtent(mask))
+    calls = []
+
+    def spy(obs, head, head_r, soles, sigma, robust, over=None):
+        calls.append((head, head_r, soles, over))
+        return extent_loglik(obs, head, head_r, soles, sigma, robust, over)
+
+    monkeypatch.setattr(tracker_module, "extent_loglik", spy)
+    t.start(x, spread=0.0)  # every torso hypothesis at the true pose
+    t.step(fi, max_passes=1)
+    assert len(calls) == 1
+    head, head_r, soles, over = calls[0]
+    assert over is not None and over[0].shape == (6, 50, 2)
+    a, b, ra, rb = over
+    hand_top = np.minimum(a[2, :, 1] - ra[2], b[2, :, 1] - rb[2])  # the left hand's slot
+    assert (hand_top < head[:, 1] - head_r).all()
+    no_feet = np.empty((50, 0, 3))  # the head's term alone
+    with_arms = extent_loglik(fi.extent, head, head_r, no_feet, 2.0, 4.0, over)
+    without = extent_loglik(fi.extent, head, head_r, no_feet, 2.0, 4.0)
+    cauchy = 16.0 * np.log1p(np.array([0.58, 5.58]) ** 2 / 16.0) / (2 * 2.0**2)
+    np.testing.assert_allclose(with_arms, -cauchy[0], atol=0.02)  # 0.58 px, as without
+    np.testing.assert_allclose(without, -cauchy[1], atol=0.02)  # a hand over the head

@@ -193,6 +193,17 @@ def shape_index(limb: int, which: str) -> int:
     return 3 + 3 * limb + ("upper", "lower", "extra").index(which)
 
 
+#: the arms' slots in :meth:`PartGeometry.segment_shapes` (upper arms, forearms, hands)
+_ARMS = slice(shape_index(0, "upper"), shape_index(1, "extra") + 1)
+
+
+def arms_over(shapes: Shapes) -> tuple:
+    """The arms' and hands' shapes of N bodies' 15 slots (:meth:`PartGeometry.segment_shapes`),
+    the ones that may reach over the head (likelihoods.extent): ends a, b (6, N, 2) and
+    half-widths ra, rb (6, N), px (views, C-contiguous)."""
+    return shapes.a[_ARMS], shapes.b[_ARMS], shapes.ra[_ARMS], shapes.rb[_ARMS]
+
+
 _SIDES = np.array([1.0, -1.0, 1.0, -1.0])
 _SIGNS_UP = np.ascontiguousarray(SIGNS[:, :3])
 _SIGNS_LO = np.ascontiguousarray(SIGNS[:, 3:])

@@ -20,7 +20,7 @@ from ..likelihoods.accel import G, _accel_loglik_limbs
 from ..likelihoods.extent import extent_loglik
 from ..likelihoods.shapes import BODY_SLOTS
 from ..likelihoods.silhouette import _claimable_cells
-from .geometry import PartGeometry, Shapes, shape_index
+from .geometry import PartGeometry, Shapes, arms_over, shape_index
 from .particles import estimate, propagate, resample
 from .settings import TrackSettings
 
@@ -298,7 +298,8 @@ class Tracker:
                     if legs:  # the feet that stand: a lifted one's edge is no floor's
                         soles = soles[:, [li - 2 for li in legs]]
                     ll += extent_loglik(obs.extent, shapes.a[1], shapes.ra[1], soles,
-                                        s.sigma_extent_px, s.robust_extent_px)
+                                        s.sigma_extent_px, s.robust_extent_px,
+                                        arms_over(shapes))
             else:
                 shapes = g.torso_shapes(R, o)
             claims = None

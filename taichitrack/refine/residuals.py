@@ -15,7 +15,7 @@ from numba import njit
 from .. import threads
 from ..body.limits import nearest_set
 from ..body.model import LOWER_PART, BodyModel, standing
-from ..filter.geometry import PartGeometry, Shapes
+from ..filter.geometry import PartGeometry, Shapes, arms_over
 from ..jit import INLINE, JIT
 from ..likelihoods.accel import G
 from ..likelihoods.extent import _edge_misfits
@@ -201,15 +201,16 @@ class Residuals:
 
     def _extent(self, obs: FrameObs, sh: Shapes, seg_R, seg_end) -> np.ndarray:
         """(N, 3): the head disc's top against the silhouette's upper edge over the
-        columns within half its radius, and each standing foot's lowest sole corner
+        columns within half its radius (less those whose edge the state's own hand or arm
+        makes), and each standing foot's lowest sole corner
         against the lower edge under its columns, 0 for a lifted one (the lower ankle
         stands, both when level within 2 cm, as in the filter; likelihoods.extent: an
         edge the image cuts off counts one way only)."""
         ob = obs.extent
         d = np.empty((sh.ra.shape[1], 3))
         _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]),
-                      self.geom.soles(seg_R, seg_end), ob.col_top, ob.col_bottom,
-                      float(ob.height), d)
+                      *arms_over(sh), self.geom.soles(seg_R, seg_end), ob.col_top,
+                      ob.col_bottom, float(ob.height), d)
         d[:, 1:] *= standing(seg_end[:, [LOWER_PART[2], LOWER_PART[3]], 2])
         return cauchy(d, self.s.robust_extent_px) / self.s.sigma_extent_px
 
