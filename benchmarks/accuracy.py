@@ -35,6 +35,10 @@ SUITE_GOAL_MM = 30.0
 SWEEP = (100, 300, 1000, 3000)
 SWEEP_CLIPS: tuple[str, ...] | None = None
 SWEEP_SEP = "@"  # run key of a sweep run: "default@3000"
+#: Further tracker seeds of the default method on every motion (added to the section's
+#: seed; run key "default#1"): how much of a motion's error is the filter's luck.
+SEEDS = (1, 2, 3)
+SEED_SEP = "#"
 GOAL_MM = 40.0
 #: "Clearly worse": the mean MPJPE without accelerometers at least this many times larger.
 CLEARLY_WORSE = 1.2
@@ -57,14 +61,17 @@ def in_sweep(spec: SimSpec, quick: bool) -> bool:
             or spec.label in SWEEP_CLIPS)
 
 
-def jobs(spec: SimSpec, particles: int, seed: int, sweep=()) -> list:
+def jobs(spec: SimSpec, particles: int, seed: int, sweep=(), seeds=SEEDS) -> list:
     """The worker tasks (tag, function, args) of one session: every configuration at
-    ``particles`` and the default method at each count of ``sweep`` (run key
-    ``default@N``); the most expensive first."""
+    ``particles``, the default method at each count of ``sweep`` (run key ``default@N``)
+    and with each further tracker seed ``seed + k`` of ``seeds`` (``default#k``); the most
+    expensive first."""
     path = str(spec.path)
     out = [(("track", spec, f"default{SWEEP_SEP}{p}"), track_task,
             (path, "default", p, seed)) for p in sorted(set(sweep) - {particles}, reverse=True)]
-    return out + [(("track", spec, c), track_task, (path, c, particles, seed)) for c in CONFIGS]
+    out += [(("track", spec, c), track_task, (path, c, particles, seed)) for c in CONFIGS]
+    return out + [(("track", spec, f"default{SEED_SEP}{k}"), track_task,
+                   (path, "default", particles, seed + k)) for k in seeds]
 
 
 def one_thread_in_workers() -> bool:
@@ -206,6 +213,24 @@ def sweep_summary(rows: list[dict], base: int) -> dict | None:
             "sources": {r["label"]: r["source"] for r in full}, "by_count": by}
 
 
+def seeds_summary(rows: list[dict]) -> dict | None:
+    """The default method over tracker seeds: the seed offsets (0 is the default column)
+    and, for the motions tracked at every one, each motion's MPJPE per seed and their mean,
+    and the suite's means per seed and over seeds (per group)."""
+    ks = sorted({int(k.split(SEED_SEP)[1]) for r in rows for k in r["runs"]
+                 if k.startswith("default" + SEED_SEP)})
+    if not ks:
+        return None
+    keys = {0: "default", **{k: f"default{SEED_SEP}{k}" for k in ks}}
+    full = [r for r in rows if all(_ok(r["runs"].get(v)) for v in keys.values())]
+    per = {r["label"]: [r["runs"][v]["mpjpe_mm"] for v in keys.values()] for r in full}
+    groups = {g: [r["label"] for r in rs] for g, rs in _groups(full).items()}
+    return {"seeds": list(keys), "per_motion": per,
+            "sources": {r["label"]: r["source"] for r in full}, "groups": groups,
+            "group_by_seed": {g: np.mean([per[m] for m in ms], axis=0).tolist()
+                              for g, ms in groups.items()}}
+
+
 def _cell(run, metric):
     if not isinstance(run, dict):
         return "–"
@@ -274,6 +299,7 @@ def render(res: dict) -> str:
               f"fits poorly is passed over again, at most {_most_passes()} times in all):",
               "", md_table(head, table), ""]
     lines += _verdicts(summ)
+    lines += _seed_lines(res)
     lines += _per_joint_lines(rows)
     lines += _sweep_lines(res)
     errors = [(r["label"], c, run["error"]) for r in rows for c, run in r["runs"].items()
@@ -357,6 +383,46 @@ def _verdicts(summ) -> list[str]:
         out.append(f"- Left out of the means (a configuration failed): "
                    f"{', '.join(summ['incomplete'])}.")
     return out
+
+
+# -- tracker seeds ----------------------------------------------------------------------------
+def _seed_lines(res) -> list[str]:
+    sd = seeds_summary(res["rows"])
+    if sd is None:
+        return []
+    if not sd["per_motion"]:
+        return ["", "Tracker seeds: no motion was tracked at every seed."]
+    seeds = [res["seed"] + k for k in sd["seeds"]]
+    table = []
+    for m, v in sd["per_motion"].items():
+        mean = float(np.mean(v))
+        table.append([m, sd["sources"][m], *(num(x) for x in v), f"**{num(mean)}**",
+                      num(float(np.std(v))), "yes" if mean <= GOAL_MM else "no"])
+    for g, v in sd["group_by_seed"].items():
+        mean = float(np.mean(v))
+        table.append([f"**mean, {g}** ({len(sd['groups'][g])})", "",
+                      *(f"**{num(x)}**" for x in v), f"**{num(mean)}**",
+                      num(float(np.std(v))), "yes" if mean <= GOAL_MM else "no"])
+    over = [m for m, v in sd["per_motion"].items() if np.mean(v) > GOAL_MM]
+    suite = float(np.mean(sd["group_by_seed"]["all"])) if "all" in sd["group_by_seed"] \
+        else None
+    lines = ["", f"**Tracker seeds**: the default method on the same sessions with tracker "
+             f"seeds {', '.join(map(str, seeds))} (seed {seeds[0]} is the default column "
+             "above): the filter's random draws alone change a motion's error by this much "
+             "(*sd*: the standard deviation over the seeds). A change to the method is "
+             "judged on the mean over seeds; one seed's difference within a motion's sd is "
+             "luck.", "",
+             md_table(["motion", "source", *(f"seed {s}" for s in seeds), "mean", "sd",
+                       f"mean ≤ {GOAL_MM:.0f} mm"], table,
+                      set(range(2, len(seeds) + 4))), ""]
+    if suite is not None:
+        lines.append(f"Over the {len(seeds)} seeds the suite's mean MPJPE is {num(suite)} mm "
+                     f"(goal ≤ {SUITE_GOAL_MM:.0f} mm "
+                     + ("holds" if suite <= SUITE_GOAL_MM else "does not hold") + "); "
+                     f"per motion the mean is ≤ {GOAL_MM:.0f} mm on "
+                     f"{len(sd['per_motion']) - len(over)} of {len(sd['per_motion'])}"
+                     + (f" (not on {', '.join(over)})" if over else "") + ".")
+    return lines
 
 
 # -- per joint --------------------------------------------------------------------------------

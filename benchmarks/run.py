@@ -1,7 +1,7 @@
 """taichitrack benchmarks: accuracy, speed and peak memory; prints the numbers and writes
 docs/benchmarks.md (``make bench``).
 
-    .venv/bin/python benchmarks/run.py                  # everything (about 40 min on 2 cores)
+    .venv/bin/python benchmarks/run.py                  # everything (about 45 min on 2 cores)
     .venv/bin/python benchmarks/run.py --no-full        # memory: 600 frames of the 10-min session
     .venv/bin/python benchmarks/run.py --quick          # smoke test (about 2 min)
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
@@ -51,6 +51,7 @@ class Plan:
     seconds: float | None = None       # accuracy and speed sessions; None = own length
     sweep: tuple[int, ...] = (100, 300, 1000, 3000)
     acc_sweep: tuple[int, ...] = (100, 300, 1000, 3000)  # accuracy: error against cost
+    acc_seeds: tuple[int, ...] = (1, 2, 3)  # accuracy: further tracker seeds, default method
     mem_seconds: tuple[float, float] = (60.0, 600.0)
     mem_max_frames: int = 600
     idle_wait_s: float = 60.0
@@ -116,7 +117,7 @@ def make_plan(args) -> Plan:
     if args.quick:
         p.motions, p.clips, p.seconds = QUICK_MOTIONS, p.clips[:1], 8.0
         p.sweep, p.repeats = (100,), args.repeats or 1
-        p.acc_sweep = (100, 1000)
+        p.acc_sweep, p.acc_seeds = (100, 1000), (1,)
         p.mem_seconds, p.mem_max_frames = (20.0, 60.0), 200
     if args.sweep is not None:
         p.sweep = args.sweep
@@ -160,7 +161,8 @@ def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> d
 
     def track_jobs(spec):  # every configuration, and the particle sweep where in_sweep says
         sweep = plan.acc_sweep if in_sweep(spec, plan.quick) else ()
-        return jobs(spec, plan.particles, plan.seed, sweep) if spec in acc else []
+        return jobs(spec, plan.particles, plan.seed, sweep, plan.acc_seeds) \
+            if spec in acc else []
 
     def on_done(tag, out):
         kind, spec = tag[0], tag[1]

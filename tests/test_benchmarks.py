@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
+import numpy as np
 from clitools import ok
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,3 +59,27 @@ def test_memory_report_judges_the_long_session_against_the_target():
     assert "**1.050×**" in flat and "within the 1.2× target" in flat
     grown = memory.render(dict(base, rows=_mem_rows(200.0, 250.0)))
     assert "**1.250×**" in grown and "**over** the 1.2× target" in grown
+
+
+def test_accuracy_tracks_the_default_at_further_seeds_and_reports_their_spread():
+    acc = _bench("accuracy")
+    spec = SimpleNamespace(path="s.h5")
+    keys = [tag[2] for tag, _, _ in acc.jobs(spec, 500, 7, sweep=(100,), seeds=(1, 2))]
+    assert {"default#1", "default#2", "default@100", *acc.CONFIGS} == set(keys)
+    seeds = {tag[2]: args[3] for tag, _, args in acc.jobs(spec, 500, 7, seeds=(1, 2))}
+    assert seeds["default#1"] == 8 and seeds["default#2"] == 9 and seeds["default"] == 7
+
+    def row(label, source, errors):
+        runs = {"default": {"mpjpe_mm": errors[0]}}
+        runs.update({f"default#{k}": {"mpjpe_mm": e} for k, e in enumerate(errors[1:], 1)})
+        return {"label": label, "source": source, "runs": runs}
+
+    rows = [row("a", "built-in", [20.0, 22.0, 24.0]), row("b", "BVH", [50.0, 30.0, 31.0]),
+            row("c", "BVH", [10.0, 12.0])]  # c lacks seed 2: left out
+    sd = acc.seeds_summary(rows)
+    assert sd["seeds"] == [0, 1, 2] and set(sd["per_motion"]) == {"a", "b"}
+    np.testing.assert_allclose(sd["group_by_seed"]["all"], [35.0, 26.0, 27.5])
+    text = "\n".join(acc._seed_lines({"rows": rows, "seed": 0}))
+    assert "| b | BVH | 50.0 | 30.0 | 31.0 | **37.0** |" in text
+    assert "suite's mean MPJPE is 29.5 mm (goal ≤ 30 mm holds)" in text
+    assert "≤ 40 mm on 2 of 2" in text
