@@ -5,8 +5,8 @@ predicted pixels, squared) barely changes when a standing body moves 10 cm along
 of sight: its edges move by about a pixel. Two edges of the silhouette tell depth directly
 because the body's size and the floor are known: the top of the head and the soles of the
 standing feet. This term compares, per hypothesis, the predicted head top with the observed
-silhouette's upper edge over the head's columns (less those where the hypothesis's own hand
-or arm makes that edge: it reaches over the head there, and its top is at the edge), and
+silhouette's upper edge over the head's columns (less those whose edge the hypothesis's own
+hand or arm makes: it reaches over the head there, and the edge is not below its top), and
 each foot's lowest sole corner with the silhouette's lower edge under that foot's columns
 (docs/method.md). The feet one by one,
 not the lowest of them: a subject who stands turned has one foot nearer than the other,
