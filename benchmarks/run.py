@@ -50,8 +50,8 @@ class Plan:
     clips: list = field(default_factory=list)
     seconds: float | None = None       # accuracy and speed sessions; None = own length
     sweep: tuple[int, ...] = (100, 300, 1000, 3000)
-    acc_sweep: tuple[int, ...] = (100, 300, 1000, 3000)  # accuracy: error against cost
-    acc_seeds: tuple[int, ...] = (1, 2, 3)  # accuracy: further tracker seeds, default method
+    acc_sweep: tuple[int, ...] = ()  # accuracy: error against cost (accuracy.SWEEP)
+    acc_seeds: tuple[int, ...] = ()  # accuracy: further tracker seeds (accuracy.SEEDS)
     mem_seconds: tuple[float, float] = (60.0, 600.0)
     mem_max_frames: int = 600
     idle_wait_s: float = 60.0
@@ -106,13 +106,14 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def make_plan(args) -> Plan:
     from benchmarks import robustness
-    from benchmarks.accuracy import bvh_clips
+    from benchmarks.accuracy import SEEDS, SWEEP, bvh_clips
     from taichitrack.simulate.motions import BUILTIN
 
     p = Plan(sections=args.only or SECTIONS, particles=args.particles, seed=args.seed,
              jobs=args.jobs, full=not args.quick if args.full is None else args.full,
              quick=args.quick, repeats=args.repeats or 2,
-             motions=tuple(BUILTIN), clips=bvh_clips(), idle_wait_s=args.idle_wait)
+             motions=tuple(BUILTIN), clips=bvh_clips(), idle_wait_s=args.idle_wait,
+             acc_sweep=SWEEP, acc_seeds=SEEDS)
     p.robust_motions, p.robust_variants = robustness.selection(args.quick)
     if args.quick:
         p.motions, p.clips, p.seconds = QUICK_MOTIONS, p.clips[:1], 8.0

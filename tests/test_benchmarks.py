@@ -83,3 +83,11 @@ def test_accuracy_tracks_the_default_at_further_seeds_and_reports_their_spread()
     assert "| b | BVH | 50.0 | 30.0 | 31.0 | **37.0** |" in text
     assert "suite's mean MPJPE is 29.5 mm (goal ≤ 30 mm holds)" in text
     assert "≤ 40 mm on 2 of 2" in text
+
+
+def test_the_plan_takes_the_accuracy_sections_sweep_and_seeds():
+    run, acc = _bench("run"), _bench("accuracy")
+    plan = run.make_plan(run.parse_args([]))
+    assert plan.acc_sweep == acc.SWEEP and plan.acc_seeds == acc.SEEDS
+    quick = run.make_plan(run.parse_args(["--quick"]))
+    assert quick.acc_seeds == (1,) and quick.acc_sweep == (100, 1000)
