@@ -96,17 +96,17 @@ def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     not stamped yet: stamps them and returns how many."""
     Hc, Wc = claim.shape
     if cy < 0 or cy >= Hc or hi < lo:
-        return 0.0
+        return 0
     inv = 1.0 / cs  # a power of 2: exact
     cx0 = int(np.ceil((lo - half) * inv))
     cx1 = int(np.floor((hi - half) * inv))
     cx0 = cx0 if cx0 > 0 else 0
     cx1 = cx1 if cx1 < Wc - 1 else Wc - 1
-    hit = 0.0
+    hit = 0
     for cx in range(cx0, cx1 + 1):
         if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
             stamp[cy, cx] = tag
-            hit += 1.0
+            hit += 1
     return hit
 
 
@@ -198,9 +198,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             if rnd:
                 ymin = min(min(ymin, ay - r0), by - r1)
                 ymax = max(max(ymax, ay + r0), by + r1)
-            cnt = 0.0
-            bad = 0.0
-            hit = 0.0
+            # whole numbers: counted in int64 (exact), added to out as float64 at the end
+            cnt = 0
+            bad = 0
+            hit = 0
             y = int(np.ceil(ymin))
             y += (half - y) % step
             ylast = int(np.floor(ymax))
@@ -234,17 +235,17 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                         hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
                                           tag, cs, half)
                 y += step
-            if cnt == 0.0:  # smaller than one pixel row: test the pixel at its centre
+            if cnt == 0:  # smaller than one pixel row: test the pixel at its centre
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
                 iy = int(np.floor(ay + 0.5 * dy + 0.5))
-                cnt = 1.0
+                cnt = 1
                 if censor:
                     ix = _clamp(ix, 0, W - 1)
                     iy = _clamp(iy, 0, H - 1)
                 if ix < 0 or iy < 0 or ix >= W or iy >= H:
-                    bad = 1.0
+                    bad = 1
                 elif prefix[iy, ix + 1] == prefix[iy, ix]:
-                    bad = 1.0
+                    bad = 1
             out[i, 0] += bad
             out[i, 1] += cnt
             out[i, 2] += hit
