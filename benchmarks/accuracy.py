@@ -88,15 +88,18 @@ def one_thread_in_workers() -> bool:
     return True
 
 
-def track_task(path: str, config: str, particles: int, seed: int) -> dict:
-    """Track one session with one configuration and evaluate it (runs in a worker)."""
+def track_task(path: str, config: str, particles: int, seed: int,
+               changes: dict | None = None) -> dict:
+    """Track one session with one configuration (TrackSettings ``changes`` on top of it)
+    and evaluate it (runs in a worker)."""
     one_thread_in_workers()
     from taichitrack.evaluate import evaluate
     from taichitrack.filter.run import track_session
     from taichitrack.filter.settings import TrackSettings
     from taichitrack.session import Session
 
-    settings = TrackSettings(particles=particles, seed=seed, **CONFIGS[config])
+    settings = TrackSettings(particles=particles, seed=seed,
+                             **{**CONFIGS[config], **(changes or {})})
     with Session.open(path) as s:
         gt = s.ground_truth
         if gt is None:

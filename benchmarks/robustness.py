@@ -44,7 +44,9 @@ FACTS = ("p95_frame_mpjpe_mm", "hold_mpjpe_mm", "start_heading_err_deg", "headin
 class Variant:
     """One row: ``options`` are SimOptions fields changed against the defaults; ``motions``
     replaces the base motions (None: the base motions); ``extra``: a level the issue does
-    not ask for, measured to find where it breaks."""
+    not ask for, measured to find where it breaks or what an option of ``track`` changes;
+    ``track``: TrackSettings fields changed against the default method's, (field, value)
+    pairs."""
 
     key: str
     group: str
@@ -52,6 +54,7 @@ class Variant:
     options: tuple = ()
     motions: tuple | None = None
     extra: bool = False
+    track: tuple = ()
 
     @property
     def label(self) -> str:
@@ -102,6 +105,12 @@ VARIANTS = (
                                                      ("fps", 30.0))),
     Variant("shadow-x2", "shadow", "×2", (("shadow", 2.0),)),
     Variant("shadow-x4", "shadow", "×4", (("shadow", 4.0),)),
+    Variant("shadow-x1-lamp", "shadow", "×1, `--shadow-threshold 0.5`", extra=True,
+            track=(("shadow_threshold", 0.5),)),
+    Variant("shadow-x2-lamp", "shadow", "×2, `--shadow-threshold 0.5`", (("shadow", 2.0),),
+            extra=True, track=(("shadow_threshold", 0.5),)),
+    Variant("shadow-x4-lamp", "shadow", "×4, `--shadow-threshold 0.5`", (("shadow", 4.0),),
+            extra=True, track=(("shadow_threshold", 0.5),)),
     Variant("flicker-x2", "flicker", "×2", (("flicker", 2.0),)),
     Variant("flicker-x4", "flicker", "×4", (("flicker", 4.0),)),
     Variant("yaw-10", "heading", "10°", (("yaw_deg", 10.0),), extra=True),
@@ -165,8 +174,9 @@ def _keep_result(box: dict):
         fr.track_session = orig
 
 
-def track_variant(path: str, particles: int, seed: int) -> dict:
-    """``track_task(path, "default", ...)`` (the accuracy section's numbers) plus facts of
+def track_variant(path: str, particles: int, seed: int, track: tuple = ()) -> dict:
+    """``track_task(path, "default", ...)`` (the accuracy section's numbers; ``track``: the
+    Variant's TrackSettings changes) plus facts of
     the session and the run: the MPJPE while the subject holds the reference pose at the
     start, the torso's heading error on the first frame and on average, the share of the
     arms on the torso's image, the subject file's errors and the subject parameters'
@@ -177,7 +187,7 @@ def track_variant(path: str, particles: int, seed: int) -> dict:
     from taichitrack.simulate.session import HARD
 
     with _keep_result({}) as box:
-        out = track_task(path, "default", particles, seed)
+        out = track_task(path, "default", particles, seed, dict(track))
     if "result" not in box:
         raise RuntimeError("accuracy.track_task no longer looks up "
                            "taichitrack.filter.run.track_session when it runs")
@@ -237,23 +247,37 @@ def measure(plan, sim_specs: list[SimSpec], run_tasks, log=print) -> dict:
     t0 = time.perf_counter()
     sims, runs = {}, {}
 
-    def track_job(spec):
-        return (("track", spec), track_variant, (str(spec.path), plan.particles, spec.seed))
+    # the tracker settings each session is tracked with: one run per (session, settings)
+    tracks = {}
+    for k in plan.robust_variants:
+        v = BY_KEY[k]
+        for m in _variant_motions(v, plan.robust_motions):
+            tracks.setdefault(spec_of(v, m, plan.seed), []).append(v.track)
+    for s in sim_specs:
+        tracks.setdefault(s, [()])
+
+    def track_job(spec, track):
+        return (("track", spec, track), track_variant,
+                (str(spec.path), plan.particles, spec.seed, track))
 
     def on_done(tag, out):
-        kind, spec = tag
+        kind, spec, track = tag
         name = f"{spec.stem:<40s}"
         if isinstance(out, Exception):
             err = {"error": f"{type(out).__name__}: {out}"}
-            (sims if kind == "sim" else runs)[spec] = err
+            if kind == "sim":
+                sims[spec] = err
+            else:
+                runs[spec, track] = err
             log(f"[robustness] {name} {kind}: FAILED {err['error']}")
             return []
         if kind == "sim":
             sims[spec] = out
             log(f"[robustness] {name} simulated: {out.get('video_frames', '?')} frames in "
                 f"{out['wall_s']:.1f} s")
-            return [track_job(spec)]
-        runs[spec] = out
+            return [track_job(spec, t) for t in dict.fromkeys(tracks[spec])]
+        runs[spec, track] = out
+        name += "".join(f" {k}={v:g}" for k, v in track)
         log(f"[robustness] {name} MPJPE {out['mpjpe_mm']:6.1f} mm, root-rel "
             f"{out['root_relative_mpjpe_mm']:5.1f} mm, angle {out['angle_error_deg']:5.1f} "
             f"deg ({out['frames']} frames, {out['wall_s']:.1f} s)")
@@ -265,15 +289,17 @@ def measure(plan, sim_specs: list[SimSpec], run_tasks, log=print) -> dict:
             sims[s] = {"path": str(s.path), "cached": True, "wall_s": 0.0}
     frames = {s: _frames_estimate(s) for s in sim_specs}
     todo.sort(key=lambda s: -frames[s])  # the longest first: they overlap with the rest
-    first = [(("sim", s), simulate_spec, (s, s.path)) for s in todo]
-    first += [track_job(s) for s in sorted(sims, key=lambda s: -frames[s])]
+    first = [(("sim", s, ()), simulate_spec, (s, s.path)) for s in todo]
+    first += [track_job(s, t) for s in sorted(sims, key=lambda s: -frames[s])
+              for t in dict.fromkeys(tracks[s])]
     log(f"[robustness] {len(sim_specs)} sessions ({len(todo)} to simulate), "
         f"{plan.jobs} worker(s)")
     run_tasks(plan.jobs, first, on_done)
-    def outcome(s):
-        return sims[s] if "error" in sims.get(s, {}) else runs.get(s, {"error": "not run"})
+    def outcome(s, track=()):
+        return (sims[s] if "error" in sims.get(s, {}) else
+                runs.get((s, track), {"error": "not run"}))
 
-    rows = [{"key": k, "runs": {m: outcome(spec_of(BY_KEY[k], m, plan.seed))
+    rows = [{"key": k, "runs": {m: outcome(spec_of(BY_KEY[k], m, plan.seed), BY_KEY[k].track)
                                 for m in _variant_motions(BY_KEY[k], plan.robust_motions)}}
             for k in plan.robust_variants]
     spread = {seed: {m: outcome(spec_of(BY_KEY["baseline"], m, seed))
@@ -405,7 +431,8 @@ def render(res: dict) -> str:
            "alone give (below)." if summ.get("seed_sd_mm") is not None else
            ": a few millimetres either way may be the noise draws alone."))
     lines += ["", "What the rows change (levels marked † are not among those the issue asks "
-              "for: they were added to find where it breaks):", ""]
+              "for: they were added to find where it breaks, or to show what an option of "
+              "`taichitrack track` changes):", ""]
     seen = []
     for r in rows:
         g = BY_KEY[r["key"]].group

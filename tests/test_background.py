@@ -17,6 +17,7 @@ from taichitrack.likelihoods.background import (
     BackgroundSettings,
     _gain,
     _segment_pixels,
+    background_settings,
 )
 
 H, W = 240, 320
@@ -247,6 +248,27 @@ def test_soft_shadow_stays_background(scene):
         seg = model.segment(shot(rng, bg, g, subject=True, shadow=zone))
         assert seg[zone].mean() < 0.01
         assert iou(seg, subject_mask()) > 0.95
+
+
+def test_a_lamps_deep_shadow_needs_the_lower_shadow_threshold(scene):
+    # a shadow that keeps just over half of the light, as a lamp's may (the simulator's
+    # shadow x2 keeps half): the subject by the default dark_threshold, background with
+    # ``track --shadow-threshold 0.5``
+    bg, default = scene
+    assert background_settings() == BackgroundSettings() == default.settings
+    lamp = BackgroundModel.fit((shot(np.random.default_rng(42), bg) for _ in range(12)),
+                               background_settings(0.5))
+    assert lamp.settings == BackgroundSettings(dark_threshold=0.5)
+    rng = np.random.default_rng(14)
+    zone = shadow_zone()
+    img = bg.copy()
+    img[zone] *= 0.52
+    img[RECT] = SUBJECT_BGR
+    frame = to_uint8(img + rng.normal(0, NOISE, img.shape))
+    assert default.segment(frame)[zone].mean() > 0.9
+    seg = lamp.segment(frame)
+    assert seg[zone].mean() < 0.01
+    assert iou(seg, subject_mask()) > 0.95
 
 
 def test_a_real_dark_or_bright_change_is_foreground(scene):

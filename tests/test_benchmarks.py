@@ -91,3 +91,32 @@ def test_the_plan_takes_the_accuracy_sections_sweep_and_seeds():
     assert plan.acc_sweep == acc.SWEEP and plan.acc_seeds == acc.SEEDS
     quick = run.make_plan(run.parse_args(["--quick"]))
     assert quick.acc_seeds == (1,) and quick.acc_sweep == (100, 1000)
+
+
+def test_robustness_tracks_a_session_once_per_tracker_setting():
+    """A variant that changes the tracker's settings (``Variant.track``) on the baseline's
+    sessions gets runs of its own, and the baseline keeps its own."""
+    rb = _bench("robustness")
+    plan = SimpleNamespace(robust_variants=("baseline", "shadow-x1-lamp"),
+                           robust_motions=("tai-chi",), seed=0, particles=5, jobs=1,
+                           quick=True)
+    tracked = []
+
+    def fake_track(path, particles, seed, track):
+        tracked.append(track)
+        return {"frames": 3, "wall_s": 0.1, "mpjpe_mm": 10.0 + 10.0 * len(track),
+                "root_relative_mpjpe_mm": 1.0, "angle_error_deg": 1.0,
+                **{k: 0.0 for k in rb.FACTS}}
+
+    def run_tasks(jobs, first, on_done):
+        queue = list(first)
+        while queue:
+            tag, fn, args = queue.pop(0)
+            out = ({"wall_s": 0.0, "video_frames": 3} if tag[0] == "sim" else
+                   fake_track(*args))
+            queue += on_done(tag, out) or []
+
+    res = rb.measure(plan, rb.specs(plan), run_tasks, log=lambda *a: None)
+    assert sorted(tracked) == [(), (("shadow_threshold", 0.5),)]
+    by_key = {r["key"]: r["runs"]["tai-chi"]["mpjpe_mm"] for r in res["rows"]}
+    assert by_key == {"baseline": 10.0, "shadow-x1-lamp": 20.0}

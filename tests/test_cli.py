@@ -348,12 +348,42 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--starts", "2"], ["--starts", "--refine"]),
     (["--refine", "--starts", "0"], ["--starts"]),
     (["--no-refine", "--starts", "2"], ["--starts", "--refine"]),
+    (["--shadow-threshold", "0"], ["--shadow-threshold"]),
+    (["--shadow-threshold", "1"], ["--shadow-threshold"]),
+    (["--shadow-threshold", "dark"], ["--shadow-threshold"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
     before = sha256(path)
     usage_error(invoke("track", path, *args, "--quiet"), *words)
     assert sha256(path) == before
+
+
+def test_track_shadow_threshold_makes_the_silhouettes_and_is_stored(session, copy_of,
+                                                                      monkeypatch):
+    """--shadow-threshold reaches the background model the tracker's silhouettes come
+    from, is stored with the result, and the fig6 render's observed silhouette is made
+    with it too (the silhouette the tracker saw)."""
+    from taichitrack.likelihoods.background import BackgroundModel, BackgroundSettings
+
+    seen = []
+    fit = BackgroundModel.fit.__func__
+
+    def spy(cls, frames, settings=None):
+        seen.append(settings)
+        return fit(cls, frames, settings)
+
+    monkeypatch.setattr(BackgroundModel, "fit", classmethod(spy))
+    path = copy_of(session)
+    ok("track", path, "--particles", "20", "--max-frames", "5", "--quiet")
+    ok("track", path, "--particles", "20", "--max-frames", "5", "--shadow-threshold", "0.5",
+       "--quiet")
+    assert seen == [BackgroundSettings(), BackgroundSettings(dark_threshold=0.5)]
+    settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
+    assert settings["shadow_threshold"] == 0.5
+    ok("render", path, "-o", path.with_suffix(".avi"), "--layout", "fig6", "--scale", "1",
+       "--max-frames", "2", "--quiet")
+    assert seen[-1] == BackgroundSettings(dark_threshold=0.5)
 
 
 def test_track_max_frames_stores_a_prefix(session, copy_of):

@@ -125,6 +125,17 @@ def test_the_papers_method_passes_over_a_frame_once():
         TrackSettings(passes=0)
 
 
+def test_the_shadow_threshold_makes_the_background_settings():
+    from taichitrack.likelihoods.background import BackgroundSettings
+
+    assert TrackSettings().background() == BackgroundSettings()
+    assert TrackSettings(shadow_threshold=0.5).background() == BackgroundSettings(
+        dark_threshold=0.5)
+    for bad in (0.0, 1.0, -0.2, 1.5):
+        with pytest.raises(ValueError, match="shadow_threshold"):
+            TrackSettings(shadow_threshold=bad)
+
+
 def test_a_further_pass_tries_the_mirror_heading():
     """A torso turned by +a from facing the camera is also tried at -a, on the branch of
     the angle nearest its own (no 2 pi jumps for the weighted mean)."""

@@ -33,10 +33,14 @@ from ._common import _friendly, _jsonable, _refuse_inputs
                    "by window, the refined trajectory that fits the recording best")
 @click.option("--max-frames", type=click.IntRange(min=3),
               help="track only the first N frames (the result covers those frames)")
+@click.option("--shadow-threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
+              metavar="ALPHA", help="a pixel at most this share of the background's "
+              "brightness (its colour kept) is the subject, not its shadow [default: 0.55; "
+              "0.5 for a lamp's deep shadows, docs/method.md]")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
-          max_frames, quiet):
+          max_frames, shadow_threshold, quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
     from ..filter import warmup
     from ..filter.settings import TrackSettings
@@ -52,6 +56,7 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video, starts=starts,
+                             shadow_threshold=shadow_threshold,
                              refine={True: "all", False: "off", None: None}[refine])
     with Session.open(session) as s:
         helper = warmup.start()  # on a cold Numba cache only

@@ -61,7 +61,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
             raise InputError(session.path, "fewer than 2 background frames; the silhouette "
                                            "model cannot be trained (use --no-video)")
         observer = SilhouetteObserver(session.camera, BackgroundModel.fit(
-            session.background_frames()))
+            session.background_frames(), settings.background()))
     offset, cpg = session.accel_calibration
     acc = accel_at_video_times(vt[:n], session.accel_t_s, session.accel_counts, offset, cpg)
     if settings.use_accel and not acc.valid.any():

@@ -48,6 +48,9 @@ class TrackSettings:
     accel_dynamics: bool | None = None  # eq 14 body-motion term; None = the method's own
     censor_border: bool | None = None  # eq 16 reads the mask as going on past the border
     silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
+    #: a pixel at most this share of the background's brightness, its colour kept, is the
+    #: subject, not a shadow; None: the background model's (BackgroundSettings)
+    shadow_threshold: float | None = None
     init_iterations: int = 4
     passes: int | None = None       # most passes over a frame; None = the method's own
     retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
@@ -89,6 +92,9 @@ class TrackSettings:
             raise ValueError(f"mirror_cost_deg must be positive, got {self.mirror_cost_deg!r}")
         if self.passes is not None and self.passes < 1:
             raise ValueError(f"passes must be at least 1, got {self.passes}")
+        if self.shadow_threshold is not None and not 0 < self.shadow_threshold < 1:
+            raise ValueError(f"shadow_threshold must be between 0 and 1, got "
+                             f"{self.shadow_threshold!r}")
         if self.silhouette_rows < 1:
             raise ValueError(f"silhouette_rows must be at least 1, got {self.silhouette_rows}")
         if self.estimate not in ("", "map", "mean"):
@@ -183,6 +189,12 @@ class TrackSettings:
     @property
     def use_dynamics(self) -> bool:
         return self._own(self.accel_dynamics, False, True)
+
+    def background(self):
+        """The BackgroundSettings the observed silhouettes are made with."""
+        from ..likelihoods.background import background_settings
+
+        return background_settings(self.shadow_threshold)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -9,7 +9,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..errors import InputError
-from ..likelihoods.background import BackgroundModel
+from ..likelihoods.background import BackgroundModel, background_settings
 from ..session import Session
 from .draw import COMPARED, TRACKED, TRUTH
 from .panels import FrameComposer, auto_scale
@@ -50,10 +50,21 @@ def composer_for(session: Session, options: RenderOptions) -> FrameComposer:
         if session.n_background_frames < 2:
             raise InputError(session.path, "fewer than 2 background frames: the fig6 "
                                            "layout cannot show the observed silhouette")
-        background = BackgroundModel.fit(session.background_frames())
+        background = BackgroundModel.fit(session.background_frames(),
+                                         background_settings(_shadow_threshold(session)))
     scale = options.scale or auto_scale(session.camera.height)
     return FrameComposer(session.camera, runs, options.layout, scale, options.draw,
                          background)
+
+
+def _shadow_threshold(session: Session) -> float | None:
+    """The --shadow-threshold the session was tracked with (the silhouette the tracker
+    saw), None for the background model's own."""
+    v = (session.tracking or {}).get("settings", {}).get("shadow_threshold")
+    if v is not None and not (isinstance(v, (int, float)) and 0 < v < 1):
+        raise InputError(session.path, f"its tracking settings have shadow_threshold {v!r}; "
+                                       "expected a number between 0 and 1")
+    return v
 
 
 def average_rate(times: np.ndarray) -> float:
