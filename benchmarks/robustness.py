@@ -550,7 +550,9 @@ def where_it_breaks(res: dict) -> list[str]:
     out = [_in_short(groups, srow)]
     for g, rs in groups.items():
         name = GROUPS[g][0]
-        done = [r for r in rs if srow[r["key"]]["means"]["mpjpe_mm"] is not None]
+        measured = [r for r in rs if srow[r["key"]]["means"]["mpjpe_mm"] is not None]
+        # the levels with the default method; the rows of an option of ``track`` apart
+        done = [r for r in measured if not BY_KEY[r["key"]].track]
         if not done:
             out.append(f"**{name}**: not measured (failed).")
             continue
@@ -558,6 +560,12 @@ def where_it_breaks(res: dict) -> list[str]:
         def desc(r):
             s = srow[r["key"]]
             return f"{num(s['means']['mpjpe_mm'])} mm, {s['ratio']:.2f}× the baseline"
+
+        options = [r for r in measured if BY_KEY[r["key"]].track]
+        with_options = ("" if not options else " With an option of `taichitrack track`: "
+                        + "; ".join(f"{BY_KEY[r['key']].level} {desc(r)} ("
+                                    + ("holds" if srow[r["key"]]["verdict"] in ("no", "–")
+                                       else "breaks") + ")" for r in options) + ".")
 
         broke = [r for r in done if srow[r["key"]]["verdict"] not in ("no", "–")]
         if g == "occlusion":
@@ -570,7 +578,7 @@ def where_it_breaks(res: dict) -> list[str]:
                     f"({desc(top)})")
             if worst is not top:
                 text += f"; the worst is {BY_KEY[worst['key']].level} ({desc(worst)})"
-            out.append(text + ".")
+            out.append(text + "." + with_options)
             continue
         first = broke[0]
         s = srow[first["key"]]
@@ -594,7 +602,7 @@ def where_it_breaks(res: dict) -> list[str]:
                      "(see the table)")
         text += "."
         text += _why(g, first, srow)
-        out.append(text)
+        out.append(text + with_options)
     return out
 
 

@@ -120,3 +120,22 @@ def test_robustness_tracks_a_session_once_per_tracker_setting():
     assert sorted(tracked) == [(), (("shadow_threshold", 0.5),)]
     by_key = {r["key"]: r["runs"]["tai-chi"]["mpjpe_mm"] for r in res["rows"]}
     assert by_key == {"baseline": 10.0, "shadow-x1-lamp": 20.0}
+
+
+def test_robustness_tells_an_options_rows_apart_from_the_levels():
+    """The sentence on a group judges its levels with the default method alone; the rows
+    of an option of ``track`` follow, each with its own verdict."""
+    rb = _bench("robustness")
+
+    def run(mm):
+        return {"tai-chi": {"mpjpe_mm": mm, "root_relative_mpjpe_mm": mm,
+                            "angle_error_deg": 1.0, **{k: 0.0 for k in rb.FACTS}}}
+
+    rows = [{"key": "baseline", "runs": run(20.0)}, {"key": "shadow-x2", "runs": run(33.0)},
+            {"key": "shadow-x2-lamp", "runs": run(23.0)},
+            {"key": "shadow-x4-lamp", "runs": run(70.0)}]
+    text = " ".join(rb.where_it_breaks({"rows": rows, "summary": rb.summarize(rows)}))
+    assert "breaks at ×2 (on average: 33.0 mm" in text and "holds again" not in text
+    assert ("With an option of `taichitrack track`: ×2, `--shadow-threshold 0.5` 23.0 mm, "
+            "1.15× the baseline (holds); ×4, `--shadow-threshold 0.5` 70.0 mm, 3.50× the "
+            "baseline (breaks).") in text
