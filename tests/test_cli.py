@@ -351,6 +351,7 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--shadow-threshold", "0"], ["--shadow-threshold"]),
     (["--shadow-threshold", "1"], ["--shadow-threshold"]),
     (["--shadow-threshold", "dark"], ["--shadow-threshold"]),
+    (["--shadow-threshold", "0.5", "--no-video"], ["--shadow-threshold", "--no-video"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
@@ -384,6 +385,13 @@ def test_track_shadow_threshold_makes_the_silhouettes_and_is_stored(session, cop
     ok("render", path, "-o", path.with_suffix(".avi"), "--layout", "fig6", "--scale", "1",
        "--max-frames", "2", "--quiet")
     assert seen[-1] == BackgroundSettings(dark_threshold=0.5)
+
+
+def test_track_help_gives_the_background_models_shadow_threshold():
+    from taichitrack.likelihoods.background import BackgroundSettings
+
+    text = " ".join(ok("track", "--help").stdout.split())
+    assert f"[default: {BackgroundSettings().dark_threshold:g};" in text
 
 
 def test_track_max_frames_stores_a_prefix(session, copy_of):

@@ -53,6 +53,9 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         raise click.UsageError("--refine needs the camera; it cannot be used with --no-video")
     if starts > 1 and not refine:
         raise click.UsageError("--starts needs --refine (it chooses between refined runs)")
+    if shadow_threshold is not None and no_video:
+        raise click.UsageError("--shadow-threshold is for the camera's silhouettes; it "
+                               "cannot be used with --no-video")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video, starts=starts,
