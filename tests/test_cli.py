@@ -387,6 +387,19 @@ def test_track_shadow_threshold_makes_the_silhouettes_and_is_stored(session, cop
     assert seen[-1] == BackgroundSettings(dark_threshold=0.5)
 
 
+def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path):
+    from taichitrack.session import Session, write_tracking
+
+    path = copy_of(tracked)
+    with Session.open(path) as s:
+        t = s.tracking
+    settings = {**t["settings"], "shadow_threshold": 1.5}
+    write_tracking(path, t["state"], t["joints"], t["confidence"], settings, t["elapsed_s"])
+    line = error_line(invoke("render", path, "-o", tmp_path / "o.avi", "--layout", "fig6",
+                             "--quiet"), str(path), "shadow_threshold")
+    assert "between 0 and 1" in line
+
+
 def test_track_help_gives_the_background_models_shadow_threshold():
     from taichitrack.likelihoods.background import BackgroundSettings
 

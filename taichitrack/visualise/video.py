@@ -9,7 +9,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..errors import InputError
-from ..likelihoods.background import BackgroundModel, background_settings
+from ..likelihoods.background import BackgroundModel
 from ..session import Session
 from .draw import COMPARED, TRACKED, TRUTH
 from .panels import FrameComposer, auto_scale
@@ -51,20 +51,23 @@ def composer_for(session: Session, options: RenderOptions) -> FrameComposer:
             raise InputError(session.path, "fewer than 2 background frames: the fig6 "
                                            "layout cannot show the observed silhouette")
         background = BackgroundModel.fit(session.background_frames(),
-                                         background_settings(_shadow_threshold(session)))
+                                         _background_settings(session))
     scale = options.scale or auto_scale(session.camera.height)
     return FrameComposer(session.camera, runs, options.layout, scale, options.draw,
                          background)
 
 
-def _shadow_threshold(session: Session) -> float | None:
-    """The --shadow-threshold the session was tracked with (the silhouette the tracker
-    saw), None for the background model's own."""
+def _background_settings(session: Session):
+    """The BackgroundSettings of the silhouettes the tracker saw: with the
+    --shadow-threshold the session was tracked with, if any."""
+    from ..filter.settings import TrackSettings
+
     v = (session.tracking or {}).get("settings", {}).get("shadow_threshold")
-    if v is not None and not (isinstance(v, (int, float)) and 0 < v < 1):
-        raise InputError(session.path, f"its tracking settings have shadow_threshold {v!r}; "
-                                       "expected a number between 0 and 1")
-    return v
+    try:
+        return TrackSettings(shadow_threshold=v).background()
+    except (TypeError, ValueError) as exc:
+        raise InputError(session.path, f"bad shadow_threshold in its tracking settings "
+                                       f"({exc})") from None
 
 
 def average_rate(times: np.ndarray) -> float:
