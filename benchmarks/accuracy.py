@@ -396,16 +396,15 @@ def _seed_lines(res) -> list[str]:
     if not sd["per_motion"]:
         return ["", "Tracker seeds: no motion was tracked at every seed."]
     seeds = [res["seed"] + k for k in sd["seeds"]]
-    table = []
-    for m, v in sd["per_motion"].items():
+
+    def row(label, source, v, cell):
         mean = float(np.mean(v))
-        table.append([m, sd["sources"][m], *(num(x) for x in v), f"**{num(mean)}**",
-                      num(float(np.std(v))), "yes" if mean <= GOAL_MM else "no"])
-    for g, v in sd["group_by_seed"].items():
-        mean = float(np.mean(v))
-        table.append([f"**mean, {g}** ({len(sd['groups'][g])})", "",
-                      *(f"**{num(x)}**" for x in v), f"**{num(mean)}**",
-                      num(float(np.std(v))), "yes" if mean <= GOAL_MM else "no"])
+        return [label, source, *(cell(num(x)) for x in v), f"**{num(mean)}**",
+                num(float(np.std(v))), "yes" if mean <= GOAL_MM else "no"]
+
+    table = [row(m, sd["sources"][m], v, str) for m, v in sd["per_motion"].items()]
+    table += [row(f"**mean, {g}** ({len(sd['groups'][g])})", "", v, lambda t: f"**{t}**")
+              for g, v in sd["group_by_seed"].items()]
     over = [m for m, v in sd["per_motion"].items() if np.mean(v) > GOAL_MM]
     suite = float(np.mean(sd["group_by_seed"]["all"])) if "all" in sd["group_by_seed"] \
         else None

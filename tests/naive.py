@@ -372,6 +372,27 @@ def _foot_misfit(k, soles, col_bottom, height):
     return min(d, 0.0) if low >= height - 0.5 else d
 
 
+def shapes_over_head(rng, head, col_top):
+    """Test input for the head's misfit: three shapes per hypothesis that may reach over
+    its head (ends (3, N, 2), half-widths (3, N), px; head (N, 2) px, col_top (W,) px): two
+    at random (a share behind the camera) and one upright over a column of the head's
+    window with its top near that column's edge, above the head's top or below it."""
+    n, w = len(head), col_top.size
+    oa = np.stack([rng.uniform(-5, w + 5, (3, n)), rng.uniform(-10, 40, (3, n))], axis=2)
+    ob = oa + rng.uniform(-15, 15, (3, n, 2))
+    ora = rng.uniform(1, 6, (3, n))
+    orb = ora * rng.uniform(0.5, 1.5, (3, n))
+    ora[:2][rng.random((2, n)) < 0.1] = -1.0
+    c = np.clip(np.rint(head[:, 0]) + rng.integers(-2, 3, n), 0, w - 1)
+    edge = np.minimum(col_top[c.astype(int)], 40.0)
+    r = rng.uniform(1.0, 3.0, n)
+    oa[2, :, 0] = ob[2, :, 0] = c + rng.uniform(-0.4, 0.4, n)
+    oa[2, :, 1] = edge + r + rng.uniform(-3.0, 3.0, n)  # its top within 3 px of the edge
+    ob[2, :, 1] = oa[2, :, 1] + 10.0
+    ora[2], orb[2] = r, r
+    return oa, ob, ora, orb
+
+
 def extent_cost(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, height, c2):
     d = edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, height)
     return np.log1p(d * d / c2).sum(axis=1)

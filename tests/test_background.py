@@ -17,7 +17,6 @@ from taichitrack.likelihoods.background import (
     BackgroundSettings,
     _gain,
     _segment_pixels,
-    background_settings,
 )
 
 H, W = 240, 320
@@ -255,10 +254,9 @@ def test_a_lamps_deep_shadow_needs_the_lower_shadow_threshold(scene):
     # shadow x2 keeps half): the subject by the default dark_threshold, background with
     # ``track --shadow-threshold 0.5``
     bg, default = scene
-    assert background_settings() == BackgroundSettings() == default.settings
+    assert default.settings == BackgroundSettings()
     lamp = BackgroundModel.fit((shot(np.random.default_rng(42), bg) for _ in range(12)),
-                               background_settings(0.5))
-    assert lamp.settings == BackgroundSettings(dark_threshold=0.5)
+                               BackgroundSettings(dark_threshold=0.5))
     rng = np.random.default_rng(14)
     zone = shadow_zone()
     img = bg.copy()

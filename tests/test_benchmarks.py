@@ -81,6 +81,7 @@ def test_accuracy_tracks_the_default_at_further_seeds_and_reports_their_spread()
     np.testing.assert_allclose(sd["group_by_seed"]["all"], [35.0, 26.0, 27.5])
     text = "\n".join(acc._seed_lines({"rows": rows, "seed": 0}))
     assert "| b | BVH | 50.0 | 30.0 | 31.0 | **37.0** |" in text
+    assert "| **mean, all** (2) |  | **35.0** | **26.0** | **27.5** | **29.5** |" in text
     assert "suite's mean MPJPE is 29.5 mm (goal ≤ 30 mm holds)" in text
     assert "≤ 40 mm on 2 of 2" in text
 

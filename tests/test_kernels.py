@@ -15,7 +15,12 @@ from taichitrack.body.model import SIGNS, BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.particles import _reflect_into, _systematic_resample
 from taichitrack.likelihoods.accel import _accel_loglik
-from taichitrack.likelihoods.extent import SilhouetteExtent, _column_edges, extent_loglik
+from taichitrack.likelihoods.extent import (
+    SilhouetteExtent,
+    _column_edges,
+    _over_arrays,
+    extent_loglik,
+)
 from taichitrack.likelihoods.silhouette import (
     _claimable_cells,
     _project,
@@ -420,38 +425,18 @@ def test_extent_loglik(rng):
     soles[10, 0, 1:] = [-0.5, -0.5]  # touching column 0's pixel
     ext = SilhouetteExtent(np.zeros((int(h), w), np.uint8))
     ext.col_top, ext.col_bottom = col_top, col_bottom
-    over = _over(rng, head, head_r, col_top)
+    over = naive.shapes_over_head(rng, head, col_top)
     got = extent_loglik(ext, head, head_r, soles, 2.0, 4.0, over)
     want = -16.0 / (2 * 2.0**2) * naive.extent_cost(head, head_r, *over, soles, col_top,
                                                      col_bottom, h, 16.0)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     alone = extent_loglik(ext, head, head_r, soles, 2.0, 4.0)
-    none = [np.empty((0, n, 2))] * 2 + [np.empty((0, n))] * 2
-    np.testing.assert_allclose(alone, -16.0 / (2 * 2.0**2) * naive.extent_cost(
-        head, head_r, *none, soles, col_top, col_bottom, h, 16.0), rtol=1e-12, atol=1e-12)
+    want = naive.extent_cost(head, head_r, *_over_arrays(None, n), soles, col_top,
+                             col_bottom, h, 16.0)
+    np.testing.assert_allclose(alone, -16.0 / (2 * 2.0**2) * want, rtol=1e-12, atol=1e-12)
     changed = alone != got  # the shapes over the head leave some columns out
     assert 10 < changed.sum() < n - 10
 
-
-def _over(rng, head, head_r, col_top):
-    """Three shapes per hypothesis that may reach over its head (ends (3, N, 2),
-    half-widths (3, N), px): two at random (a share behind the camera) and one upright
-    over a column of the head's window with its top near that column's edge, above the
-    head's top or below it."""
-    n = len(head_r)
-    oa = np.stack([rng.uniform(-5, 55, (3, n)), rng.uniform(-10, 40, (3, n))], axis=2)
-    ob = oa + rng.uniform(-15, 15, (3, n, 2))
-    ora = rng.uniform(1, 6, (3, n))
-    orb = ora * rng.uniform(0.5, 1.5, (3, n))
-    ora[:2][rng.random((2, n)) < 0.1] = -1.0
-    c = np.clip(np.rint(head[:, 0]) + rng.integers(-2, 3, n), 0, col_top.size - 1)
-    edge = np.minimum(col_top[c.astype(int)], 40.0)
-    r = rng.uniform(1.0, 3.0, n)
-    oa[2, :, 0] = ob[2, :, 0] = c + rng.uniform(-0.4, 0.4, n)
-    oa[2, :, 1] = edge + r + rng.uniform(-3.0, 3.0, n)  # its top within 3 px of the edge
-    ob[2, :, 1] = oa[2, :, 1] + 10.0
-    ora[2], orb[2] = r, r
-    return oa, ob, ora, orb
 
 
 def test_tracking_never_starts_numbas_thread_team(tmp_path):

@@ -17,7 +17,7 @@ from taichitrack.filter.init import calibrate_mounting
 from taichitrack.filter.run import track_session
 from taichitrack.filter.settings import TrackSettings
 from taichitrack.likelihoods.background import BackgroundModel
-from taichitrack.likelihoods.extent import SilhouetteExtent, _edge_misfits
+from taichitrack.likelihoods.extent import SilhouetteExtent, _edge_misfits, _over_arrays
 from taichitrack.likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from taichitrack.refine.observations import FrameObs, triangle_readings
 from taichitrack.refine.reseed import Reseeder, viterbi2
@@ -157,24 +157,15 @@ def test_edge_misfits_match_their_numpy_twin():
     head_r = rng.uniform(2, 9, n)
     left = rng.uniform(-5, w, (n, 2))
     soles = np.stack([rng.uniform(60, 90, (n, 2)), left, left + rng.uniform(0, 9, (n, 2))], 2)
-    oa = np.stack([rng.uniform(-5, w + 5, (3, n)), rng.uniform(-10, 40, (3, n))], axis=2)
-    ob = oa + rng.uniform(-12, 12, (3, n, 2))
-    ora = rng.uniform(1, 5, (3, n))
-    orb = ora * rng.uniform(0.5, 1.5, (3, n))
-    ora[0, :5] = -1.0  # behind the camera
-    c = np.clip(np.rint(head[:, 0]), 0, w - 1).astype(int)  # one shape's top at the edge
-    oa[1, :, 0] = ob[1, :, 0] = c
-    oa[1, :, 1] = col_top[c] + ora[1] + rng.uniform(-1.5, 1.5, n)
-    ob[1, :, 1] = oa[1, :, 1] + 8.0
-    orb[1] = ora[1]
+    oa, ob, ora, orb = naive.shapes_over_head(rng, head, col_top)
     out = np.empty((n, 3))
     _edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom, float(h), out)
     want = naive.edge_misfits(head, head_r, oa, ob, ora, orb, soles, col_top, col_bottom,
                               float(h))
     np.testing.assert_allclose(out, want, atol=1e-12)
     alone = np.empty((n, 3))
-    _edge_misfits(head, head_r, *[np.empty((0, n, 2))] * 2, *[np.empty((0, n))] * 2, soles,
-                  col_top, col_bottom, float(h), alone)
+    _edge_misfits(head, head_r, *_over_arrays(None, n), soles, col_top, col_bottom,
+                  float(h), alone)
     assert (alone[:, 0] != out[:, 0]).any()
     assert (out[:, 0] != 0).any() and (out[:, 1:] != 0).any() and (out[:, 1:] == 0).any()
 
@@ -652,8 +643,8 @@ def test_the_refinement_leaves_out_the_head_columns_its_own_hand_reaches_over():
     head = res._extent(obs, sh, seg_R, seg_end)[0, 0] * res.s.sigma_extent_px
     assert 0.3 < head < 1.0
     d = np.empty((1, 3))
-    none = np.empty((0, 1, 2)), np.empty((0, 1, 2)), np.empty((0, 1)), np.empty((0, 1))
-    _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]), *none,
+    _edge_misfits(np.ascontiguousarray(sh.a[1]), np.ascontiguousarray(sh.rb[1]),
+                  *_over_arrays(None, 1),
                   geom.soles(seg_R, seg_end), obs.extent.col_top, obs.extent.col_bottom,
                   float(obs.extent.height), d)
     assert d[0, 0] > 5.0

@@ -191,10 +191,13 @@ class TrackSettings:
         return self._own(self.accel_dynamics, False, True)
 
     def background(self):
-        """The BackgroundSettings the observed silhouettes are made with."""
-        from ..likelihoods.background import background_settings
+        """The BackgroundSettings the observed silhouettes are made with: the background
+        model's own, its dark_threshold the shadow_threshold unless that is None."""
+        from ..likelihoods.background import BackgroundSettings
 
-        return background_settings(self.shadow_threshold)
+        if self.shadow_threshold is None:
+            return BackgroundSettings()
+        return BackgroundSettings(dark_threshold=float(self.shadow_threshold))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

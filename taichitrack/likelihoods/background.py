@@ -29,7 +29,6 @@ are OpenCV's. About 0.6 ms per 320x240 frame on one core (the NumPy version took
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -73,15 +72,6 @@ class BackgroundSettings:
     bright_threshold: float = 1.35  # alpha above this is foreground
     diff_threshold: float = 5.0    # |I - mu| below this many spreads is always background
     min_blob_px: int = 40          # connected components smaller than this are dropped
-
-
-def background_settings(shadow_threshold: float | None = None) -> BackgroundSettings:
-    """The default BackgroundSettings, its dark_threshold ``shadow_threshold`` unless None
-    (``track --shadow-threshold``: 0.5 for a room whose lamp casts shadows that keep half
-    of the light, docs/method.md)."""
-    if shadow_threshold is None:
-        return BackgroundSettings()
-    return dataclasses.replace(BackgroundSettings(), dark_threshold=float(shadow_threshold))
 
 
 def _gain_reference(mean: np.ndarray) -> tuple[np.ndarray, int]:

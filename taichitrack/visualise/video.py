@@ -51,23 +51,22 @@ def composer_for(session: Session, options: RenderOptions) -> FrameComposer:
             raise InputError(session.path, "fewer than 2 background frames: the fig6 "
                                            "layout cannot show the observed silhouette")
         background = BackgroundModel.fit(session.background_frames(),
-                                         _background_settings(session))
+                                         _background_settings(session.path, runs[0][0]))
     scale = options.scale or auto_scale(session.camera.height)
     return FrameComposer(session.camera, runs, options.layout, scale, options.draw,
                          background)
 
 
-def _background_settings(session: Session):
+def _background_settings(path, run):
     """The BackgroundSettings of the silhouettes the tracker saw: with the
-    --shadow-threshold the session was tracked with, if any."""
+    --shadow-threshold the tracked ``run`` (of the session at ``path``) was made with."""
     from ..filter.settings import TrackSettings
 
-    v = (session.tracking or {}).get("settings", {}).get("shadow_threshold")
     try:
-        return TrackSettings(shadow_threshold=v).background()
+        return TrackSettings(shadow_threshold=run.settings.get("shadow_threshold")).background()
     except (TypeError, ValueError) as exc:
-        raise InputError(session.path, f"bad shadow_threshold in its tracking settings "
-                                       f"({exc})") from None
+        raise InputError(path, f"bad shadow_threshold in its tracking settings "
+                               f"({exc})") from None
 
 
 def average_rate(times: np.ndarray) -> float:
