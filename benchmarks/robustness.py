@@ -37,7 +37,8 @@ SPREAD_SEEDS = (1, 2)
 METRICS = ("mpjpe_mm", "root_relative_mpjpe_mm", "angle_error_deg")
 #: Extra facts of each run (:func:`track_variant`), averaged over motions in the report.
 FACTS = ("p95_frame_mpjpe_mm", "hold_mpjpe_mm", "start_heading_err_deg", "heading_err_deg",
-         "arm_on_torso", "subject_file_err", "params_file_mm", "params_tracked_mm")
+         "arm_on_torso", "subject_file_err", "params_file_mm", "params_tracked_mm",
+         "shadow_threshold")
 
 
 @dataclass(frozen=True)
@@ -105,12 +106,10 @@ VARIANTS = (
                                                      ("fps", 30.0))),
     Variant("shadow-x2", "shadow", "×2", (("shadow", 2.0),)),
     Variant("shadow-x4", "shadow", "×4", (("shadow", 4.0),)),
-    Variant("shadow-x1-lamp", "shadow", "×1, `--shadow-threshold 0.5`", extra=True,
-            track=(("shadow_threshold", 0.5),)),
-    Variant("shadow-x2-lamp", "shadow", "×2, `--shadow-threshold 0.5`", (("shadow", 2.0),),
-            extra=True, track=(("shadow_threshold", 0.5),)),
-    Variant("shadow-x4-lamp", "shadow", "×4, `--shadow-threshold 0.5`", (("shadow", 4.0),),
-            extra=True, track=(("shadow_threshold", 0.5),)),
+    Variant("shadow-x2-fixed", "shadow", "×2, `--shadow-threshold 0.55`", (("shadow", 2.0),),
+            extra=True, track=(("shadow_threshold", 0.55),)),
+    Variant("shadow-x4-fixed", "shadow", "×4, `--shadow-threshold 0.55`", (("shadow", 4.0),),
+            extra=True, track=(("shadow_threshold", 0.55),)),
     Variant("flicker-x2", "flicker", "×2", (("flicker", 2.0),)),
     Variant("flicker-x4", "flicker", "×4", (("flicker", 4.0),)),
     Variant("yaw-10", "heading", "10°", (("yaw_deg", 10.0),), extra=True),
@@ -179,8 +178,8 @@ def track_variant(path: str, particles: int, seed: int, track: tuple = ()) -> di
     Variant's TrackSettings changes) plus facts of
     the session and the run: the MPJPE while the subject holds the reference pose at the
     start, the torso's heading error on the first frame and on average, the share of the
-    arms on the torso's image, the subject file's errors and the subject parameters'
-    errors."""
+    arms on the torso's image, the subject file's errors, the subject parameters' errors
+    and the shadow threshold the silhouettes were made with (given, or chosen)."""
     from taichitrack.body.model import BodyModel
     from taichitrack.session import Session
     from taichitrack.simulate.motions import HOLD_S
@@ -209,7 +208,8 @@ def track_variant(path: str, particles: int, seed: int, track: tuple = ()) -> di
         arm_on_torso=arm_on_torso(true_model, camera, gs),
         subject_file_err=float(np.sqrt(np.mean(rel**2))),
         params_file_mm=float(np.abs(BodyModel(subject).default_params() - truth).mean() * 1e3),
-        params_tracked_mm=float(np.abs(res.states[0, 26:38] - truth).mean() * 1e3))
+        params_tracked_mm=float(np.abs(res.states[0, 26:38] - truth).mean() * 1e3),
+        shadow_threshold=float(res.settings.shadow_threshold))
     return out
 
 
@@ -493,7 +493,7 @@ def render(res: dict) -> str:
               "(deg, torso and limb angles):", "", md_table(head, table), ""]
     head = ["variant", "p95 frame MPJPE", "MPJPE in the first 1.5 s", "heading error, frame 0",
             "heading error, mean", "arm on torso", "subject file error", "subject params, file",
-            "… after tracking"]
+            "… after tracking", "shadow threshold"]
     table = []
     for r in rows:
         v, m = BY_KEY[r["key"]], srow[r["key"]]["means"]
@@ -501,7 +501,8 @@ def render(res: dict) -> str:
                       num(m["hold_mpjpe_mm"]), num(m["start_heading_err_deg"]),
                       num(m["heading_err_deg"]),
                       _pct(m["arm_on_torso"]), _pct(m["subject_file_err"], 1),
-                      num(m["params_file_mm"]), num(m["params_tracked_mm"])])
+                      num(m["params_file_mm"]), num(m["params_tracked_mm"]),
+                      num(m["shadow_threshold"], 2)])
     lines += [
         "Diagnostics, means over the row's motions: the 95th percentile of the per-frame MPJPE "
         "(mm); the MPJPE while the subject still holds the reference pose at the start (mm: "
@@ -512,7 +513,9 @@ def render(res: dict) -> str:
         "error of the six hard measurements); and the mean absolute error of the 12 subject "
         "parameters (mm), from the subject file and after tracking (refined from the "
         f"reference pose, ±{d['refine']:.0%} searches, and by the filters, prior sd "
-        f"{d['param_prior']:.0%}):", "", md_table(head, table), ""]
+        f"{d['param_prior']:.0%}); the shadow threshold the silhouettes were made with "
+        "(chosen from each session's frames unless the row gives it; mean over motions):",
+        "", md_table(head, table), ""]
     lines += ["**Where it breaks** (from the numbers above):", ""]
     lines += [f"- {s}" for s in where_it_breaks(res)]
     errors = [(BY_KEY[r["key"]].label, m, run["error"]) for r in rows
@@ -685,6 +688,10 @@ def _why(group: str, r: dict, srow: dict) -> str:
                 f"{num(m['heading_err_deg'])}° (baseline {num(b['heading_err_deg'])}°): the "
                 "tracker takes every sensor's axes as mounted nominally.")
     text = ""
+    if group == "shadow" and m["shadow_threshold"] is not None:
+        text += (f" Its silhouettes were made with a shadow threshold of "
+                 f"{num(m['shadow_threshold'], 2)} (mean over the motions; baseline "
+                 f"{num(b['shadow_threshold'], 2)}).")
     rel = m["root_relative_mpjpe_mm"]
     if rel is not None and rel < 0.6 * m["mpjpe_mm"]:
         text += (f" Most of the error is where the body is: the root-relative MPJPE is "

@@ -94,11 +94,13 @@ def test_the_plan_takes_the_accuracy_sections_sweep_and_seeds():
     assert quick.acc_seeds == (1,) and quick.acc_sweep == (100, 1000)
 
 
-def test_robustness_tracks_a_session_once_per_tracker_setting():
+def test_robustness_tracks_a_session_once_per_tracker_setting(monkeypatch):
     """A variant that changes the tracker's settings (``Variant.track``) on the baseline's
     sessions gets runs of its own, and the baseline keeps its own."""
     rb = _bench("robustness")
-    plan = SimpleNamespace(robust_variants=("baseline", "shadow-x1-lamp"),
+    monkeypatch.setitem(rb.BY_KEY, "lamp", rb.Variant("lamp", "shadow", "×1, 0.5", extra=True,
+                                                      track=(("shadow_threshold", 0.5),)))
+    plan = SimpleNamespace(robust_variants=("baseline", "lamp"),
                            robust_motions=("tai-chi",), seed=0, particles=5, jobs=1,
                            quick=True)
     tracked = []
@@ -120,7 +122,7 @@ def test_robustness_tracks_a_session_once_per_tracker_setting():
     res = rb.measure(plan, rb.specs(plan), run_tasks, log=lambda *a: None)
     assert sorted(tracked) == [(), (("shadow_threshold", 0.5),)]
     by_key = {r["key"]: r["runs"]["tai-chi"]["mpjpe_mm"] for r in res["rows"]}
-    assert by_key == {"baseline": 10.0, "shadow-x1-lamp": 20.0}
+    assert by_key == {"baseline": 10.0, "lamp": 20.0}
 
 
 def test_robustness_tells_an_options_rows_apart_from_the_levels():
@@ -133,10 +135,10 @@ def test_robustness_tells_an_options_rows_apart_from_the_levels():
                             "angle_error_deg": 1.0, **{k: 0.0 for k in rb.FACTS}}}
 
     rows = [{"key": "baseline", "runs": run(20.0)}, {"key": "shadow-x2", "runs": run(33.0)},
-            {"key": "shadow-x2-lamp", "runs": run(23.0)},
-            {"key": "shadow-x4-lamp", "runs": run(70.0)}]
+            {"key": "shadow-x2-fixed", "runs": run(23.0)},
+            {"key": "shadow-x4-fixed", "runs": run(70.0)}]
     text = " ".join(rb.where_it_breaks({"rows": rows, "summary": rb.summarize(rows)}))
     assert "breaks at ×2 (on average: 33.0 mm" in text and "holds again" not in text
-    assert ("With an option of `taichitrack track`: ×2, `--shadow-threshold 0.5` 23.0 mm, "
-            "1.15× the baseline (holds); ×4, `--shadow-threshold 0.5` 70.0 mm, 3.50× the "
+    assert ("With an option of `taichitrack track`: ×2, `--shadow-threshold 0.55` 23.0 mm, "
+            "1.15× the baseline (holds); ×4, `--shadow-threshold 0.55` 70.0 mm, 3.50× the "
             "baseline (breaks).") in text

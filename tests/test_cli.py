@@ -387,6 +387,32 @@ def test_track_shadow_threshold_makes_the_silhouettes_and_is_stored(session, cop
     assert seen[-1] == BackgroundSettings(dark_threshold=0.5)
 
 
+def test_track_chooses_the_shadow_threshold_and_stores_it(session, tmp_path):
+    """By default the threshold is chosen from the session's frames: the background
+    model's own under the simulator's soft shadow, lower under a shadow twice as dark
+    (said in the summary line), and the one used is stored; the paper's method and an
+    explicit threshold keep theirs."""
+    from taichitrack.likelihoods.background import BackgroundSettings
+
+    def tracked_with(path, *args):
+        result = ok("track", path, "--particles", "20", "--max-frames", "5", *args)
+        return json.loads(ok("evaluate", path, "--json").stdout)["settings"], result.stderr
+
+    deep = tmp_path / "deep.h5"
+    ok("simulate", "--motion", "hands-on-hips", "--seconds", SECONDS, "--seed", 1,
+       "--shadow", "2", "-o", deep, "--quiet")
+    soft = tmp_path / "soft.h5"
+    shutil.copy(session, soft)
+    own = BackgroundSettings().dark_threshold
+    settings, said = tracked_with(soft)
+    assert settings["shadow_threshold"] == own and "shadow threshold" not in said
+    settings, said = tracked_with(deep)
+    assert settings["shadow_threshold"] < own
+    assert f"shadow threshold {settings['shadow_threshold']:g} for a deep shadow" in said
+    assert tracked_with(deep, "--shadow-threshold", "0.55")[0]["shadow_threshold"] == 0.55
+    assert tracked_with(deep, "--method", "paper")[0]["shadow_threshold"] is None
+
+
 def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path):
     from taichitrack.session import Session, write_tracking
 
@@ -400,11 +426,14 @@ def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path
     assert "between 0 and 1" in line
 
 
-def test_track_help_gives_the_background_models_shadow_threshold():
+def test_track_help_gives_how_the_shadow_threshold_is_chosen():
+    from taichitrack.likelihoods import shadow
     from taichitrack.likelihoods.background import BackgroundSettings
 
     text = " ".join(ok("track", "--help").stdout.split())
-    assert f"[default: {BackgroundSettings().dark_threshold:g};" in text
+    assert (f"[default: chosen from the session's frames: "
+            f"{BackgroundSettings().dark_threshold:g}, lowered by {shadow.STEP:g} at a time, "
+            f"to {shadow.FLOOR:g} at the lowest,") in text
 
 
 def test_track_max_frames_stores_a_prefix(session, copy_of):

@@ -35,8 +35,9 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               help="track only the first N frames (the result covers those frames)")
 @click.option("--shadow-threshold", type=click.FloatRange(0, 1, min_open=True, max_open=True),
               metavar="ALPHA", help="a pixel at most this share of the background's "
-              "brightness (its colour kept) is the subject, not its shadow [default: 0.55; "
-              "0.5 for a lamp's deep shadows, docs/method.md]")
+              "brightness (its colour kept) is the subject, not its shadow [default: chosen "
+              "from the session's frames: 0.55, lowered by 0.05 at a time, to 0.4 at the "
+              "lowest, while the subject's shadow is about as dark; docs/method.md]")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
@@ -69,14 +70,16 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
             res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
         finally:
             warmup.stop(helper)
-    write_tracking(session, res.states, res.joints, res.confidence, settings.to_dict(),
+    write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),
                    res.elapsed_s)
     if not quiet:
         n = res.states.shape[0]
         again = int((res.passes > 1).sum())
+        deep = (f"; shadow threshold {res.settings.shadow_threshold:g} for a deep shadow"
+                if res.shadow is not None and res.shadow.lowered else "")
         click.echo(f"tracked {n} frames in {res.elapsed_s:.2f} s "
                    f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again, "
-                   f"{res.refined_frames} refined) -> {session}", err=True)
+                   f"{res.refined_frames} refined{deep}) -> {session}", err=True)
 
 
 @click.command()

@@ -16,6 +16,7 @@ from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
 from ..likelihoods.extent import SilhouetteExtent
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
+from ..likelihoods.shadow import ShadowCheck, choose_dark_threshold, session_frames
 from ..likelihoods.silhouette import SilhouetteScorer
 from ..refine.run import refine, session_readings
 from .geometry import PartGeometry
@@ -28,7 +29,8 @@ from .tracker import FrameInput, Tracker
 class TrackResult:
     """states (N, 38), joints (N, 15, 3) m world, confidence (N, 9) in [0, 1], passes (N,)
     int the tracker's passes over each frame (Tracker.step), refined_frames how many of
-    the N frames the refinement took (TrackSettings.refine_windows)."""
+    the N frames the refinement took (TrackSettings.refine_windows). settings are those
+    the session was tracked with, the shadow threshold chosen filled in."""
 
     states: np.ndarray
     joints: np.ndarray
@@ -38,6 +40,9 @@ class TrackResult:
     elapsed_s: float
     timings: dict = field(default_factory=dict)
     refined_frames: int = 0         # frames whose window the refinement took
+    #: how the shadow threshold was chosen (None: given, or no video); the threshold used is
+    #: settings.shadow_threshold
+    shadow: ShadowCheck | None = None
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -55,13 +60,17 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     if n < 3:
         raise InputError(session.path, f"only {n} video frames; tracking needs at least 3")
     dt = float(np.median(np.diff(vt[:n])))
-    observer = None
+    observer = shadow = None
     if settings.use_video:
         if session.n_background_frames < 2:
             raise InputError(session.path, "fewer than 2 background frames; the silhouette "
                                            "model cannot be trained (use --no-video)")
-        observer = SilhouetteObserver(session.camera, BackgroundModel.fit(
-            session.background_frames(), settings.background()))
+        background = BackgroundModel.fit(session.background_frames(), settings.background())
+        if settings.choose_shadow_threshold:
+            shadow = choose_dark_threshold(background, session_frames(session, n))
+            background = background.with_dark_threshold(shadow.threshold)
+            settings = replace(settings, shadow_threshold=shadow.threshold)
+        observer = SilhouetteObserver(session.camera, background)
     offset, cpg = session.accel_calibration
     acc = accel_at_video_times(vt[:n], session.accel_t_s, session.accel_counts, offset, cpg)
     if settings.use_accel and not acc.valid.any():
@@ -94,7 +103,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
-                       timings, refined_frames)
+                       timings, refined_frames, shadow)
 
 
 def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc):

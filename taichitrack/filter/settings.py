@@ -49,7 +49,8 @@ class TrackSettings:
     censor_border: bool | None = None  # eq 16 reads the mask as going on past the border
     silhouette_rows: int = 120      # eq 16 counts this many evenly spaced image rows
     #: a pixel at most this share of the background's brightness, its colour kept, is the
-    #: subject, not a shadow; None: the background model's (BackgroundSettings)
+    #: subject, not a shadow; None: the method's own (default: chosen per session from its
+    #: frames, likelihoods.shadow; paper: the background model's, BackgroundSettings)
     shadow_threshold: float | None = None
     init_iterations: int = 4
     passes: int | None = None       # most passes over a frame; None = the method's own
@@ -190,9 +191,16 @@ class TrackSettings:
     def use_dynamics(self) -> bool:
         return self._own(self.accel_dynamics, False, True)
 
+    @property
+    def choose_shadow_threshold(self) -> bool:
+        """Whether the shadow threshold is chosen from the session's frames (by
+        filter.run.track_session, which then fills it in)."""
+        return self.shadow_threshold is None and self.method == "default" and self.use_video
+
     def background(self):
-        """The BackgroundSettings the observed silhouettes are made with: the background
-        model's own, its dark_threshold the shadow_threshold unless that is None."""
+        """The BackgroundSettings the observed silhouettes are made with (or, with
+        ``choose_shadow_threshold``, start from): the background model's own, its
+        dark_threshold the shadow_threshold unless that is None."""
         from ..likelihoods.background import BackgroundSettings
 
         if self.shadow_threshold is None:

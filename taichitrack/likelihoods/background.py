@@ -29,6 +29,8 @@ are OpenCV's. About 0.6 ms per 320x240 frame on one core (the NumPy version took
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -276,6 +278,12 @@ class BackgroundModel:
         mean = s1 / n
         var = np.maximum(s2 / n - mean * mean, 0.0) * n / (n - 1)
         return cls(g * mean, g * np.sqrt(var), settings)
+
+    def with_dark_threshold(self, t: float) -> BackgroundModel:
+        """The same model with dark_threshold t (the per-pixel statistics shared)."""
+        other = copy.copy(self)
+        other.settings = dataclasses.replace(self.settings, dark_threshold=float(t))
+        return other
 
     def gain(self, frame: np.ndarray) -> float:
         """Global gain of a frame against the background, dimensionless, in [0.5, 2].
