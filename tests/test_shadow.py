@@ -82,6 +82,24 @@ def test_an_empty_scene_keeps_it(scene):
     assert check.tried == ((model.settings.dark_threshold, 0.0),)
 
 
+def test_a_few_ring_pixels_tell_nothing(scene):
+    bg, model = scene
+    frames = frames_with(bg, 0.5)
+    alphas = [shadow.colour_kept_brightness(model, f, np.ones(f.shape[:2], bool))
+              for f in frames]
+    assert shadow.pile_up(model, frames, alphas) > shadow.PILE_UP
+    def few(n):  # each frame's alphas unknown but for n pixels just below the subject
+        out = []
+        for a in alphas:
+            a = np.full_like(a, np.nan)
+            a[RECT[0].stop + 1, RECT[1].start:RECT[1].start + n] = 0.56
+            out.append(a)
+        return out
+
+    assert shadow.pile_up(model, frames, few(shadow.MIN_PIXELS // len(frames))) == 1.0
+    assert shadow.pile_up(model, frames, few(shadow.MIN_PIXELS // len(frames) - 1)) == 0.0
+
+
 def test_a_threshold_at_or_below_the_floor_is_kept(scene):
     bg, model = scene
     low = model.with_dark_threshold(shadow.FLOOR)

@@ -12,7 +12,8 @@ keep their colour (shadow and background) pile up just above the threshold where
 threshold cuts through the shadow's core; a soft shadow's sit well above it.
 ``choose_dark_threshold`` looks at a few frames spread over the session and lowers the
 threshold in steps while they do (the shadow's core then goes to the background), down to
-a floor: below it a shadow is as dark as dark clothes and no threshold tells them apart.
+a floor that keeps clear of the subject's own dark pixels (docs/method.md, "The shadow
+threshold, chosen per session").
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ import numpy as np
 
 from .background import BackgroundModel
 
-#: the threshold is lowered by STEP at a time, not below FLOOR
+#: the threshold is lowered by STEP at a time, not below FLOOR (the simulator's dark grey
+#: shoes on its grey floor have alpha 0.15-0.35; tracking falls apart below 0.3)
 STEP = 0.05
 FLOOR = 0.4
 #: the pile-up: the share of the ring's colour-kept pixels (alpha in [t, TOP)) that lie in
@@ -36,6 +38,8 @@ TOP = 0.95
 PILE_UP = 0.2
 #: the ring's width outside the silhouette, pixels per 240 image rows
 RING_PX = 4
+#: fewer ring pixels than this over all the frames looked at tell nothing (share 0)
+MIN_PIXELS = 100
 #: frames looked at, evenly spread over the session (first and last included)
 FRAMES = 8
 
@@ -95,7 +99,7 @@ def pile_up(model: BackgroundModel, frames, alphas) -> float:
         frames: (H, W, 3) uint8 BGR real images.
         alphas: each frame's ``colour_kept_brightness``, (H, W) float32.
     Returns:
-        float in [0, 1]; 0 when the rings hold no such pixel.
+        float in [0, 1]; 0 when the rings hold fewer than MIN_PIXELS such pixels.
     """
     t = model.settings.dark_threshold
     kernel = _ring_kernel(model)
@@ -106,7 +110,7 @@ def pile_up(model: BackgroundModel, frames, alphas) -> float:
         a = alpha[ring]
         every += np.count_nonzero((a >= t) & (a < TOP))
         near += np.count_nonzero((a >= t) & (a < t + BAND))
-    return near / every if every else 0.0
+    return near / every if every >= MIN_PIXELS else 0.0
 
 
 def choose_dark_threshold(model: BackgroundModel, frames) -> ShadowCheck:
@@ -129,7 +133,7 @@ def choose_dark_threshold(model: BackgroundModel, frames) -> ShadowCheck:
     tried = []
     while True:
         share = pile_up(model.with_dark_threshold(t), frames, alphas)
-        tried.append((t, share))
+        tried.append((t, float(share)))
         lower = round(t - STEP, 6)
         if share <= PILE_UP or lower < FLOOR - 1e-9:
             return ShadowCheck(t, tuple(tried))
