@@ -78,11 +78,136 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     assert got["twice"] == []
 
 
-def test_stop_ends_a_running_helper_and_ignores_none():
+def test_stop_ends_a_running_helper_removes_its_folder_and_ignores_none(tmp_path):
     warmup.stop(None)
     p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
-    warmup.stop(p)
-    assert p.poll() is not None
+    folder = tmp_path / "claims"
+    folder.mkdir()
+    warmup.stop(warmup.Helper(p, str(folder)))
+    assert p.poll() is not None and not folder.exists()
+
+
+#: in a fresh process on an empty cache: the helper and the tracker side by side, as
+#: ``taichitrack track`` runs them; who made each step, and what the tracker compiled
+_BOTH = r"""
+import json, os, sys
+from taichitrack.filter import warmup
+helper = warmup.start()
+from taichitrack.filter.run import track_session
+from taichitrack.filter.settings import TrackSettings
+from taichitrack.session import Session
+with Session.open(sys.argv[1]) as s:
+    track_session(s, TrackSettings(particles=20), progress=False, max_frames=4,
+                  before_filters=helper.catch_up)
+helper.process.wait(timeout=300)
+claims = {f[:-6]: int(open(os.path.join(helper.folder, f)).read())
+          for f in os.listdir(helper.folder) if f.endswith(".claim")}
+misses = {k: sum(d.stats.cache_misses.values())
+          for (_, k), d in zip(warmup.LATE, warmup._dispatchers())}
+print(json.dumps({"tracker": os.getpid(), "helper": helper.process.pid, "claims": claims,
+                  "misses": misses}))
+warmup.stop(helper)
+"""
+
+
+def test_the_tracker_and_the_helper_compile_no_step_twice(tmp_path):
+    """Side by side on a cold cache, every step is made by one of the two processes, and
+    the tracker compiles no kernel of a first-frame step the helper made (it loads them),
+    except _row_prefix, which its first frame's observations compile before they meet.
+    (The last step, the refinement's, the helper makes while the tracker tracks; these 4
+    frames may reach the refinement first.)"""
+    session = tmp_path / "s.h5"
+    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", session,
+       "--quiet")
+    r = _python(_BOTH, tmp_path / "cache", session)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    names = [name for name, _ in warmup.steps(2)]
+    assert sorted(got["claims"]) == sorted(names)
+    assert set(got["claims"].values()) <= {got["tracker"], got["helper"]}
+    assert got["claims"][names[-1]] == got["helper"]  # the refinement's: the helper's
+    step = None
+    for _, kernel in warmup.LATE:
+        step = kernel if kernel in names else step
+        if step == names[-1]:
+            break
+        by = got["claims"][step]
+        if by == got["tracker"]:
+            assert got["misses"][kernel] > 0, kernel  # compiled in the tracker
+        elif kernel != "_row_prefix":
+            assert got["misses"][kernel] == 0, kernel  # loaded from the helper's
+
+
+def test_the_steps_follow_late_and_cover_it():
+    names = [name for name, _ in warmup.steps(2)]
+    kernels = [k for _, k in warmup.LATE]
+    assert names[0] == kernels[0]
+    assert names == [k for k in kernels if k in names]  # in LATE's order
+
+
+def _fake_steps(calls):
+    return lambda n=8: [(name, lambda name=name: calls.append(name)) for name in "abcde"]
+
+
+def test_catch_up_makes_the_free_steps_from_the_last_back_and_waits_for_the_helpers(
+        tmp_path, monkeypatch):
+    import threading
+    import time
+
+    calls = []
+    monkeypatch.setattr(warmup, "steps", _fake_steps(calls))
+    folder = str(tmp_path)
+    assert warmup.claim(folder, "a") and not warmup.claim(folder, "a")  # the helper's
+    warmup.make(folder, "a", lambda: None)
+    assert warmup.claim(folder, "c")  # the helper is on it: done in 0.3 s
+    threading.Timer(0.3, lambda: warmup.make(folder, "c", lambda: None)).start()
+    helper = warmup.Helper(subprocess.Popen([sys.executable, "-c",
+                                             "import time; time.sleep(60)"]), folder)
+    try:
+        t0 = time.monotonic()
+        helper.catch_up()
+        waited = time.monotonic() - t0
+    finally:
+        warmup.stop(helper)
+    # e (the refinement's) is the helper's; d, then b, made here; c waited for, a done
+    assert calls == ["d", "b"] and waited >= 0.25
+
+
+def test_catch_up_stops_waiting_when_the_helper_is_gone(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(warmup, "steps", _fake_steps(calls))
+    folder = str(tmp_path)
+    assert warmup.claim(folder, "b")  # claimed, never made: the helper died on it
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    warmup.Helper(p, folder).catch_up()
+    assert calls == ["d", "c", "a"]
+
+
+def test_the_helper_skips_what_the_tracker_claimed_and_marks_what_it_made(tmp_path,
+                                                                           monkeypatch):
+    calls = []
+    monkeypatch.setattr(warmup, "steps", _fake_steps(calls))
+    folder = str(tmp_path)
+    assert warmup.claim(folder, "d")
+    warmup.warm(folder)
+    assert calls == ["a", "b", "c", "e"]
+    assert sorted(p.name for p in tmp_path.glob("*.done")) == [
+        "a.done", "b.done", "c.done", "e.done"]
+
+
+def test_a_failed_step_is_marked_done_and_raises(tmp_path):
+    def boom():
+        raise RuntimeError("no")
+
+    assert warmup.claim(str(tmp_path), "x")
+    try:
+        warmup.make(str(tmp_path), "x", boom)
+    except RuntimeError:
+        pass
+    else:
+        raise AssertionError("make swallowed the error")
+    assert (tmp_path / "x.done").exists()
 
 
 def test_the_cold_check_compiles_nothing(tmp_path):

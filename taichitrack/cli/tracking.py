@@ -67,7 +67,8 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         try:
             from ..filter.run import track_session
 
-            res = track_session(s, settings, progress=not quiet, max_frames=max_frames)
+            res = track_session(s, settings, progress=not quiet, max_frames=max_frames,
+                                before_filters=helper.catch_up if helper else None)
         finally:
             warmup.stop(helper)
     write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),

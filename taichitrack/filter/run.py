@@ -46,8 +46,11 @@ class TrackResult:
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
-                  max_frames: int | None = None) -> TrackResult:
-    """Run the tracker over an open :class:`~taichitrack.session.reader.Session`."""
+                  max_frames: int | None = None, before_filters=None) -> TrackResult:
+    """Run the tracker over an open :class:`~taichitrack.session.reader.Session`.
+
+    before_filters: called (no arguments) once the first frame's start is found, before
+    the filters first run (the cold-start helper's ``warmup.Helper.catch_up``)."""
     t_start = time.perf_counter()
     # decode, silhouette: the seconds spent on them (on a worker thread, threads.ahead);
     # observations: those the tracking waited for them
@@ -84,7 +87,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     starts = settings.starts if mode == "all" else 1
     runs = [_filter(session, replace(settings, seed=settings.seed + k), model, geom, observer,
                     acc, dt, n, timings, progress, "track" if starts == 1 else
-                    f"track {k + 1}/{starts}") for k in range(starts)]
+                    f"track {k + 1}/{starts}", before_filters if k == 0 else None)
+            for k in range(starts)]
     states, conf, passes, tracker = runs[0]
     states = smooth_states(session_wide_params(states), settings.smoothing, model.limits)
     refined_frames = 0
@@ -106,7 +110,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
                        timings, refined_frames, shadow)
 
 
-def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc):
+def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc,
+            before_filters=None):
     """One particle-filter run over the first n frames: states (n, 38), confidence (n, 9),
     passes (n,) and the Tracker (its timing). Adds its stage times to ``timings``."""
     tracker = Tracker(model, geom, settings, dt)
@@ -144,6 +149,8 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
                             extent)
             if i == 0:
                 state0 = _start_state(model, geom, sil, settings)
+                if before_filters is not None:
+                    before_filters()
                 tracker.start(state0, spread=1.5)
                 tracker.settle(fi, settings.init_iterations)
                 t2b = time.perf_counter()

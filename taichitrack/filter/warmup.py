@@ -10,6 +10,12 @@ background model, the forward kinematics). Numba looks in its cache before it co
 so the tracker loads what the helper has finished and compiles the rest itself; the
 results do not depend on the helper (a helper that fails or lags only costs time).
 
+The two meet without compiling a kernel twice: the helper's calls are steps that each
+process claims before it makes them (a file created exclusively in a folder of their
+own). Just before its first frame the tracker takes the steps the helper has not claimed,
+from the last back (``Helper.catch_up``), and waits for the one the helper is on instead
+of compiling it again; the helper skips what the tracker has claimed.
+
 The calls use the tracker's own methods (PartGeometry, Tracker) on a default subject, so
 the argument types are the tracker's; tests/test_warmup.py checks that none of these
 kernels is compiled again when a session is tracked after the helper."""
@@ -17,8 +23,11 @@ kernels is compiled again when a session is tracked after the helper."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
+import time
 
 import numpy as np
 
@@ -39,7 +48,6 @@ LATE = (
     ("taichitrack.body.kernels", "_upper_frames_limbs"),
     ("taichitrack.filter.particles", "_systematic_resample_groups"),
     ("taichitrack.likelihoods.silhouette", "_claimable_cells"),
-    ("taichitrack.likelihoods.extent", "_column_edges"),
     ("taichitrack.likelihoods.shapes", "_soles"),
     ("taichitrack.likelihoods.extent", "_edge_misfits"),
     ("taichitrack.likelihoods.shapes", "_carry"),
@@ -83,29 +91,102 @@ def cold() -> bool:
         return False
 
 
-def start() -> subprocess.Popen | None:
+class Helper:
+    """The helper process (``start``) and the folder in which it and the tracker claim the
+    steps (``steps``): a step is made by whichever process first creates its claim file,
+    and a done file follows it (also when it failed)."""
+
+    #: the longest the tracker waits for a step the helper is on, s (a step compiles in
+    #: 2 s at most; a stuck helper costs no more than this)
+    WAIT_S = 30.0
+
+    def __init__(self, process: subprocess.Popen, folder: str):
+        self.process = process
+        self.folder = folder
+
+    def catch_up(self) -> None:
+        """In the tracker, just before its first frame: the first frame's steps (all but
+        the refinement's last) from the last back, each made here unless the helper has
+        claimed it, waiting for the one the helper is on (then Numba loads what the
+        helper made from its cache)."""
+        for name, call in reversed(steps()[:-1]):
+            if claim(self.folder, name):
+                make(self.folder, name, call)
+            else:
+                self._wait(name)
+
+    def _wait(self, name: str) -> None:
+        until = time.monotonic() + self.WAIT_S
+        done = os.path.join(self.folder, name + ".done")
+        while (not os.path.exists(done) and self.process.poll() is None
+               and time.monotonic() < until):
+            time.sleep(0.002)
+
+
+def claim(folder: str, name: str) -> bool:
+    """Whether this process has claimed step ``name`` now (False: another had); the claim
+    file holds the claimant's process id."""
+    try:
+        fd = os.open(os.path.join(folder, name + ".claim"),
+                     os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return False
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    return True
+
+
+def make(folder: str, name: str, call) -> None:
+    """Make a claimed step, then say so (a failed one too: nobody waits for it)."""
+    try:
+        call()
+    finally:
+        with open(os.path.join(folder, name + ".done"), "w"):
+            pass
+
+
+def start() -> Helper | None:
     """The helper process when the cache is cold (None when warm); stop it with ``stop``."""
     if not sys.executable or not cold():
         return None
+    folder = tempfile.mkdtemp(prefix="taichitrack-warmup-")
     try:
-        return subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        process = subprocess.Popen([sys.executable, "-m", __name__, folder],
+                                   stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
     except OSError:  # no process to spare: the tracker compiles everything itself
+        shutil.rmtree(folder, ignore_errors=True)
         return None
+    return Helper(process, folder)
 
 
-def stop(helper: subprocess.Popen | None) -> None:
+def stop(helper: Helper | None) -> None:
     """End the helper if it is still compiling (Numba writes each cache file whole, by
-    rename, so an interrupted helper leaves no partial entry)."""
-    if helper is not None and helper.poll() is None:
-        helper.terminate()
-        helper.wait()
+    rename, so an interrupted helper leaves no partial entry) and remove its folder."""
+    if helper is None:
+        return
+    if helper.process.poll() is None:
+        helper.process.terminate()
+        helper.process.wait()
+    shutil.rmtree(helper.folder, ignore_errors=True)
 
 
-def warm(n: int = 8) -> None:
-    """Call every LATE kernel once, in LATE's order, as the tracker does (its methods, the
-    same argument types), on n hypotheses per filter of a default subject and a blank
-    frame; nothing the tracker compiles first is called."""
+def warm(folder: str | None = None, n: int = 8) -> None:
+    """The helper's work: every step in order; with a claims ``folder``, those not claimed
+    by the tracker."""
+    for name, call in steps(n):
+        if folder is None:
+            call()
+        elif claim(folder, name):
+            make(folder, name, call)
+
+
+def steps(n: int = 8) -> list:
+    """(name, call) pairs, in LATE's order: each call compiles (or loads from the cache)
+    the LATE kernel it is named after and those listed after it up to the next step's, as
+    the tracker calls them (its methods, the same argument types), on n hypotheses per
+    filter of a default subject and a blank frame; nothing the tracker compiles first is
+    called. The last step is the refinement's, which the tracker needs at the end."""
     from types import SimpleNamespace
 
     from ..body import kernels
@@ -114,7 +195,7 @@ def warm(n: int = 8) -> None:
     from ..jit import declared
     from ..likelihoods import silhouette
     from ..likelihoods.accel import G
-    from ..likelihoods.extent import SilhouetteExtent, extent_loglik
+    from ..likelihoods.extent import extent_loglik
     from ..likelihoods.shapes import ROUND_BODY
     from ..simulate.session import default_camera
     from .geometry import PartGeometry
@@ -131,17 +212,6 @@ def warm(n: int = 8) -> None:
     eye9 = np.repeat(np.eye(3)[None], 9, axis=0)
     pose = SimpleNamespace(seg_R=eye9, seg_o=np.zeros((9, 3)), seg_end=np.zeros((9, 3)))
     R4, o4 = eye9[:4, None].repeat(n, axis=1), np.zeros((4, n, 3))  # the limbs' hypotheses
-    # in LATE's order
-    geom.project(np.zeros((4, 3)))
-    declared(kernels._chain_rotations, kernels._mul3)  # compiled by the tracker first
-    geom.lower_frames(eye9[:4].copy(), np.zeros((4, 3)), np.zeros((4, n, 2)))
-    geom.limbs_upper_capsules(o4, o4 + 0.3)
-    geom.limbs_shapes(R4, o4, o4 + 0.3, o4 + 0.6)
-    geom.carried_lower(R4, o4, pose)
-    p_upper = np.zeros((4, n, 6))
-    p_upper[:, :, 3:] = model.default_params().reshape(4, 1, 3)
-    geom.upper_frames(np.eye(3), np.array([0.0, 0.0, 1.0]), p_upper)
-    resample(rng.normal(size=(4, n)), rng.random(4))
     mask = np.zeros((cam.height, cam.width), np.uint8)
     cell = 4  # the tracker's (SilhouetteObserver)
     fg = np.zeros((-(-cam.height // cell), -(-cam.width // cell)), np.uint8)
@@ -149,17 +219,51 @@ def warm(n: int = 8) -> None:
     f[:, 2] = G
     obs = FrameInput(SimpleNamespace(fg=fg), np.zeros(fg.shape + (2,)), f,
                      np.zeros((9, 3), np.int8), np.zeros((9, 3)), np.ones(9, bool))
-    cells = np.zeros((len(ROUND_BODY),) + fg.shape, np.int16)
-    tracker._claims(obs, SimpleNamespace(cells=cells, count=cells.sum(axis=0)), [(0, 3)])
     seg_R, seg_end = eye9[None].repeat(n, axis=0), np.zeros((n, 9, 3))
-    extent_loglik(SilhouetteExtent(mask), np.zeros((n, 2)), np.ones(n),
-                  geom.soles(seg_R, seg_end), 4.0, 8.0)
-    geom.carried_body(R4[0], o4[0], pose)
-    tracker._accel_limbs(_UPPER, R4, o4, obs, False)
-    propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso, rng)
-    declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
-    silhouette.SilhouetteScorer(mask, fg, cell, 1).cells(_one_body())
-    _silhouette_residuals(model, geom)
+
+    def lower_frames():
+        declared(kernels._chain_rotations, kernels._mul3)  # compiled by the tracker first
+        geom.lower_frames(eye9[:4].copy(), np.zeros((4, 3)), np.zeros((4, n, 2)))
+
+    def upper_frames():
+        p_upper = np.zeros((4, n, 6))
+        p_upper[:, :, 3:] = model.default_params().reshape(4, 1, 3)
+        geom.upper_frames(np.eye(3), np.array([0.0, 0.0, 1.0]), p_upper)
+
+    def claims():
+        cells = np.zeros((len(ROUND_BODY),) + fg.shape, np.int16)
+        tracker._claims(obs, SimpleNamespace(cells=cells, count=cells.sum(axis=0)), [(0, 3)])
+
+    def extent():
+        # an empty frame's edges (likelihoods.extent.SilhouetteExtent, whose kernel the
+        # tracker compiles with its first frame's observations)
+        empty = SimpleNamespace(col_top=np.full(cam.width, cam.height + 0.5),
+                                col_bottom=np.full(cam.width, -0.5), height=cam.height)
+        extent_loglik(empty, np.zeros((n, 2)), np.ones(n), geom.soles(seg_R, seg_end), 4.0,
+                      8.0)
+
+    def slot_cells():
+        declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
+        silhouette.SilhouetteScorer(mask, fg, cell, 1).cells(_one_body())
+
+    return [
+        ("_project", lambda: geom.project(np.zeros((4, 3)))),
+        ("_lower_frames_limbs", lower_frames),
+        ("_capsules_into", lambda: geom.limbs_upper_capsules(o4, o4 + 0.3)),
+        ("_limbs_into", lambda: geom.limbs_shapes(R4, o4, o4 + 0.3, o4 + 0.6)),
+        ("_carry_lower", lambda: geom.carried_lower(R4, o4, pose)),
+        ("_upper_frames_limbs", upper_frames),
+        ("_systematic_resample_groups", lambda: resample(rng.normal(size=(4, n)),
+                                                         rng.random(4))),
+        ("_claimable_cells", claims),
+        ("_soles", extent),
+        ("_carry", lambda: geom.carried_body(R4[0], o4[0], pose)),
+        ("_accel_loglik_limbs", lambda: tracker._accel_limbs(_UPPER, R4, o4, obs, False)),
+        ("_reflect_into", lambda: propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso,
+                                            rng)),
+        ("_row_prefix", slot_cells),
+        ("_outside_distance", lambda: _silhouette_residuals(model, geom)),
+    ]
 
 
 def _silhouette_residuals(model, geom) -> None:
@@ -195,4 +299,4 @@ if __name__ == "__main__":
     os.environ[LAZY_ENV] = "1"  # before any kernel's module is imported
     if hasattr(os, "nice"):
         os.nice(5)  # speculative work: never at the expense of the tracker
-    warm()
+    warm(sys.argv[1] if len(sys.argv) > 1 else None)
