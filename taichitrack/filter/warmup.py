@@ -35,9 +35,9 @@ import numpy as np
 #: in the order it first calls them: its eager kernels at import, the background model,
 #: the forward kinematics, the torso's shapes, then all of these at once, on the first
 #: frame (the silhouette cells first, the lower segments last). The helper starts from the
-#: last of them and works back, so that the two meet in the middle (the tracker compiles
-#: any the helper has not finished when it gets there and loads the rest); last, the
-#: silhouette residuals with which the refinement judges the filter's fit at the end.
+#: last of them and works back, so that the two meet in the middle (``steps``, each made by
+#: one process or the other: ``Helper.catch_up``); last, the silhouette residuals with
+#: which the refinement judges the filter's fit at the end.
 LATE = (
     ("taichitrack.likelihoods.silhouette", "_project"),
     ("taichitrack.body.kernels", "_lower_frames_limbs"),
