@@ -87,7 +87,9 @@ def test_a_few_ring_pixels_tell_nothing(scene):
     frames = frames_with(bg, 0.5)
     alphas = [shadow.colour_kept_brightness(model, f, np.ones(f.shape[:2], bool))
               for f in frames]
-    assert shadow.pile_up(model, frames, alphas) > shadow.PILE_UP
+    masks, kernel = [model.segment(f) for f in frames], shadow.ring_kernel(model)
+    t = model.settings.dark_threshold
+    assert shadow.pile_up(t, masks, alphas, kernel) > shadow.PILE_UP
     def few(n):  # each frame's alphas unknown but for n pixels just below the subject
         out = []
         for a in alphas:
@@ -96,8 +98,9 @@ def test_a_few_ring_pixels_tell_nothing(scene):
             out.append(a)
         return out
 
-    assert shadow.pile_up(model, frames, few(shadow.MIN_PIXELS // len(frames))) == 1.0
-    assert shadow.pile_up(model, frames, few(shadow.MIN_PIXELS // len(frames) - 1)) == 0.0
+    assert shadow.pile_up(t, masks, few(shadow.MIN_PIXELS // len(frames)), kernel) == 1.0
+    assert shadow.pile_up(t, masks, few(shadow.MIN_PIXELS // len(frames) - 1),
+                          kernel) == 0.0
 
 
 def test_a_threshold_at_or_below_the_floor_is_kept(scene):

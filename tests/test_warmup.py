@@ -138,7 +138,7 @@ def test_the_tracker_and_the_helper_compile_no_step_twice(tmp_path):
             assert got["misses"][kernel] == 0, kernel  # loaded from the helper's
 
 
-def test_the_steps_follow_late_and_cover_it():
+def test_the_steps_follow_lates_order_from_its_first_kernel():
     names = [name for name, _ in warmup.steps(2)]
     kernels = [k for _, k in warmup.LATE]
     assert names[0] == kernels[0]

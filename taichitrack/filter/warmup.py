@@ -149,13 +149,15 @@ def start() -> Helper | None:
     """The helper process when the cache is cold (None when warm); stop it with ``stop``."""
     if not sys.executable or not cold():
         return None
-    folder = tempfile.mkdtemp(prefix="taichitrack-warmup-")
+    folder = None
     try:
+        folder = tempfile.mkdtemp(prefix="taichitrack-warmup-")
         process = subprocess.Popen([sys.executable, "-m", __name__, folder],
                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
-    except OSError:  # no process to spare: the tracker compiles everything itself
-        shutil.rmtree(folder, ignore_errors=True)
+    except OSError:  # no folder or process to spare: the tracker compiles everything
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
         return None
     return Helper(process, folder)
 

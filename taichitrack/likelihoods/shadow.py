@@ -89,28 +89,25 @@ def colour_kept_brightness(model: BackgroundModel, frame: np.ndarray,
     return out
 
 
-def pile_up(model: BackgroundModel, frames, alphas) -> float:
-    """The pile-up share at the model's dark threshold t: of the colour-kept pixels in a
-    ring just outside each frame's silhouette with alpha in [t, TOP), the share in
-    [t, t + BAND).
+def pile_up(t: float, masks, alphas, kernel: np.ndarray) -> float:
+    """The pile-up share at dark threshold t: of the colour-kept pixels in a ring just
+    outside each frame's silhouette with alpha in [t, TOP), the share in [t, t + BAND).
 
     Args:
-        model: the background model (its dark_threshold is t).
-        frames: (H, W, 3) uint8 BGR real images.
+        t: the dark threshold the silhouettes were made with, dimensionless.
+        masks: each frame's silhouette by it (``BackgroundModel.segment``), (H, W) uint8.
         alphas: each frame's ``colour_kept_brightness``, (H, W) float32.
+        kernel: the square that widens a silhouette by the ring's width (``ring_kernel``).
     Returns:
         float in [0, 1]; 0 when the rings hold fewer than MIN_PIXELS such pixels.
     """
-    t = model.settings.dark_threshold
-    kernel = _ring_kernel(model)
     near = every = 0
-    for frame, alpha in zip(frames, alphas, strict=True):
-        mask = model.segment(frame)
+    for mask, alpha in zip(masks, alphas, strict=True):
         ring = (cv2.dilate(mask, kernel) != 0) & (mask == 0)
         a = alpha[ring]
         every += np.count_nonzero((a >= t) & (a < TOP))
         near += np.count_nonzero((a >= t) & (a < t + BAND))
-    return near / every if every >= MIN_PIXELS else 0.0
+    return float(near / every) if every >= MIN_PIXELS else 0.0
 
 
 def choose_dark_threshold(model: BackgroundModel, frames) -> ShadowCheck:
@@ -124,23 +121,25 @@ def choose_dark_threshold(model: BackgroundModel, frames) -> ShadowCheck:
             session.
     """
     frames = [np.ascontiguousarray(f) for f in frames]
+    kernel = ring_kernel(model)
+    t = model.settings.dark_threshold
+    masks = [model.segment(f) for f in frames]
     # a lower threshold only takes pixels out of a silhouette: every ring lies within the
     # model's own silhouettes widened by the ring's width
-    kernel = _ring_kernel(model)
-    alphas = [colour_kept_brightness(model, f, cv2.dilate(model.segment(f), kernel) != 0)
-              for f in frames]
-    t = model.settings.dark_threshold
+    alphas = [colour_kept_brightness(model, f, cv2.dilate(m, kernel) != 0)
+              for f, m in zip(frames, masks, strict=True)]
     tried = []
     while True:
-        share = pile_up(model.with_dark_threshold(t), frames, alphas)
-        tried.append((t, float(share)))
+        share = pile_up(t, masks, alphas, kernel)
+        tried.append((t, share))
         lower = round(t - STEP, 6)
         if share <= PILE_UP or lower < FLOOR - 1e-9:
             return ShadowCheck(t, tuple(tried))
         t = lower
+        masks = [model.with_dark_threshold(t).segment(f) for f in frames]
 
 
-def _ring_kernel(model: BackgroundModel) -> np.ndarray:
+def ring_kernel(model: BackgroundModel) -> np.ndarray:
     """The square that widens a silhouette by the ring's width (RING_PX per 240 rows)."""
     r = max(1, round(RING_PX * model.mean.shape[0] / 240))
     return np.ones((2 * r + 1, 2 * r + 1), np.uint8)
