@@ -114,6 +114,7 @@ VARIANTS = (
     Variant("flicker-x4", "flicker", "×4", (("flicker", 4.0),)),
     Variant("yaw-10", "heading", "10°", (("yaw_deg", 10.0),), extra=True),
     Variant("yaw-20", "heading", "20°", (("yaw_deg", 20.0),)),
+    Variant("yaw-30", "heading", "30°", (("yaw_deg", 30.0),)),
     Variant("yaw-40", "heading", "40°", (("yaw_deg", 40.0),)),
     Variant("occl-0", "occlusion", "arms-folded", motions=("arms-folded",)),
     Variant("occl-30", "occlusion", "arms-folded 30°", (("yaw_deg", 30.0),),

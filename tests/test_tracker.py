@@ -164,11 +164,12 @@ def test_a_further_pass_tries_the_mirror_heading():
         TrackSettings(mirror_share=1.5)
 
 
-def test_a_big_mirror_jump_pays_on_the_first_pass_only():
+def test_a_big_mirror_jump_pays_on_every_pass():
     """A hypothesis facing the camera mirrors onto itself and pays nothing, one 5 degrees
     off jumps 10 degrees and pays 3.5 (1 - exp(-(10 / 15)^2)), a subject turned by 35
     degrees mirrored to -35 pays nearly the whole 3.5 nats; further passes over the frame
-    mirror for free. The paper's method mirrors none, so pays none."""
+    (a poor fit) pay the same for their jumps. The paper's method mirrors none, so pays
+    none."""
     t = _tracker(particles=3, mirror_share=1.0)
     t.start(t.model.reference_state())
     t.p_torso[:, :3] = [0.0, 0.0, 0.9]  # facing the camera is a heading of 0 from here
@@ -178,8 +179,10 @@ def test_a_big_mirror_jump_pays_on_the_first_pass_only():
     jump = np.array([0.0, 10.0, 70.0]) / 15.0
     np.testing.assert_allclose(cost, 3.5 * (1 - np.exp(-jump**2)), rtol=1e-9)
     assert cost[0] == 0.0 and cost[2] > 0.999 * 3.5
-    t.passes = 1
-    assert t._mirror_headings() is None
+    t.passes = 1  # a further pass: the hypotheses jump back, and pay as much
+    again = t._mirror_headings()
+    np.testing.assert_allclose(t.p_torso[:, 3], np.radians([0.0, 5.0, 35.0]), atol=1e-12)
+    np.testing.assert_allclose(again, cost, rtol=1e-9)
     assert TrackSettings().mirror_jump_cost == 3.5
     assert TrackSettings(method="paper").mirror_jump_cost == 0.0
     with pytest.raises(ValueError, match="mirror_cost_deg"):

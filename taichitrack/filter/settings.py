@@ -56,7 +56,7 @@ class TrackSettings:
     passes: int | None = None       # most passes over a frame; None = the method's own
     retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
     mirror_share: float | None = None  # torso hypotheses mirrored in heading per pass
-    mirror_cost: float | None = None  # nats a big mirror jump pays on a frame's first pass
+    mirror_cost: float | None = None  # nats a big mirror jump pays (on every pass)
     mirror_cost_deg: float = 15.0   # the jump (deg) at which it pays 63 % of that
     mount_calibration: bool | None = None  # sensors' tilts from the reference hold
     reference_hold_s: float = 1.0   # the hold at the start the calibration reads, s
@@ -172,7 +172,7 @@ class TrackSettings:
 
     @property
     def mirror_jump_cost(self) -> float:
-        """Log-weight a torso hypothesis mirrored on a frame's first pass pays, times
+        """Log-weight a torso hypothesis mirrored before a pass pays, times
         1 - exp(-(jump / mirror_cost_deg)^2) (Tracker._mirror_headings)."""
         return self._own(self.mirror_cost, 3.5, 0.0)
 

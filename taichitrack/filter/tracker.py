@@ -240,12 +240,12 @@ class Tracker:
         heading that faces the camera from the hypothesis's pelvis, on the branch nearest
         yaw. One camera sees a turn of +a from facing it much like one of -a.
 
-        On a frame's first pass a mirrored hypothesis pays
+        On every pass a mirrored hypothesis pays
         mirror_jump_cost (1 - exp(-(jump / mirror_cost_deg)^2)) of log-weight, jump =
         2 |yaw - yaw_c|: a hypothesis near facing the camera jumps little and pays little;
         one of a subject who stands turned is not flipped to the other side, which the
-        silhouette barely tells apart, unless the evidence outweighs the cost. Further
-        passes over a frame (a poor fit) mirror at no cost.
+        silhouette barely tells apart, unless the evidence outweighs the cost, also on the
+        further passes over a frame that fits poorly (docs/method.md).
 
         Returns the (N,) log-weight each torso hypothesis pays for it, or None (none pays).
         """
@@ -259,7 +259,7 @@ class Tracker:
         new = p[i, 3] - 2 * d
         p[i, 3] = new + 2 * np.pi * np.round((p[i, 3] - new) / (2 * np.pi))
         cost = self.s.mirror_jump_cost
-        if self.passes > 0 or cost == 0:
+        if cost == 0:
             return None
         jump = 2 * d / (self.s.mirror_cost_deg * _DEG)
         out = np.zeros(self.n)
