@@ -136,7 +136,8 @@ def choose_dark_threshold(model: BackgroundModel, frames) -> ShadowCheck:
         if share <= PILE_UP or lower < FLOOR - 1e-9:
             return ShadowCheck(t, tuple(tried))
         t = lower
-        masks = [model.with_dark_threshold(t).segment(f) for f in frames]
+        lowered = model.with_dark_threshold(t)
+        masks = [lowered.segment(f) for f in frames]
 
 
 def ring_kernel(model: BackgroundModel) -> np.ndarray:
