@@ -352,6 +352,10 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--shadow-threshold", "1"], ["--shadow-threshold"]),
     (["--shadow-threshold", "dark"], ["--shadow-threshold"]),
     (["--shadow-threshold", "0.5", "--no-video"], ["--shadow-threshold", "--no-video"]),
+    (["--foot-radius", "0"], ["--foot-radius"]),
+    (["--foot-radius", "0.6"], ["--foot-radius"]),
+    (["--foot-radius", "thick"], ["--foot-radius"]),
+    (["--foot-radius", "0.05", "--no-video"], ["--foot-radius", "--no-video"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
@@ -411,6 +415,46 @@ def test_track_chooses_the_shadow_threshold_and_stores_it(session, tmp_path):
     assert f"shadow threshold {settings['shadow_threshold']:g} for a deep shadow" in said
     assert tracked_with(deep, "--shadow-threshold", "0.55")[0]["shadow_threshold"] == 0.55
     assert tracked_with(deep, "--method", "paper")[0]["shadow_threshold"] is None
+
+
+def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
+    """By default the feet's radius is fitted at the start, used by the filters and
+    stored with the result, and the overlay draws the feet with it; --foot-radius is used
+    as given; the paper's method keeps the subject file's."""
+    from taichitrack.body.subject import Subject
+    from taichitrack.filter.geometry import PartGeometry
+    from taichitrack.filter.init import FOOT_FACTORS
+    from taichitrack.session import Session
+    from taichitrack.visualise.runs import tracked_run
+
+    radii = []
+    set_radius = PartGeometry.set_foot_radius
+
+    def spy(self, radius):
+        radii.append(radius)
+        set_radius(self, radius)
+
+    monkeypatch.setattr(PartGeometry, "set_foot_radius", spy)
+    path = copy_of(session)
+
+    def tracked_with(*args):
+        radii.clear()
+        ok("track", path, "--particles", "20", "--max-frames", "5", "--quiet", *args)
+        return json.loads(ok("evaluate", path, "--json").stdout)["settings"]["foot_radius_m"]
+
+    base = Subject().shape.foot_radius
+    fitted = tracked_with()
+    assert np.isclose(fitted / base, FOOT_FACTORS).any()
+    assert radii[0] == base and len(radii) == 1 + len(FOOT_FACTORS) + 1
+    assert radii[-1] == fitted
+    with Session.open(path) as s:
+        assert tracked_run(s).subject.shape.foot_radius == fitted
+    assert tracked_with("--foot-radius", "0.05") == 0.05
+    assert radii == [0.05]
+    assert tracked_with("--method", "paper") is None
+    assert radii == []
+    with Session.open(path) as s:
+        assert tracked_run(s).subject.shape.foot_radius == base
 
 
 def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path):

@@ -38,10 +38,14 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               "brightness (its colour kept) is the subject, not its shadow [default: chosen "
               "from the session's frames: 0.55, lowered by 0.05 at a time, to 0.4 at the "
               "lowest, while the subject's shadow is about as dark; docs/method.md]")
+@click.option("--foot-radius", type=click.FloatRange(0, 0.5, min_open=True), metavar="METRES",
+              help="the feet's radius in the silhouette model [default: fitted to the first "
+              "frame at the start, 0.75 to 1.5 times the subject file's foot_radius; "
+              "--method paper: the subject file's]")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
-          max_frames, shadow_threshold, quiet):
+          max_frames, shadow_threshold, foot_radius, quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
     from ..filter import warmup
     from ..filter.settings import TrackSettings
@@ -57,10 +61,13 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
     if shadow_threshold is not None and no_video:
         raise click.UsageError("--shadow-threshold is for the camera's silhouettes; it "
                                "cannot be used with --no-video")
+    if foot_radius is not None and no_video:
+        raise click.UsageError("--foot-radius is for the camera's silhouettes; it cannot be "
+                               "used with --no-video")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video, starts=starts,
-                             shadow_threshold=shadow_threshold,
+                             shadow_threshold=shadow_threshold, foot_radius_m=foot_radius,
                              refine={True: "all", False: "off", None: None}[refine])
     with Session.open(session) as s:
         helper = warmup.start()  # on a cold Numba cache only

@@ -73,6 +73,20 @@ class PartGeometry:
         self._sole = np.array([[fl, w, 0.0], [fl, -w, 0.0], [-fl / 4, w, 0.0],
                                [-fl / 4, -w, 0.0]]) - [0.0, 0.0, m.ankle_height]
 
+    @property
+    def foot_radius(self) -> float:
+        """Radius of the silhouette model's foot capsules, m (the subject file's
+        ``foot_radius`` unless ``set_foot_radius`` changed it)."""
+        return float(self.dims[S.FOOT_RADIUS])
+
+    def set_foot_radius(self, radius: float) -> None:
+        """Give the feet's silhouette capsules this radius (m, > 0): a shoe's thickness
+        as the camera sees it (filter.init.fit_foot_radius). The soles' footprint for the
+        edges (``soles``) stays the subject file's."""
+        if not radius > 0:
+            raise ValueError(f"Expected a positive foot radius, got {radius!r}")
+        self.dims[S.FOOT_RADIUS] = float(radius)
+
     # -- kinematics ---------------------------------------------------------------------
     def torso_frames(self, x: np.ndarray):
         """(N, 6) torso particles -> frames R (N, 3, 3), pelvis o (N, 3), world."""

@@ -109,6 +109,32 @@ def refine_subject(model: BodyModel, geom: PartGeometry, scorer: SilhouetteScore
     return st
 
 
+#: the feet's radius is searched over these multiples of the subject file's value
+FOOT_FACTORS = np.linspace(0.75, 1.5, 13)
+
+
+def fit_foot_radius(geom: PartGeometry, scorer: SilhouetteScorer, state: np.ndarray,
+                    base: float, w=(1.0, 1.0)) -> float:
+    """The feet's silhouette radius (m) that best explains the first silhouette with the
+    body in ``state`` (the start's (38,) reference-pose state): ``base`` (the subject
+    file's ``foot_radius``, m) times the best of FOOT_FACTORS, scored as the start's
+    search scores (``w``); of radii that score alike, the nearest the file's.
+
+    A shoe is taller than the subject file's foot, and where the subject stands turned its
+    side shows: a foot too thin leaves a strip of the silhouette unexplained along each
+    shoe, which the coverage term would have the body come nearer the camera to cover
+    (docs/method.md). Leaves ``geom`` with the radius it found."""
+    scores = []
+    for f in FOOT_FACTORS:
+        geom.set_foot_radius(base * f)
+        scores.append(_body_score(geom, state[None], scorer, w)[0])
+    # of those that score best alike (whole pixels and cells), the nearest the file's
+    best = np.flatnonzero(np.asarray(scores) == max(scores))
+    radius = float(base * FOOT_FACTORS[best[np.argmin(np.abs(FOOT_FACTORS[best] - 1.0))]])
+    geom.set_foot_radius(radius)
+    return radius
+
+
 def calibrate_mounting(mount_R: np.ndarray, f: np.ndarray, valid: np.ndarray,
                        sat: np.ndarray) -> np.ndarray:
     """Sensor-to-segment calibration from the reference pose.

@@ -20,7 +20,7 @@ from ..likelihoods.shadow import ShadowCheck, choose_dark_threshold, session_fra
 from ..likelihoods.silhouette import SilhouetteScorer
 from ..refine.run import refine, session_readings
 from .geometry import PartGeometry
-from .init import calibrate_mounting, initial_state
+from .init import calibrate_mounting, fit_foot_radius, initial_state
 from .settings import TrackSettings
 from .tracker import FrameInput, Tracker
 
@@ -30,7 +30,8 @@ class TrackResult:
     """states (N, 38), joints (N, 15, 3) m world, confidence (N, 9) in [0, 1], passes (N,)
     int the tracker's passes over each frame (Tracker.step), refined_frames how many of
     the N frames the refinement took (TrackSettings.refine_windows). settings are those
-    the session was tracked with, the shadow threshold chosen filled in."""
+    the session was tracked with, the shadow threshold and the feet's radius chosen filled
+    in."""
 
     states: np.ndarray
     joints: np.ndarray
@@ -58,6 +59,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
                "init": 0.0}
     model = BodyModel(session.subject)
     geom = PartGeometry(model, session.camera)
+    if settings.foot_radius_m is not None:
+        geom.set_foot_radius(settings.foot_radius_m)
     vt = session.video_times
     n = vt.size if max_frames is None else min(vt.size, max_frames)
     if n < 3:
@@ -90,6 +93,8 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
                     f"track {k + 1}/{starts}", before_filters if k == 0 else None)
             for k in range(starts)]
     states, conf, passes, tracker = runs[0]
+    if settings.fit_foot:  # the radius every run's start found (the same first frame)
+        settings = replace(settings, foot_radius_m=geom.foot_radius)
     states = smooth_states(session_wide_params(states), settings.smoothing, model.limits)
     refined_frames = 0
     if mode != "off":
@@ -191,9 +196,18 @@ def _refine(session, starts, model, geom, observer, acc, settings, dt, progress,
 
 
 def _start_state(model, geom, sil, settings):
+    """The (38,) state the filters start from; with ``settings.fit_foot`` also fits the
+    feet's radius into ``geom`` (from the subject file's, whatever an earlier run left)."""
     if sil is not None:
         cov = settings.sigma_coverage if settings.use_coverage else 1e3
-        return initial_state(model, geom, sil, settings.sigma_silhouette, cov)
+        base = model.subject.shape.foot_radius
+        if settings.fit_foot:
+            geom.set_foot_radius(base)
+        state = initial_state(model, geom, sil, settings.sigma_silhouette, cov)
+        if settings.fit_foot:
+            w = (1.0 / settings.sigma_silhouette**2, 1.0 / cov**2)
+            fit_foot_radius(geom, sil, state, base, w)
+        return state
     cam = geom.cam
     c = cam.center_world
     axis = cam.R[2]

@@ -52,6 +52,10 @@ class TrackSettings:
     #: subject, not a shadow; None: the method's own (default: chosen per session from its
     #: frames, likelihoods.shadow; paper: the background model's, BackgroundSettings)
     shadow_threshold: float | None = None
+    #: the feet's radius in the silhouette model, m; None: the method's own (default:
+    #: fitted to the first frame at the start, filter.init.fit_foot_radius, and filled in;
+    #: paper: the subject file's foot_radius)
+    foot_radius_m: float | None = None
     init_iterations: int = 4
     passes: int | None = None       # most passes over a frame; None = the method's own
     retry_fit: float = 0.6          # pass again while the torso's best log-lik. < -this
@@ -96,6 +100,9 @@ class TrackSettings:
         if self.shadow_threshold is not None and not 0 < self.shadow_threshold < 1:
             raise ValueError(f"shadow_threshold must be between 0 and 1, got "
                              f"{self.shadow_threshold!r}")
+        if self.foot_radius_m is not None and not 0 < self.foot_radius_m <= 0.5:
+            raise ValueError(f"foot_radius_m must be between 0 and 0.5 m, got "
+                             f"{self.foot_radius_m!r}")
         if self.silhouette_rows < 1:
             raise ValueError(f"silhouette_rows must be at least 1, got {self.silhouette_rows}")
         if self.estimate not in ("", "map", "mean"):
@@ -196,6 +203,12 @@ class TrackSettings:
         """Whether the shadow threshold is chosen from the session's frames (by
         filter.run.track_session, which then fills it in)."""
         return self.shadow_threshold is None and self.method == "default" and self.use_video
+
+    @property
+    def fit_foot(self) -> bool:
+        """Whether the feet's radius is fitted at the start (by filter.run.track_session,
+        which then fills it in)."""
+        return self.foot_radius_m is None and self.method == "default" and self.use_video
 
     def background(self):
         """The BackgroundSettings the observed silhouettes are made with (or, with

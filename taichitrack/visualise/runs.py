@@ -3,7 +3,7 @@ file's result for the same recording, or the simulator's ground truth) as plain 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,8 +23,8 @@ class Run:
         joints: (M, 15, 3) float64 named joints, metres, world frame.
         confidence: (M, 9) float64 in [0, 1] per body part (PARTS order), or None.
         settings: the tracker settings it was made with ({} for the ground truth).
-        subject: the subject the postures belong to (the session's subject file; the
-            true subject for the ground truth).
+        subject: the subject the postures belong to (the session's subject file, with
+            the feet's radius the tracker fitted; the true subject for the ground truth).
         meta: elapsed_s, completed_utc and software_version of a tracking run ({} else).
     """
 
@@ -50,8 +50,14 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
     if tr["state"].shape[0] == 0:
         raise InputError(session.path, "/tracking holds no frames")
     meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
+    settings = tr.get("settings", {})
+    subject = session.subject
+    foot = settings.get("foot_radius_m")
+    if isinstance(foot, (int, float)) and not isinstance(foot, bool) and foot > 0:
+        # the feet the tracker's silhouette model had (fitted at the start)
+        subject = replace(subject, shape=replace(subject.shape, foot_radius=float(foot)))
     return Run(label or Path(session.path).name, tr["state"], tr["joints"],
-               tr["confidence"], tr.get("settings", {}), session.subject, meta)
+               tr["confidence"], settings, subject, meta)
 
 
 def truth_run(session: Session) -> Run | None:
