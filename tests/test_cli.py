@@ -418,9 +418,10 @@ def test_track_chooses_the_shadow_threshold_and_stores_it(session, tmp_path):
 
 
 def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
-    """By default the feet's radius is fitted at the start, used by the filters and
-    stored with the result, and the overlay draws the feet with it; --foot-radius is used
-    as given; the paper's method keeps the subject file's."""
+    """By default the feet's radius is fitted at the start (from the subject file's, the
+    run's geometry left with it) and stored with the result, and the overlay draws the
+    feet with it; --foot-radius is used as given; the paper's method keeps the subject
+    file's."""
     from taichitrack.body.subject import Subject
     from taichitrack.filter.geometry import PartGeometry
     from taichitrack.filter.init import FOOT_FACTORS

@@ -45,8 +45,10 @@ def _scorer(mask: np.ndarray) -> SilhouetteScorer:
                                              (30.0, 0.875), (30.0, 1.25), (30.0, 1.4375)])
 def test_the_start_finds_the_feet_the_silhouette_shows(yaw_deg, factor):
     """A silhouette drawn with feet of ``factor`` times the subject file's radius: the fit
-    finds that radius (one of its candidates) and leaves the geometry with it. (Facing the
-    camera, 1.375 and 1.4375 times score alike at this size: the nearer the file's wins.)"""
+    finds that radius (one of its candidates) and leaves the geometry with it. Facing the
+    camera, the 0.875 times foot scores alike with 0.8125 times (whole pixels and cells):
+    the one nearer the file's wins (a 1.4375 times foot ties with 1.375, so that case is
+    left out)."""
     assert np.isclose(FOOT_FACTORS, factor).any()
     state = MODEL.reference_state(0.0, 0.0, np.radians(yaw_deg))
     drawn = PartGeometry(MODEL, CAM)

@@ -114,16 +114,18 @@ FOOT_FACTORS = np.linspace(0.75, 1.5, 13)
 
 
 def fit_foot_radius(geom: PartGeometry, scorer: SilhouetteScorer, state: np.ndarray,
-                    base: float, w=(1.0, 1.0)) -> float:
+                    base: float, sigma_sil: float = 0.15, sigma_cov: float = 0.15) -> float:
     """The feet's silhouette radius (m) that best explains the first silhouette with the
     body in ``state`` (the start's (38,) reference-pose state): ``base`` (the subject
-    file's ``foot_radius``, m) times the best of FOOT_FACTORS, scored as the start's
-    search scores (``w``); of radii that score alike, the nearest the file's.
+    file's ``foot_radius``, m) times the best of FOOT_FACTORS, scored as
+    ``initial_state`` scores (sigma_sil, sigma_cov); of radii that score alike, the
+    nearest the file's.
 
     A shoe is taller than the subject file's foot, and where the subject stands turned its
     side shows: a foot too thin leaves a strip of the silhouette unexplained along each
     shoe, which the coverage term would have the body come nearer the camera to cover
     (docs/method.md). Leaves ``geom`` with the radius it found."""
+    w = (1.0 / sigma_sil**2, 1.0 / sigma_cov**2)
     scores = []
     for f in FOOT_FACTORS:
         geom.set_foot_radius(base * f)

@@ -205,8 +205,7 @@ def _start_state(model, geom, sil, settings):
             geom.set_foot_radius(base)
         state = initial_state(model, geom, sil, settings.sigma_silhouette, cov)
         if settings.fit_foot:
-            w = (1.0 / settings.sigma_silhouette**2, 1.0 / cov**2)
-            fit_foot_radius(geom, sil, state, base, w)
+            fit_foot_radius(geom, sil, state, base, settings.sigma_silhouette, cov)
         return state
     cam = geom.cam
     c = cam.center_world
