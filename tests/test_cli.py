@@ -471,6 +471,19 @@ def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path
     assert "between 0 and 1" in line
 
 
+@pytest.mark.parametrize("bad", [0.0, 0.8, "thick", True])
+def test_render_refuses_a_bad_stored_foot_radius(tracked, copy_of, tmp_path, bad):
+    from taichitrack.session import Session, write_tracking
+
+    path = copy_of(tracked)
+    with Session.open(path) as s:
+        t = s.tracking
+    settings = {**t["settings"], "foot_radius_m": bad}
+    write_tracking(path, t["state"], t["joints"], t["confidence"], settings, t["elapsed_s"])
+    error_line(invoke("render", path, "-o", tmp_path / "o.avi", "--quiet"), str(path),
+               "foot_radius_m")
+
+
 def test_track_help_gives_how_the_shadow_threshold_is_chosen():
     from taichitrack.likelihoods import shadow
     from taichitrack.likelihoods.background import BackgroundSettings

@@ -52,12 +52,22 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
     meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
     settings = tr.get("settings", {})
     subject = session.subject
-    foot = settings.get("foot_radius_m")
-    if isinstance(foot, (int, float)) and not isinstance(foot, bool) and foot > 0:
-        # the feet the tracker's silhouette model had (fitted at the start)
-        subject = replace(subject, shape=replace(subject.shape, foot_radius=float(foot)))
+    foot = _stored_foot_radius(session.path, settings)
+    if foot is not None:  # the feet the tracker's silhouette model had (fitted at the start)
+        subject = replace(subject, shape=replace(subject.shape, foot_radius=foot))
     return Run(label or Path(session.path).name, tr["state"], tr["joints"],
                tr["confidence"], settings, subject, meta)
+
+
+def _stored_foot_radius(path, settings: dict) -> float | None:
+    """The feet's radius (m) a tracking run's stored settings name, checked as the
+    tracker checks it (TrackSettings); None where they name none."""
+    from ..filter.settings import TrackSettings
+
+    try:
+        return TrackSettings(foot_radius_m=settings.get("foot_radius_m")).foot_radius_m
+    except (TypeError, ValueError) as exc:
+        raise InputError(path, f"bad foot_radius_m in its tracking settings ({exc})") from None
 
 
 def truth_run(session: Session) -> Run | None:
