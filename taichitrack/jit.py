@@ -27,14 +27,17 @@ INLINE = {**JIT, "inline": "always"}
 #: other kernels call with slices and Python calls with whole arrays: declared with these,
 #: such a kernel compiles once (at import, or loads from the cache), where the layouts and
 #: literal arguments of its callers would each compile it again (a second or more of a
-#: cold start each). F: float64 (1-4 dims), B1: bool, I4/I8: int32/int64, U1: uint8.
+#: cold start each). F: float64 (1-4 dims).
 F1, F2, F3, F4 = (_t.Array(_t.float64, d, "A") for d in (1, 2, 3, 4))
-#: C-contiguous float64 arrays (1, 2 dims), for the arguments every caller passes whole
+#: C-contiguous arrays, for the arguments every caller passes whole or as leading slices
+#: (the span scorer's, but for its shapes: 1.5-4.5 % faster on a batch of 500 whole bodies
+#: than with any layout, and 0.05 s less to compile). C: float64 (1, 2 dims), B1: bool, I4/I8:
+#: int32/int64, U1: uint8.
 C1, C2 = (_t.Array(_t.float64, d, "C") for d in (1, 2))
-B1 = _t.Array(_t.boolean, 1, "A")
-I4_2 = _t.Array(_t.int32, 2, "A")
-I8_1, I8_2 = _t.Array(_t.int64, 1, "A"), _t.Array(_t.int64, 2, "A")
-U1_3 = _t.Array(_t.uint8, 3, "A")
+B1 = _t.Array(_t.boolean, 1, "C")
+I4_2 = _t.Array(_t.int32, 2, "C")
+I8_1, I8_2 = _t.Array(_t.int64, 1, "C"), _t.Array(_t.int64, 2, "C")
+U1_3 = _t.Array(_t.uint8, 3, "C")
 f8, i8, b1 = _t.float64, _t.int64, _t.boolean
 
 #: set to "1" in the environment of the cold-start helper (filter.warmup): there kernels

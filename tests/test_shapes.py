@@ -119,6 +119,21 @@ def test_slot_cells_are_each_slots_coverage(rng):
     assert _row_prefix(mask)[5, -1] == mask[5].sum()
 
 
+def test_scoring_takes_strided_claims_as_their_copies(rng):
+    """The span scorer declares its claims C-contiguous (taichitrack.jit); the scorer
+    copies a strided view of them, and of the groups, rather than refuse it."""
+    mask = (rng.random((240, 320)) > 0.5).astype(np.uint8)
+    big = (rng.random((2, 120, 160)) > 0.5).astype(np.uint8)
+    claims = big[:, ::2, ::2]  # (2, 60, 80), strided
+    scorer = SilhouetteScorer(mask, np.ones((60, 80), np.uint8), 4, 2)
+    shapes = GEOM.body_shapes(_states(rng, 6))
+    groups = np.array([0, 1] * 6)[::2]  # (6,) all 0, strided
+    got = scorer.score(shapes, claims, groups)
+    want = scorer.score(shapes, claims.copy(), groups.copy())
+    np.testing.assert_array_equal(got, want)
+    assert got[:, 2].sum() > 0
+
+
 def test_four_limbs_shapes_side_by_side_are_the_body_slots(rng):
     seg_R, seg_o, seg_end = MODEL.segments(_states(rng, 20))
     body = GEOM.segment_shapes(seg_R, seg_o, seg_end)

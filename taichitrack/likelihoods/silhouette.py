@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from .. import threads
-from ..jit import B1, F2, F3, I4_2, I8_1, I8_2, INLINE, JIT, U1_3, b1, eager, i8
+from ..jit import B1, C2, F2, F3, I4_2, I8_1, I8_2, INLINE, JIT, U1_3, b1, eager, i8
 
 
 @njit(**JIT)
@@ -110,7 +110,7 @@ def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
     return hit
 
 
-@eager((F3, F3, F2, F2, B1, I4_2, i8, U1_3, I8_1, b1, i8, I8_2, i8, F2, b1))
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U1_3, I8_1, b1, i8, I8_2, i8, C2, b1))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
                 cell_shift, stamp, base, out, censor):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
@@ -368,11 +368,13 @@ class SilhouetteScorer:
         cover = claims is not None
         if not cover:
             claims, claim_of = self._ones, None
-        claims = claims.reshape((-1,) + self.fg.shape)
+        # the kernel takes these C-contiguous (taichitrack.jit): a strided view is copied
+        claims = np.ascontiguousarray(claims.reshape((-1,) + self.fg.shape))
         if claim_of is None and claims.shape[0] == 1:
             claim_of = np.zeros(n, np.int64)
         elif claim_of is None or claim_of.shape != (n,):
             raise ValueError(f"Expected claim_of of shape ({n},) with {claims.shape[0]} claims")
+        claim_of = np.ascontiguousarray(claim_of)
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
         if n >= _THREADED_FROM and self.stamps.shape[0] > 1:
