@@ -127,7 +127,7 @@ def test_scoring_takes_strided_claims_as_their_copies(rng):
     claims = big[:, ::2, ::2]  # (2, 60, 80), strided
     scorer = SilhouetteScorer(mask, np.ones((60, 80), np.uint8), 4, 2)
     shapes = GEOM.body_shapes(_states(rng, 6))
-    groups = np.array([0, 1] * 6)[::2]  # (6,) all 0, strided
+    groups = np.array([0, 0, 1, 1] * 3)[::2]  # (6,) 0, 1, 0, 1, ..., strided
     got = scorer.score(shapes, claims, groups)
     want = scorer.score(shapes, claims.copy(), groups.copy())
     np.testing.assert_array_equal(got, want)
