@@ -49,25 +49,28 @@ def _naive():
 
 # -- oracles: (kernel args) -> (oracle function, its args) ------------------------------------
 def _span_args(args, threads: bool):
-    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, stamp, base, out = \
-        args[:14]
-    if threads:
-        stamp = stamp[0]
+    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, _cells, out = args[:13]
     mask = np.diff(prefix, axis=1).astype(np.uint8)
-    return (a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, shift, stamp, base,
-            out, *args[14:])  # the optional censor flag
+    wc = -(-mask.shape[1] // (1 << shift))  # cells a row
+    return (a, b, ra, rb, rnd, mask, row_step, _cells_of(claims, wc), claim_of, cover, shift,
+            out, *args[13:14])  # the censor flag
+
+
+def _cells_of(bits, wc: int) -> np.ndarray:
+    """(G, Hc, NW) uint64 bit rows (likelihoods.silhouette.claim_bits) -> (G, Hc, wc) uint8."""
+    words = bits.astype("<u8").view(np.uint8)
+    return np.unpackbits(words, axis=-1, bitorder="little")[..., :wc]
 
 
 def _span_subset(args, idx, threads: bool):
     """The call restricted to hypotheses ``idx`` (the serial kernel's argument list)."""
-    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, stamp, base, out = \
-        args[:14]
+    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, cells, out = args[:13]
     if threads:
-        stamp = stamp[0]
+        cells = cells[0]
     return (np.ascontiguousarray(a[:, idx]), np.ascontiguousarray(b[:, idx]),
             np.ascontiguousarray(ra[:, idx]), np.ascontiguousarray(rb[:, idx]), rnd, prefix,
-            row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift, stamp.copy(),
-            base, np.zeros((len(idx), 3)), *args[14:])
+            row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift,
+            np.zeros_like(cells), np.zeros((len(idx), 3)), args[13], False)
 
 
 def _oracles(nv):

@@ -32,12 +32,13 @@ F1, F2, F3, F4 = (_t.Array(_t.float64, d, "A") for d in (1, 2, 3, 4))
 #: C-contiguous arrays, for the arguments every caller passes whole or as leading slices
 #: (the span scorer's, but for its shapes: 1.5-4.5 % faster on a batch of 500 whole bodies
 #: than with any layout, and 0.05 s less to compile). C: float64 (1, 2 dims), B1: bool, I4/I8:
-#: int32/int64, U1: uint8.
+#: int32/int64.
 C1, C2 = (_t.Array(_t.float64, d, "C") for d in (1, 2))
 B1 = _t.Array(_t.boolean, 1, "C")
 I4_2 = _t.Array(_t.int32, 2, "C")
-I8_1, I8_2 = _t.Array(_t.int64, 1, "C"), _t.Array(_t.int64, 2, "C")
-U1_3 = _t.Array(_t.uint8, 3, "C")
+I8_1 = _t.Array(_t.int64, 1, "C")
+#: U8: uint64 (the span scorer's cells, as bit rows)
+U8_2, U8_3 = _t.Array(_t.uint64, 2, "C"), _t.Array(_t.uint64, 3, "C")
 f8, i8, b1 = _t.float64, _t.int64, _t.boolean
 
 #: set to "1" in the environment of the cold-start helper (filter.warmup): there kernels

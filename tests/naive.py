@@ -103,10 +103,12 @@ def _section(y, a, b, ra, rb, round_ends):
 
 
 def span_score(a, b, ra, rb, round_ends, mask, row_step, claims, claim_of, cover, cell_shift,
-               stamp, base, out, censor=False):
+               out, censor=False, covered=None):
     """(P, N) primitives: per particle, pixels outside the mask and all pixels on the rows
-    y = c // 2 (mod row_step) (c the cell size), and the distinct claimable cells whose centre any
-    primitive covers. censor: a pixel beyond the image reads the nearest border pixel."""
+    y = c // 2 (mod row_step) (c the cell size), and the distinct claimable cells (claims:
+    (G, Hc, Wc) uint8) whose centre any primitive covers. censor: a pixel beyond the image
+    reads the nearest border pixel. covered: an (Hc, Wc) array set to 1 at those cells, of
+    every particle."""
     H, W = mask.shape
     P, n = ra.shape
     c = 1 << cell_shift
@@ -150,8 +152,9 @@ def span_score(a, b, ra, rb, round_ends, mask, row_step, claims, claim_of, cover
                     cells.add((cy, cx))
                     new += 1
             out[i, 2] += new
-        for y, x in cells:
-            stamp[y, x] = base + i
+        if covered is not None:
+            for y, x in cells:
+                covered[y, x] = 1
 
 
 def systematic_resample(logw, u0):

@@ -23,10 +23,13 @@ from taichitrack.likelihoods.extent import (
 )
 from taichitrack.likelihoods.silhouette import (
     _claimable_cells,
+    _popcount,
     _project,
     _row_prefix,
+    _set_cells,
     _span_score,
     _span_score_threads,
+    claim_bits,
 )
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
@@ -145,11 +148,11 @@ def test_row_prefix(rng):
     np.testing.assert_array_equal(_row_prefix(mask), naive.row_prefix(mask))
 
 
-def _random_primitives(rng, height, P, n, lo, hi, spread):
-    """A random (height, 80) mask, P x n random primitives with ends in [lo, hi) px and
+def _random_primitives(rng, height, P, n, lo, hi, spread, width=80):
+    """A random (height, width) mask, P x n random primitives with ends in [lo, hi) px and
     lengths ~ spread px, and claims of P groups (cells of 4 px)."""
-    mask = (rng.random((height, 80)) > 0.4).astype(np.uint8) * 255
-    claims = (rng.random((P, -(-height // 4), 20)) > 0.3).astype(np.uint8)
+    mask = (rng.random((height, width)) > 0.4).astype(np.uint8) * 255
+    claims = (rng.random((P, -(-height // 4), -(-width // 4))) > 0.3).astype(np.uint8)
     claim_of = rng.integers(0, P, n)
     a = rng.uniform(lo, hi, (P, n, 2))
     b = a + rng.normal(size=(P, n, 2)) * spread
@@ -160,17 +163,16 @@ def _random_primitives(rng, height, P, n, lo, hi, spread):
 
 def _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of, cases, censor):
     """The kernel against its naive twin for each (row_step, cover) of ``cases``."""
-    n, shape = ra.shape[1], claims.shape[1:]
+    n, bits = ra.shape[1], claim_bits(claims)
     for row_step, cover in cases:
         got, want = np.zeros((n, 3)), np.zeros((n, 3))
-        st1 = np.zeros(shape, np.int64)
-        st2 = st1.copy()
-        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, claims, claim_of, cover,
-                    2, st1, 1, got, censor)
-        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, st2, 1,
-                         want, censor=censor)
+        scratch = np.zeros(bits.shape[1:], np.uint64)
+        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, bits, claim_of, cover,
+                    2, scratch, got, censor, False)
+        naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, want,
+                         censor=censor)
         np.testing.assert_allclose(got, want)
-        np.testing.assert_array_equal(st1 > 0, st2 > 0)
+        assert not scratch.any()  # cleared after each particle
 
 
 @pytest.mark.parametrize("height", [60, 62])  # 62: a last row of cells cut by the border
@@ -186,6 +188,43 @@ def test_span_score(rng, height):
     _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of,
                               ((1, True), (2, True), (3, False), (3, True), (4, True),
                                (6, True), (8, True)), False)
+
+
+def test_span_score_counts_cells_across_words(rng):
+    """Cells 64 and more to the right of the first live in further words of a bit row:
+    a 600 px wide image has 150 cells a row (three words), and long primitives span the
+    words' boundaries."""
+    mask, claims, claim_of, a, b, ra, rb = _random_primitives(rng, 40, 3, 30, -20, 620, 300,
+                                                              width=600)
+    a[0, 0], b[0, 0], ra[0, 0], rb[0, 0] = [-30, 21.5], [640, 22.5], 6.0, 6.0  # every cell
+    rnd = np.array([True, False, True])
+    _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of,
+                              ((1, True), (2, True)), False)
+    out = np.zeros((1, 3))
+    whole = np.ones((1,) + claims.shape[1:], np.uint8)
+    _span_score(a[:1, :1], b[:1, :1], ra[:1, :1], rb[:1, :1], rnd[:1], _row_prefix(mask), 1,
+                claim_bits(whole), ZERO, True, 2, np.zeros((10, 3), np.uint64), out, False,
+                False)
+    assert out[0, 2] == 3 * 150  # the cell rows of centres 18, 22, 26, all 150 columns
+
+
+def test_claim_bits_and_cell_words(rng):
+    """The bit rows' layout (``claim_bits``), the cells' bits set word by word
+    (``_set_cells``) and their count (``_popcount``) against plain Python."""
+    cells = (rng.random((2, 5, 150)) > 0.5).astype(np.uint8)
+    bits = claim_bits(cells)
+    assert bits.shape == (2, 5, 3) and bits.dtype == np.uint64
+    for g, y, x in np.ndindex(cells.shape):
+        assert (int(bits[g, y, x // 64]) >> (x % 64)) & 1 == cells[g, y, x]
+    for w in bits.reshape(-1):
+        assert _popcount(w) == bin(int(w)).count("1")
+    assert _popcount(np.uint64(2**64 - 1)) == 64 and _popcount(np.uint64(0)) == 0
+    for cx0, cx1 in ((0, 0), (3, 63), (63, 64), (0, 149), (60, 130), (128, 149), (70, 70)):
+        row = np.zeros((1, 3), np.uint64)
+        _set_cells(row, 0, cx0, cx1)
+        want = np.zeros((1, 1, 150), np.uint8)
+        want[0, 0, cx0:cx1 + 1] = 1
+        np.testing.assert_array_equal(row, claim_bits(want)[0])
 
 
 @pytest.mark.parametrize("height", [60, 62])
@@ -205,11 +244,12 @@ def test_span_score_censored_border(rng, height):
     out = np.zeros((1, 3))
     seg = (np.array([[[35.0, height - 10.0]]]), np.array([[[35.0, height + 20.0]]]),
            np.array([[3.0]]), np.array([[3.0]]), np.array([True]))
-    _span_score(*seg, _row_prefix(mask), 1, claims[:1], np.zeros(1, np.int64), False, 2,
-                np.zeros((hc, 20), np.int64), 1, out, True)
+    bits = claim_bits(claims[:1])
+    _span_score(*seg, _row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
+                out, True, False)
     below = np.zeros((1, 3))
-    _span_score(*seg, _row_prefix(mask), 1, claims[:1], np.zeros(1, np.int64), False, 2,
-                np.zeros((hc, 20), np.int64), 1, below, False)
+    _span_score(*seg, _row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
+                below, False, False)
     assert out[0, 1] == below[0, 1] and out[0, 0] < below[0, 0]
 
 
@@ -224,14 +264,17 @@ def test_span_score_threads_match_the_serial_kernel(rng):
     rb = rng.uniform(0.2, 8, (P, n))
     rnd = np.array([True, False, True, True])
     want = np.zeros((n, 3))
-    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of, True, 2,
-                np.zeros((15, 20), np.int64), 1, want, False)
-    for n_threads, n_stamps in ((1, 1), (2, 2), (3, 3), (7, 7), (3, 2)):
+    bits = claim_bits(claims)
+    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of, True, 2,
+                np.zeros((15, 1), np.uint64), want, False, False)
+    for n_threads, n_scratch in ((1, 1), (2, 2), (3, 3), (7, 7), (3, 2)):
         got = np.zeros((n, 3))
+        scratch = np.zeros((n_scratch, 15, 1), np.uint64)
         with threads.using(n_threads):
-            _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, claims, claim_of,
-                                True, 2, np.zeros((n_stamps, 15, 20), np.int64), 1, got, False)
+            _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of,
+                                True, 2, scratch, got, False)
         np.testing.assert_array_equal(got, want)
+        assert not scratch.any()
 
 
 def test_span_score_counts_pixels_and_cells():
@@ -239,25 +282,26 @@ def test_span_score_counts_pixels_and_cells():
     the 4 x 4 px cells it spans counted once each, however many primitives of the same
     hypothesis reach them."""
     mask = np.ones((48, 48), np.uint8)
-    claim = np.ones((1, 12, 12), np.uint8)
-    stamp = np.zeros((12, 12), np.int64)
+    claim = claim_bits(np.ones((1, 12, 12), np.uint8))
+    cells = np.zeros((12, 1), np.uint64)
     quad = (np.array([[[8.0, 20.0]]]), np.array([[[28.0, 20.0]]]), np.array([[5.0]]),
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 1, out, False)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, True)
     assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
-    assert out[0, 2] == (stamp == 1).sum() == 10
+    assert out[0, 2] == sum(_popcount(w) for w in cells[:, 0]) == 10  # kept (keep=True)
+    cells[:] = 0
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
-    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 2, out2, False)
+    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out2, False, False)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
     mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, stamp, 3, out, False)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, False)
     assert out[0, 0] == 11 * 11
     out = np.zeros((1, 3))  # rows 0 mod 2 (cells of 4 px): 5 of its rows 15..25: 16, ..., 24
-    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, stamp, 4, out, False)
+    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, False)
     assert out[0, 1] == 21 * 5
 
 
@@ -266,8 +310,7 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
     by brute force), up to the pixels on its boundary; a disc those within r of its
     centre."""
     mask = np.ones((200, 200), np.uint8)
-    claim = np.zeros((1, 50, 50), np.uint8)
-    stamp = np.zeros((50, 50), np.int64)
+    claim = claim_bits(np.zeros((1, 50, 50), np.uint8))
     yy, xx = np.mgrid[0:200, 0:200]
     pix = np.stack([xx, yy], -1).astype(float)
     for th in np.linspace(0, np.pi, 13):
@@ -278,7 +321,7 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
             out = np.zeros((1, 3))
             _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
                         np.array([[r]]), np.array([True]), _row_prefix(mask), 1, claim,
-                        ZERO, False, 2, stamp, 1, out, False)
+                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, False)
             q = pix - (c - d)
             t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
             want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()

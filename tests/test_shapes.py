@@ -107,11 +107,11 @@ def test_slot_cells_are_each_slots_coverage(rng):
     cells = scorer.cells(shapes)
     assert cells.shape == (15, 60, 80) and cells.dtype == np.uint8
     for p in range(15):
-        stamp = np.zeros((60, 80), np.int64)
+        covered = np.zeros((60, 80), np.uint8)
         naive.span_score(shapes.a[p:p + 1], shapes.b[p:p + 1], shapes.ra[p:p + 1],
                          shapes.rb[p:p + 1], shapes.round_ends[p:p + 1], mask, 1, fg[None],
-                         [0], True, 2, stamp, 1, np.zeros((1, 3)))
-        np.testing.assert_array_equal(cells[p], stamp == 1)
+                         [0], True, 2, np.zeros((1, 3)), covered=covered)
+        np.testing.assert_array_equal(cells[p], covered)
         assert cells[p].sum() > 0
     # scoring every slot at once counts the union of these cells
     out = scorer.score(shapes, fg)
@@ -120,8 +120,9 @@ def test_slot_cells_are_each_slots_coverage(rng):
 
 
 def test_scoring_takes_strided_claims_as_their_copies(rng):
-    """The span scorer declares its claims C-contiguous (taichitrack.jit); the scorer
-    copies a strided view of them, and of the groups, rather than refuse it."""
+    """The span scorer declares its claims and groups C-contiguous (taichitrack.jit): the
+    scorer hands it the claims as bit rows of its own (``claim_bits``) and copies a strided
+    view of the groups, rather than refuse them."""
     mask = (rng.random((240, 320)) > 0.5).astype(np.uint8)
     big = (rng.random((2, 120, 160)) > 0.5).astype(np.uint8)
     claims = big[:, ::2, ::2]  # (2, 60, 80), strided

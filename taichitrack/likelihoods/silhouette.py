@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from .. import threads
-from ..jit import B1, C2, F2, F3, I4_2, I8_1, I8_2, INLINE, JIT, U1_3, b1, eager, i8
+from ..jit import B1, C2, F2, F3, I4_2, I8_1, INLINE, JIT, U8_2, U8_3, b1, eager, i8
 
 
 @njit(**JIT)
@@ -90,29 +90,52 @@ def _clamp(v, lo, hi):
     return lo if v < lo else (hi if v > hi else v)
 
 
+#: 64 one bits: a row of cells is a bit row, 64 cells a word (``claim_bits``)
+_ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
 @njit(**INLINE)
-def _claim_row(cy, lo, hi, claim, stamp, tag, cs, half):
-    """Claimable cells of cell row cy whose centre x lies in [lo, hi] and that ``tag`` has
-    not stamped yet: stamps them and returns how many."""
-    Hc, Wc = claim.shape
-    if cy < 0 or cy >= Hc or hi < lo:
-        return 0
-    inv = 1.0 / cs  # a power of 2: exact
-    cx0 = int(np.ceil((lo - half) * inv))
-    cx1 = int(np.floor((hi - half) * inv))
-    cx0 = cx0 if cx0 > 0 else 0
-    cx1 = cx1 if cx1 < Wc - 1 else Wc - 1
-    hit = 0
-    for cx in range(cx0, cx1 + 1):
-        if claim[cy, cx] != 0 and stamp[cy, cx] != tag:
-            stamp[cy, cx] = tag
-            hit += 1
-    return hit
+def _set_cells(bits, cy, cx0, cx1):
+    """Set the bits of cells cx0..cx1 (0 <= cx0 <= cx1) of row cy of ``bits`` (Hc, NW)
+    uint64 (``claim_bits``'s layout)."""
+    w0 = cx0 >> 6
+    w1 = cx1 >> 6
+    b0 = np.uint64(cx0 & 63)
+    b1 = np.uint64(cx1 & 63)
+    if w0 == w1:
+        bits[cy, w0] |= (_ALL >> (np.uint64(63) - (b1 - b0))) << b0
+        return
+    bits[cy, w0] |= _ALL << b0
+    for w in range(w0 + 1, w1):
+        bits[cy, w] = _ALL
+    bits[cy, w1] |= _ALL >> (np.uint64(63) - b1)
 
 
-@eager((F3, F3, F2, F2, B1, I4_2, i8, U1_3, I8_1, b1, i8, I8_2, i8, C2, b1))
+@njit(**INLINE)
+def _popcount(x):
+    """The number of one bits of the uint64 x (LLVM makes one instruction of it)."""
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2))
+                                              & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return int((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+def claim_bits(cells: np.ndarray) -> np.ndarray:
+    """(..., Hc, Wc) uint8 cells (nonzero = set) -> (..., Hc, NW) uint64 bit rows, NW =
+    ceil(Wc / 64): cell (cy, cx) is bit cx % 64 of word cx // 64 of row cy; the bits beyond
+    Wc are 0."""
+    c = np.asarray(cells)
+    nw = -(-c.shape[-1] // 64)
+    packed = np.zeros(c.shape[:-1] + (8 * nw,), np.uint8)
+    packed[..., :-(-c.shape[-1] // 8)] = np.packbits(c != 0, axis=-1, bitorder="little")
+    # 8 little-endian bytes are a word whose bit k is cell 64 w + k, then in native order
+    return packed.view("<u8").astype(np.uint64)
+
+
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, b1))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, stamp, base, out, censor):
+                cell_shift, cells, out, censor, keep):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -121,8 +144,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
     outside the observed mask and all pixels it covers (eq 16: |(s XOR s_M) AND s_M| and
     |s_M|) on the rows y = c // 2 (mod row_step), and the coverage of the observed
     silhouette: the claimable cells of a coarse grid whose centre lies inside any of its
-    primitives (each cell counted once per particle: the union). Pixel (ix, iy) has its
-    centre at (ix, iy).
+    primitives (each cell counted once per particle: the union, gathered as bit rows and
+    counted against the claims' bits once per particle). Pixel (ix, iy) has its centre at
+    (ix, iy).
 
     Args:
         a, b: (P, N, 2) projected ends of P primitives of N particles, pixels.
@@ -132,23 +156,27 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         prefix: (H, W + 1) int32 row prefix sums of the observed mask (ideal image):
             prefix[y, x] = foreground pixels of row y left of column x.
         row_step: int, rows counted (1 = every row).
-        claims: (G, Hc, Wc) uint8, 1 = an observed foreground cell the part may explain;
-            particle i uses claims[claim_of[i]] (claim_of: (N,) int64).
+        claims: (G, Hc, NW) uint64 bit rows (``claim_bits``), a set bit = an observed
+            foreground cell the part may explain; particle i uses claims[claim_of[i]]
+            (claim_of: (N,) int64).
         cover: bool, count the coverage (False: claims[0] stands for every particle's set
-            and neither it nor stamp is read or written).
+            and neither it nor cells is read or written).
         cell_shift: log2 of the cell size in pixels (cells of c = 2**cell_shift px, cell
             (cy, cx) centred on pixel (cx * c + c // 2, cy * c + c // 2)).
-        stamp: (Hc, Wc) int64 scratch, updated in place; callers pass a ``base`` larger
-            than any stamp used before (particle i stamps base + i).
+        cells: (Hc, NW) uint64 scratch, all 0 on entry: the cells a particle covers, as
+            bit rows; cleared after each particle, so all 0 again on return, unless keep.
         out: (N, 3) float64, in place += (outside, covered, claimable cells covered).
         censor: the image's border censors the silhouette, it does not end it: a pixel
             beyond the border counts as the border pixel nearest it along its row or
             column (the mask continues as it leaves the image). False: every pixel
             beyond the border is outside the silhouette.
+        keep: leave the covered cells' bits in ``cells`` (the union over the particles).
     """
     P, n = ra.shape
     H = prefix.shape[0]
     W = prefix.shape[1] - 1
+    Hc = cells.shape[0]
+    last_cx = 64 * cells.shape[1] - 1  # cells beyond the claims' Wc have no bit set in them
     cs = 1 << cell_shift
     half = cs // 2
     # the rows counted are y = (cs // 2) mod row_step; with the coverage, the cell centres'
@@ -166,8 +194,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
     qy = np.empty(4)
     ylo, yhi, ex, ey, sl = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
     for i in range(n):
-        tag = base + i
-        claim = claims[claim_of[i] if cover else 0]
+        cy_lo = Hc  # the cell rows this particle covers: cy_lo..cy_hi
+        cy_hi = -1
         for p in range(P):
             r0 = ra[p, i]
             if r0 < 0.0:
@@ -201,7 +229,6 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             # whole numbers: counted in int64 (exact), added to out as float64 at the end
             cnt = 0
             bad = 0
-            hit = 0
             y = int(np.ceil(ymin))
             y += (half - y) % step
             ylast = int(np.floor(ymax))
@@ -231,9 +258,18 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                                     inside += ((x1 - (x0 if x0 > W else W) + 1)
                                                * (prefix[yy, W] - prefix[yy, W - 1]))
                             bad += k - inside
-                    if centres:  # a cell centre is a pixel: none where the row has none
-                        hit += _claim_row((y - half) >> cell_shift, lo, hi, claim, stamp,
-                                          tag, cs, half)
+                    # a cell centre is a pixel: the row's pixels x0..x1 hold the centres
+                    # cx * cs + half of cells -((half - x0) // cs) .. (x1 - half) // cs
+                    cy = (y - half) >> cell_shift
+                    if centres and x1 >= x0 and 0 <= cy < Hc:
+                        cx0 = -((half - x0) >> cell_shift)
+                        cx1 = (x1 - half) >> cell_shift
+                        cx0 = cx0 if cx0 > 0 else 0
+                        cx1 = cx1 if cx1 < last_cx else last_cx
+                        if cx1 >= cx0:
+                            _set_cells(cells, cy, cx0, cx1)
+                            cy_lo = cy if cy < cy_lo else cy_lo
+                            cy_hi = cy if cy > cy_hi else cy_hi
                 y += step
             if cnt == 0:  # smaller than one pixel row: test the pixel at its centre
                 ix = int(np.floor(ax + 0.5 * dx + 0.5))
@@ -248,44 +284,55 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                     bad = 1
             out[i, 0] += bad
             out[i, 1] += cnt
+        if cy_hi >= 0:  # the union of the particle's cells against its claims, then cleared
+            claim = claims[claim_of[i]]
+            hit = 0
+            for cy in range(cy_lo, cy_hi + 1):
+                for w in range(cells.shape[1]):
+                    v = cells[cy, w]
+                    if v != 0:
+                        hit += _popcount(v & claim[cy, w])
+                        if not keep:
+                            cells[cy, w] = 0
             out[i, 2] += hit
 
 
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                        cell_shift, stamps, base, out, censor):
+                        cell_shift, cells, out, censor):
     """``_span_score`` over contiguous slices of the particles side by side
-    (taichitrack.threads), at most one per stamp array: stamps (T, Hc, Wc) int64, slice k
-    stamping stamps[k]. The slices are of about equal work: each particle's is taken as
+    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, slice
+    k using cells[k]. The slices are of about equal work: each particle's is taken as
     the rows its primitives span (the four limbs' particles side by side: the legs' cost
     half as much again as the arms'). Every particle's result is that of the serial kernel
     on all of them, whatever the number of slices."""
     def part(k, i0, i1):
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
-                    row_step, claims, claim_of[i0:i1], cover, cell_shift, stamps[k], base + i0,
-                    out[i0:i1], censor)
+                    row_step, claims, claim_of[i0:i1], cover, cell_shift, cells[k], out[i0:i1],
+                    censor, False)
 
     rows = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
-    threads.split(ra.shape[1], part, _THREADED_FROM // 2, stamps.shape[0], rows)
+    threads.split(ra.shape[1], part, _THREADED_FROM // 2, cells.shape[0], rows)
 
 
 @njit(**JIT)
-def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, stamp, base, ones, zero, out,
-                cells):
+def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, bits, ones, zero, out, cells):
     """The cells each of P slots of hypothesis 0 covers, one slot at a time.
 
-    Args: a, b, ra, rb, round_ends, prefix, cell_shift, stamp as ``_span_score`` (stamp
-    tags base .. base + P - 1 are used); ones: (1, Hc, Wc) uint8 all 1, zero: (1,) int64
-    0, out: (1, 3) float64 scratch (the caller's: an array made here would compile a
+    Args: a, b, ra, rb, round_ends, prefix, cell_shift as ``_span_score``; bits: (Hc, NW)
+    uint64 scratch, all 0 (so again on return); ones: (1, Hc, NW) uint64 claims, zero: (1,)
+    int64 0, out: (1, 3) float64 scratch (the caller's: an array made here would compile a
     function of its own for each kind); cells: (P, Hc, Wc) uint8 output, 1 = covered.
     """
     P = ra.shape[0]
     for p in range(P):
         _span_score(a[p:p + 1, 0:1], b[p:p + 1, 0:1], ra[p:p + 1, 0:1], rb[p:p + 1, 0:1],
-                    round_ends[p:p + 1], prefix, 1, ones, zero, True, cell_shift, stamp,
-                    base + p, out, False)
+                    round_ends[p:p + 1], prefix, 1, ones, zero, True, cell_shift, bits, out,
+                    False, True)
         for y in range(cells.shape[1]):
             for x in range(cells.shape[2]):
-                cells[p, y, x] = 1 if stamp[y, x] == base + p else 0
+                cells[p, y, x] = (bits[y, x >> 6] >> np.uint64(x & 63)) & np.uint64(1)
+            for w in range(bits.shape[1]):
+                bits[y, w] = 0
 
 
 @njit(**JIT)
@@ -342,18 +389,16 @@ class SilhouetteScorer:
         if int(row_step) != row_step or row_step < 1:
             raise ValueError(f"Expected a whole number of rows >= 1, got {row_step}")
         self.row_step = int(row_step)
-        self.stamps = np.zeros((threads.count(),) + fg_cells.shape, np.int64)
-        self.stamp = self.stamps[0]
-        self.base = 1
-        self._ones = np.ones((1,) + fg_cells.shape, np.uint8)
+        hc, wc = fg_cells.shape
+        #: (T, Hc, NW) uint64 the kernels' scratch bit rows, one per thread, all 0
+        self.scratch = np.zeros((threads.count(), hc, -(-wc // 64)), np.uint64)
+        self._ones = claim_bits(np.ones((1, hc, wc), np.uint8))
 
     def cells(self, shapes) -> np.ndarray:
         """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers."""
         out = np.empty((shapes.ra.shape[0],) + self.fg.shape, np.uint8)
         _slot_cells(shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
-                    self.shift, self.stamp, self.base, self._ones, _ZERO, np.zeros((1, 3)),
-                    out)
-        self.base += shapes.ra.shape[0]
+                    self.shift, self.scratch[0], self._ones, _ZERO, np.zeros((1, 3)), out)
         return out
 
     def score(self, shapes, claims: np.ndarray | None = None,
@@ -368,8 +413,8 @@ class SilhouetteScorer:
         cover = claims is not None
         if not cover:
             claims, claim_of = self._ones, None
-        # the kernel takes these C-contiguous (taichitrack.jit): a strided view is copied
-        claims = np.ascontiguousarray(claims.reshape((-1,) + self.fg.shape))
+        else:  # as bit rows (C-contiguous, as the kernel takes them: taichitrack.jit)
+            claims = claim_bits(claims.reshape((-1,) + self.fg.shape))
         if claim_of is None and claims.shape[0] == 1:
             claim_of = np.zeros(n, np.int64)
         elif claim_of is None or claim_of.shape != (n,):
@@ -377,11 +422,10 @@ class SilhouetteScorer:
         claim_of = np.ascontiguousarray(claim_of)
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
-        if n >= _THREADED_FROM and self.stamps.shape[0] > 1:
-            _span_score_threads(*args, self.stamps, self.base, out, self.censor)
+        if n >= _THREADED_FROM and self.scratch.shape[0] > 1:
+            _span_score_threads(*args, self.scratch, out, self.censor)
         else:
-            _span_score(*args, self.stamp, self.base, out, self.censor)
-        self.base += n
+            _span_score(*args, self.scratch[0], out, self.censor, False)
         return out
 
 
