@@ -190,22 +190,26 @@ def test_span_score(rng, height):
                                (6, True), (8, True)), False)
 
 
-def test_span_score_counts_cells_across_words(rng):
+@pytest.mark.parametrize("width", [600, 256])
+def test_span_score_counts_cells_across_words(rng, width):
     """Cells 64 and more to the right of the first live in further words of a bit row:
     a 600 px wide image has 150 cells a row (three words), and long primitives span the
-    words' boundaries."""
-    mask, claims, claim_of, a, b, ra, rb = _random_primitives(rng, 40, 3, 30, -20, 620, 300,
-                                                              width=600)
-    a[0, 0], b[0, 0], ra[0, 0], rb[0, 0] = [-30, 21.5], [640, 22.5], 6.0, 6.0  # every cell
+    words' boundaries; a 256 px one has 64, one whole word, its last cell the word's last
+    bit."""
+    mask, claims, claim_of, a, b, ra, rb = _random_primitives(rng, 40, 3, 30, -20,
+                                                              width + 20, width // 2,
+                                                              width=width)
+    a[0, 0], b[0, 0], ra[0, 0], rb[0, 0] = [-30, 21.5], [width + 40, 22.5], 6.0, 6.0  # all
     rnd = np.array([True, False, True])
     _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of,
                               ((1, True), (2, True)), False)
     out = np.zeros((1, 3))
     whole = np.ones((1,) + claims.shape[1:], np.uint8)
+    wc = claims.shape[2]
     _span_score(a[:1, :1], b[:1, :1], ra[:1, :1], rb[:1, :1], rnd[:1], _row_prefix(mask), 1,
-                claim_bits(whole), ZERO, True, 2, np.zeros((10, 3), np.uint64), out, False,
-                False)
-    assert out[0, 2] == 3 * 150  # the cell rows of centres 18, 22, 26, all 150 columns
+                claim_bits(whole), ZERO, True, 2, np.zeros((10, -(-wc // 64)), np.uint64), out,
+                False, False)
+    assert out[0, 2] == 3 * wc  # the cell rows of centres 18, 22, 26, every column
 
 
 def test_claim_bits_and_cell_words(rng):

@@ -104,8 +104,12 @@ def test_slot_cells_are_each_slots_coverage(rng):
     fg = np.ones((60, 80), np.uint8)
     scorer = SilhouetteScorer(mask, fg, 4, 2)
     shapes = GEOM.body_shapes(_states(rng, 1))
+    for v in (shapes.a, shapes.b):  # to the right: some slots in the rows' second word
+        v[..., 0] += 90.0
     cells = scorer.cells(shapes)
     assert cells.shape == (15, 60, 80) and cells.dtype == np.uint8
+    assert cells[:, :, 64:].any() and cells[:, :, :64].any()
+    assert not scorer.scratch.any()  # the scorer's scratch bits are left cleared
     for p in range(15):
         covered = np.zeros((60, 80), np.uint8)
         naive.span_score(shapes.a[p:p + 1], shapes.b[p:p + 1], shapes.ra[p:p + 1],
@@ -116,6 +120,7 @@ def test_slot_cells_are_each_slots_coverage(rng):
     # scoring every slot at once counts the union of these cells
     out = scorer.score(shapes, fg)
     assert out[0, 2] == (cells.max(axis=0) > 0).sum()
+    assert not scorer.scratch.any()
     assert _row_prefix(mask)[5, -1] == mask[5].sum()
 
 

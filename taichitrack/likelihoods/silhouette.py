@@ -100,15 +100,15 @@ def _set_cells(bits, cy, cx0, cx1):
     uint64 (``claim_bits``'s layout)."""
     w0 = cx0 >> 6
     w1 = cx1 >> 6
-    b0 = np.uint64(cx0 & 63)
-    b1 = np.uint64(cx1 & 63)
+    s0 = np.uint64(cx0 & 63)
+    s1 = np.uint64(cx1 & 63)
     if w0 == w1:
-        bits[cy, w0] |= (_ALL >> (np.uint64(63) - (b1 - b0))) << b0
+        bits[cy, w0] |= (_ALL >> (np.uint64(63) - (s1 - s0))) << s0
         return
-    bits[cy, w0] |= _ALL << b0
+    bits[cy, w0] |= _ALL << s0
     for w in range(w0 + 1, w1):
         bits[cy, w] = _ALL
-    bits[cy, w1] |= _ALL >> (np.uint64(63) - b1)
+    bits[cy, w1] |= _ALL >> (np.uint64(63) - s1)
 
 
 @njit(**INLINE)
@@ -118,7 +118,7 @@ def _popcount(x):
     x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2))
                                               & np.uint64(0x3333333333333333))
     x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
-    return int((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+    return np.int64((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
 
 
 def claim_bits(cells: np.ndarray) -> np.ndarray:
@@ -130,7 +130,7 @@ def claim_bits(cells: np.ndarray) -> np.ndarray:
     packed = np.zeros(c.shape[:-1] + (8 * nw,), np.uint8)
     packed[..., :-(-c.shape[-1] // 8)] = np.packbits(c != 0, axis=-1, bitorder="little")
     # 8 little-endian bytes are a word whose bit k is cell 64 w + k, then in native order
-    return packed.view("<u8").astype(np.uint64)
+    return packed.view("<u8").astype(np.uint64, copy=False)
 
 
 @eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, b1))
@@ -164,13 +164,15 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         cell_shift: log2 of the cell size in pixels (cells of c = 2**cell_shift px, cell
             (cy, cx) centred on pixel (cx * c + c // 2, cy * c + c // 2)).
         cells: (Hc, NW) uint64 scratch, all 0 on entry: the cells a particle covers, as
-            bit rows; cleared after each particle, so all 0 again on return, unless keep.
+            bit rows (up to bit 64 NW - 1 of a row: the claims have none set beyond their
+            Wc); cleared after each particle, so all 0 again on return, unless keep.
         out: (N, 3) float64, in place += (outside, covered, claimable cells covered).
         censor: the image's border censors the silhouette, it does not end it: a pixel
             beyond the border counts as the border pixel nearest it along its row or
             column (the mask continues as it leaves the image). False: every pixel
             beyond the border is outside the silhouette.
-        keep: leave the covered cells' bits in ``cells`` (the union over the particles).
+        keep: leave the covered cells' bits in ``cells``, for one particle (N = 1): with
+            more, each would count the cells of those before it in its rows too.
     """
     P, n = ra.shape
     H = prefix.shape[0]
