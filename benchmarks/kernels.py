@@ -48,8 +48,11 @@ def _naive():
 
 
 # -- oracles: (kernel args) -> (oracle function, its args) ------------------------------------
-def _span_args(args, threads: bool):
-    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, _cells, out = args[:13]
+def _span_args(args):
+    """The oracle's argument list for a call of either span kernel (the mask for its row
+    sums, the claims as cells; the scratch, which the oracle has no use for, left out)."""
+    a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, _scratch, out = \
+        args[:13]
     mask = np.diff(prefix, axis=1).astype(np.uint8)
     wc = -(-mask.shape[1] // (1 << shift))  # cells a row
     return (a, b, ra, rb, rnd, mask, row_step, _cells_of(claims, wc), claim_of, cover, shift,
@@ -118,8 +121,8 @@ def _oracles(nv):
         return args[2].shape[1]
 
     return {
-        "_span_score": (lambda a: (nv.span_score, _span_args(a, False)), n_span),
-        "_span_score_threads": (lambda a: (nv.span_score, _span_args(a, True)), n_span),
+        "_span_score": (lambda a: (nv.span_score, _span_args(a)), n_span),
+        "_span_score_threads": (lambda a: (nv.span_score, _span_args(a)), n_span),
         "_accel_loglik_limbs": (lambda a: (accel_limbs, a), None),
         "_torso_rotations": (lambda a: (nv.torso_rotations, a), None),
         "_upper_frames_limbs": (lambda a: (loop_limbs(upper), a), None),
