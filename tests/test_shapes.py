@@ -124,7 +124,7 @@ def test_slot_cells_are_each_slots_coverage(rng):
     assert _row_prefix(mask)[5, -1] == mask[5].sum()
 
 
-def test_scoring_takes_strided_claims_as_their_copies(rng):
+def test_scoring_takes_strided_claims_and_groups(rng):
     """The span scorer declares its claims and groups C-contiguous (taichitrack.jit): the
     scorer hands it the claims as bit rows of its own (``claim_bits``) and copies a strided
     view of the groups, rather than refuse them."""

@@ -393,8 +393,12 @@ class SilhouetteScorer:
         self.row_step = int(row_step)
         hc, wc = fg_cells.shape
         #: (T, Hc, NW) uint64 the kernels' scratch bit rows, one per thread, all 0
-        self.scratch = np.zeros((threads.count(), hc, -(-wc // 64)), np.uint64)
-        self._ones = claim_bits(np.ones((1, hc, wc), np.uint8))
+        nw = -(-wc // 64)
+        self.scratch = np.zeros((threads.count(), hc, nw), np.uint64)
+        #: (1, Hc, NW) every bit set: the claims where none are read (no coverage) or only
+        #: the covered bits are (``cells``); made on the observations' worker thread, so
+        #: with one NumPy call
+        self._ones = np.full((1, hc, nw), _ALL)
 
     def cells(self, shapes) -> np.ndarray:
         """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers."""
