@@ -73,7 +73,8 @@ def _span_subset(args, idx, threads: bool):
     return (np.ascontiguousarray(a[:, idx]), np.ascontiguousarray(b[:, idx]),
             np.ascontiguousarray(ra[:, idx]), np.ascontiguousarray(rb[:, idx]), rnd, prefix,
             row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift,
-            np.zeros_like(cells), np.zeros((len(idx), 3)), args[13], False)
+            np.zeros_like(cells), np.zeros((len(idx), 3)), args[13],
+            np.zeros((0, 1, 1), np.uint64))
 
 
 def _oracles(nv):
@@ -113,9 +114,8 @@ def _oracles(nv):
     def resample_groups(logw, u0):
         return [nv.systematic_resample(logw[k], u0[k]) for k in range(logw.shape[0])]
 
-    def limbs(R_lo, o_up, o_lo, end_lo, dims, R, t, K, a, b, ra, rb, with_upper):
-        return [nv.limb_shapes(k, R_lo[k], o_up[k], o_lo[k], end_lo[k], dims, R, t, K,
-                               with_upper) for k in range(4)]
+    def limb(limb, R_lo, o_up, o_lo, end_lo, dims, R, t, K, a, b, ra, rb, p0, with_upper, i0):
+        return nv.limb_shapes(limb, R_lo, o_up, o_lo, end_lo, dims, R, t, K, with_upper)
 
     def n_span(args):
         return args[2].shape[1]
@@ -132,7 +132,7 @@ def _oracles(nv):
         "_segments": (lambda a: (segments, a), None),
         "_project": (lambda a: (nv.project, a), None),
         "_torso_into": (lambda a: (nv.torso_shapes, a[:7]), None),
-        "_limbs_into": (lambda a: (limbs, a), None),
+        "_limb_into": (lambda a: (limb, a), None),
         "_body_into": (lambda a: (nv.body_shapes, a[:8]), None),
         "_capsules_into": (lambda a: (nv.capsule, a[:6]), None),
         "_soles": (lambda a: (nv.soles, sole(*a)), None),
@@ -150,7 +150,6 @@ BINDINGS = (
     ("taichitrack.likelihoods.silhouette", "_span_score"),
     ("taichitrack.likelihoods.silhouette", "_span_score_threads"),
     ("taichitrack.likelihoods.silhouette", "_row_prefix"),
-    ("taichitrack.likelihoods.silhouette", "_slot_cells"),
     ("taichitrack.filter.tracker", "_accel_loglik_limbs"),
     ("taichitrack.filter.tracker", "_claimable_cells"),
     ("taichitrack.filter.particles", "_systematic_resample_groups"),
@@ -161,7 +160,7 @@ BINDINGS = (
     ("taichitrack.filter.geometry", "_carry_lower"),
     ("taichitrack.filter.geometry", "_project"),
     ("taichitrack.likelihoods.shapes", "_torso_into"),
-    ("taichitrack.likelihoods.shapes", "_limbs_into"),
+    ("taichitrack.likelihoods.shapes", "_limb_into"),
     ("taichitrack.likelihoods.shapes", "_body_into"),
     ("taichitrack.likelihoods.shapes", "_carry"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
@@ -255,6 +254,11 @@ def _serial(items, fn):
         yield fn(x)
 
 
+#: the span scorer's calls that keep each slot's covered cells (``SilhouetteScorer.cells``,
+#: for the coverage's claims), filed apart: they are not the likelihood's
+SLOT_CELLS = "_span_score (slot cells)"
+
+
 def _recording(rec, name, fn):
     """``fn`` recording its calls, but not those it makes itself (``_span_score_threads``
     runs ``_span_score`` on slices of its batch, on two threads): each kernel call once."""
@@ -262,11 +266,12 @@ def _recording(rec, name, fn):
         if not rec.active() or rec.inside:
             return fn(*args)
         kept = _copies(args)
+        label = SLOT_CELLS if name == "_span_score" and args[14].shape[0] else name
         rec.inside = True
         try:
             t0 = time.perf_counter()
             out = fn(*args)
-            rec.calls.append((rec.frame, name, kept, time.perf_counter() - t0))
+            rec.calls.append((rec.frame, label, kept, time.perf_counter() - t0))
         finally:
             rec.inside = False
         return out
@@ -343,7 +348,7 @@ def _hypotheses(name, args) -> int | None:
               "_carry": lambda a: a[1].shape[0],
               "_segments": lambda a: a[0].shape[0],
               "_torso_into": lambda a: a[1].shape[0],
-              "_limbs_into": lambda a: a[2].shape[0] * a[2].shape[1],
+              "_limb_into": lambda a: a[3].shape[0],
               "_body_into": lambda a: a[1].shape[0],
               "_capsules_into": lambda a: a[0].shape[0],
               "_soles": lambda a: a[1].shape[0],
@@ -358,8 +363,9 @@ def _compare(name, calls, oracles, budget_s: float, log) -> dict:
     """Numba against the oracle on the recorded calls ``calls`` (one frame's) of a kernel."""
     import taichitrack.likelihoods.silhouette as sil
 
-    mod = next(importlib.import_module(m) for m, n in BINDINGS if n == name)
-    fn = getattr(mod, name)
+    kernel = "_span_score" if name == SLOT_CELLS else name
+    mod = next(importlib.import_module(m) for m, n in BINDINGS if n == kernel)
+    fn = getattr(mod, kernel)
     numba_s = sum(_best(fn, args, 0.05, 200) for args in calls)
     row = {"kernel": name, "calls": len(calls), "numba_s": numba_s / len(calls),
            "hypotheses": sorted({_hypotheses(name, a) for a in calls} - {None})}

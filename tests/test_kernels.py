@@ -33,6 +33,7 @@ from taichitrack.likelihoods.silhouette import (
 )
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
+NOT_KEPT = np.zeros((0, 1, 1), np.uint64)  # no particle's cells kept
 
 
 @pytest.fixture
@@ -168,7 +169,7 @@ def _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of, cases, 
         got, want = np.zeros((n, 3)), np.zeros((n, 3))
         scratch = np.zeros(bits.shape[1:], np.uint64)
         _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, bits, claim_of, cover,
-                    2, scratch, got, censor, False)
+                    2, scratch, got, censor, NOT_KEPT)
         naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, want,
                          censor=censor)
         np.testing.assert_allclose(got, want)
@@ -208,8 +209,38 @@ def test_span_score_counts_cells_across_words(rng, width):
     wc = claims.shape[2]
     _span_score(a[:1, :1], b[:1, :1], ra[:1, :1], rb[:1, :1], rnd[:1], _row_prefix(mask), 1,
                 claim_bits(whole), ZERO, True, 2, np.zeros((10, -(-wc // 64)), np.uint64), out,
-                False, False)
+                False, NOT_KEPT)
     assert out[0, 2] == 3 * wc  # the cell rows of centres 18, 22, 26, every column
+
+
+def test_span_score_keeps_each_particles_cells(rng):
+    """With ``kept``, each particle's covered cells are left in bit rows of its own (the
+    naive twin's covered cells, whatever its claims; 75 cells a row, two words), the
+    counts are those without, and the scratch is cleared after each particle all the
+    same."""
+    mask, claims, claim_of, a, b, ra, rb = _random_primitives(rng, 60, 3, 12, -10, 310, 60,
+                                                              width=300)
+    b[..., 1] += rng.uniform(-5, 65, a.shape[:2]) - a[..., 1]  # within the rows, mostly
+    a[..., 1] = b[..., 1] + rng.normal(size=a.shape[:2]) * 20
+    rnd = np.array([True, False, True])
+    bits = claim_bits(claims)
+    hc, wc = claims.shape[1:]
+    kept = np.zeros((12,) + bits.shape[1:], np.uint64)
+    scratch = np.zeros(bits.shape[1:], np.uint64)
+    got, want = np.zeros((12, 3)), np.zeros((12, 3))
+    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of, True, 2, scratch,
+                got, False, kept)
+    naive.span_score(a, b, ra, rb, rnd, mask, 2, claims, claim_of, True, 2, want)
+    np.testing.assert_allclose(got, want)
+    assert not scratch.any()
+    cells = np.unpackbits(kept.astype("<u8").view(np.uint8), axis=-1, bitorder="little")
+    assert cells[..., 64:wc].any()
+    for i in range(12):
+        covered = np.zeros((hc, wc), np.uint8)
+        naive.span_score(a[:, i:i + 1], b[:, i:i + 1], ra[:, i:i + 1], rb[:, i:i + 1], rnd,
+                         mask, 2, np.ones((1, hc, wc), np.uint8), [0], True, 2,
+                         np.zeros((1, 3)), covered=covered)
+        np.testing.assert_array_equal(cells[i, :, :wc], covered)
 
 
 def test_claim_bits_and_cell_words(rng):
@@ -250,10 +281,10 @@ def test_span_score_censored_border(rng, height):
            np.array([[3.0]]), np.array([[3.0]]), np.array([True]))
     bits = claim_bits(claims[:1])
     _span_score(*seg, _row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
-                out, True, False)
+                out, True, NOT_KEPT)
     below = np.zeros((1, 3))
     _span_score(*seg, _row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
-                below, False, False)
+                below, False, NOT_KEPT)
     assert out[0, 1] == below[0, 1] and out[0, 0] < below[0, 0]
 
 
@@ -270,7 +301,7 @@ def test_span_score_threads_match_the_serial_kernel(rng):
     want = np.zeros((n, 3))
     bits = claim_bits(claims)
     _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of, True, 2,
-                np.zeros((15, 1), np.uint64), want, False, False)
+                np.zeros((15, 1), np.uint64), want, False, NOT_KEPT)
     for n_threads, n_scratch in ((1, 1), (2, 2), (3, 3), (7, 7), (3, 2)):
         got = np.zeros((n, 3))
         scratch = np.zeros((n_scratch, 15, 1), np.uint64)
@@ -291,21 +322,23 @@ def test_span_score_counts_pixels_and_cells():
     quad = (np.array([[[8.0, 20.0]]]), np.array([[[28.0, 20.0]]]), np.array([[5.0]]),
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, True)
+    kept = np.zeros((1, 12, 1), np.uint64)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, kept)
     assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
-    assert out[0, 2] == sum(_popcount(w) for w in cells[:, 0]) == 10  # kept (keep=True)
-    cells[:] = 0
+    assert out[0, 2] == sum(_popcount(w) for w in kept[0, :, 0]) == 10  # the kept cells
+    assert not cells.any()  # the scratch cleared all the same
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
-    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out2, False, False)
+    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out2, False,
+                NOT_KEPT)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
     mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, False)
+    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, NOT_KEPT)
     assert out[0, 0] == 11 * 11
     out = np.zeros((1, 3))  # rows 0 mod 2 (cells of 4 px): 5 of its rows 15..25: 16, ..., 24
-    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, False)
+    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, NOT_KEPT)
     assert out[0, 1] == 21 * 5
 
 
@@ -325,7 +358,7 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
             out = np.zeros((1, 3))
             _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
                         np.array([[r]]), np.array([True]), _row_prefix(mask), 1, claim,
-                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, False)
+                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, NOT_KEPT)
             q = pix - (c - d)
             t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
             want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()

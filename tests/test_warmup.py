@@ -245,9 +245,8 @@ def test_the_helper_scores_defined_bodies(monkeypatch):
     """Every body the helper scores has defined values: its stand-ins are filled in, not
     left as Shapes.empty made them (uninitialised memory once sent the span scorer over
     billions of rows: the helper ran for minutes). Here Shapes.empty fills NaN, and the
-    silhouette cells and the refinement's residuals see what the helper passes them."""
+    refinement's residuals see what the helper passes them."""
     from taichitrack.filter import geometry
-    from taichitrack.likelihoods import silhouette
     from taichitrack.refine.residuals import Residuals
 
     empty, seen = geometry.Shapes.empty, []
@@ -258,17 +257,14 @@ def test_the_helper_scores_defined_bodies(monkeypatch):
             v[...] = np.nan
         return out
 
-    def spy(name):
-        def record(self, *args):
-            seen.append((name, args[-2 if name == "residuals" else 0]))
-            return {"cells": np.zeros((15, 1, 1), np.uint8), "residuals": np.zeros(1)}[name]
-        return record
+    def record(self, *args):
+        seen.append(args[-2])
+        return np.zeros(1)
 
     monkeypatch.setattr(geometry.Shapes, "empty", classmethod(nan_empty))
-    monkeypatch.setattr(silhouette.SilhouetteScorer, "cells", spy("cells"))
-    monkeypatch.setattr(Residuals, "_silhouette", spy("residuals"))
+    monkeypatch.setattr(Residuals, "_silhouette", record)
     warmup.warm()
-    assert sorted(name for name, _ in seen) == ["cells", "residuals"]
-    for _, shapes in seen:
+    assert len(seen) == 1
+    for shapes in seen:
         for v in (shapes.a, shapes.b, shapes.ra, shapes.rb):
             assert np.isfinite(v).all()

@@ -182,8 +182,10 @@ class PartGeometry:
         capsule, and the hand or foot. R_lo (4, N, 3, 3) lower-segment frames; o_up, o_lo,
         end_lo (4, N, 3) the proximal joints, elbows/knees and wrists/ankles (world m)."""
         out = Shapes.empty([True] * (3 if with_upper else 2), 4 * o_lo.shape[1])
-        S._limbs_into(R_lo, o_up, o_lo, end_lo, self.dims, *self._cam, out.a, out.b, out.ra,
-                      out.rb, with_upper)
+        n = o_lo.shape[1]
+        for li in range(4):
+            S._limb_into(li, R_lo[li], o_up[li], o_lo[li], end_lo[li], self.dims, *self._cam,
+                         out.a, out.b, out.ra, out.rb, 0, with_upper, li * n)
         return out
 
     def limbs_upper_capsules(self, o: np.ndarray, end: np.ndarray) -> Shapes:

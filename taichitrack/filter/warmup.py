@@ -42,7 +42,6 @@ LATE = (
     ("taichitrack.likelihoods.silhouette", "_project"),
     ("taichitrack.body.kernels", "_lower_frames_limbs"),
     ("taichitrack.likelihoods.shapes", "_capsules_into"),
-    ("taichitrack.likelihoods.shapes", "_limbs_into"),
     ("taichitrack.likelihoods.shapes", "_limb_into"),
     ("taichitrack.body.kernels", "_carry_lower"),
     ("taichitrack.body.kernels", "_upper_frames_limbs"),
@@ -54,7 +53,6 @@ LATE = (
     ("taichitrack.likelihoods.accel", "_accel_loglik_limbs"),
     ("taichitrack.filter.particles", "_reflect_into"),
     ("taichitrack.likelihoods.silhouette", "_row_prefix"),
-    ("taichitrack.likelihoods.silhouette", "_slot_cells"),
     ("taichitrack.refine.residuals", "_outside_distance"),
     ("taichitrack.refine.residuals", "_cover_distance"),
 )
@@ -244,15 +242,12 @@ def steps(n: int = 8) -> list:
         extent_loglik(empty, np.zeros((n, 2)), np.ones(n), geom.soles(seg_R, seg_end), 4.0,
                       8.0)
 
-    def slot_cells():
-        declared(silhouette._span_score)  # compiled by the tracker at import: by now cached
-        silhouette.SilhouetteScorer(mask, fg, cell, 1).cells(_one_body())
 
     return [
         ("_project", lambda: geom.project(np.zeros((4, 3)))),
         ("_lower_frames_limbs", lower_frames),
         ("_capsules_into", lambda: geom.limbs_upper_capsules(o4, o4 + 0.3)),
-        ("_limbs_into", lambda: geom.limbs_shapes(R4, o4, o4 + 0.3, o4 + 0.6)),
+        ("_limb_into", lambda: geom.limbs_shapes(R4, o4, o4 + 0.3, o4 + 0.6)),
         ("_carry_lower", lambda: geom.carried_lower(R4, o4, pose)),
         ("_upper_frames_limbs", upper_frames),
         ("_systematic_resample_groups", lambda: resample(rng.normal(size=(4, n)),
@@ -263,7 +258,7 @@ def steps(n: int = 8) -> list:
         ("_accel_loglik_limbs", lambda: tracker._accel_limbs(_UPPER, R4, o4, obs, False)),
         ("_reflect_into", lambda: propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso,
                                             rng)),
-        ("_row_prefix", slot_cells),
+        ("_row_prefix", lambda: silhouette._row_prefix(mask)),
         ("_outside_distance", lambda: _silhouette_residuals(model, geom)),
     ]
 

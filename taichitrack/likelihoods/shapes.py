@@ -140,17 +140,6 @@ def _limb_into(limb, R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb
                           dims[FOOT_RADIUS], R_cw, t_cw, K, a, b, ra, rb, p + 1, i)
 
 
-@njit(**JIT)
-def _limbs_into(R_lo, o_up, o_lo, end_lo, dims, R_cw, t_cw, K, a, b, ra, rb, with_upper):
-    """``_limb_into`` of the four limbs (inputs (4, N, ...)) side by side: limb l's
-    hypothesis i in slot column l * N + i."""
-    n = o_lo.shape[1]
-    p0 = np.int64(0)  # not the literal 0: _limb_into compiles once, for this and _body_into
-    for limb in range(4):
-        _limb_into(limb, R_lo[limb], o_up[limb], o_lo[limb], end_lo[limb], dims, R_cw, t_cw,
-                   K, a, b, ra, rb, p0, with_upper, limb * n)
-
-
 def _body_into(seg_R, seg_o, seg_end, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb):
     """All 15 slots (BODY_SLOTS, in the order of filter.geometry.shape_index) of N whole
     bodies given their segment frames seg_R (N, 9, 3, 3), origins and ends (N, 9, 3).

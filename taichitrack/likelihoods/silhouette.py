@@ -55,7 +55,7 @@ def _edges(qx, qy, ylo, yhi, x0, y0, sl):
             sl[e] = (xb - xa) / (yb - ya)
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
     """Row section [lo, hi] of one primitive on the horizontal line at height y (px): the
     hull of the sections of its quad (edges from ``_edges``) and, with round ends, of its
@@ -73,7 +73,7 @@ def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
     return lo, hi
 
 
-@njit(**JIT)
+@njit(**INLINE)
 def _with_disc(y, cx, cy, r, lo, hi):
     """[lo, hi] widened by the section of the disc (centre cx, cy; radius r px) at row y."""
     d = y - cy
@@ -133,9 +133,9 @@ def claim_bits(cells: np.ndarray) -> np.ndarray:
     return packed.view("<u8").astype(np.uint64, copy=False)
 
 
-@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, b1))
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, cells, out, censor, keep):
+                cell_shift, cells, out, censor, kept):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -165,16 +165,18 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             (cy, cx) centred on pixel (cx * c + c // 2, cy * c + c // 2)).
         cells: (Hc, NW) uint64 scratch, all 0 on entry: the cells a particle covers, as
             bit rows (up to bit 64 NW - 1 of a row: the claims have none set beyond their
-            Wc); cleared after each particle, so all 0 again on return, unless keep.
+            Wc); cleared after each particle, so all 0 again on return.
         out: (N, 3) float64, in place += (outside, covered, claimable cells covered).
         censor: the image's border censors the silhouette, it does not end it: a pixel
             beyond the border counts as the border pixel nearest it along its row or
             column (the mask continues as it leaves the image). False: every pixel
             beyond the border is outside the silhouette.
-        keep: leave the covered cells' bits in ``cells``, for one particle (N = 1): with
-            more, each would count the cells of those before it in its rows too.
+        kept: (N, Hc, NW) uint64, all 0 on entry: each particle's covered cells, as
+            ``cells`` held them before clearing (bits up to 64 NW - 1 of a row, beyond
+            Wc too); shape (0, Hc, NW): not kept.
     """
     P, n = ra.shape
+    keep = kept.shape[0] > 0
     H = prefix.shape[0]
     W = prefix.shape[1] - 1
     Hc = cells.shape[0]
@@ -294,8 +296,9 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                     v = cells[cy, w]
                     if v != 0:
                         hit += _popcount(v & claim[cy, w])
-                        if not keep:
-                            cells[cy, w] = 0
+                        if keep:
+                            kept[i, cy, w] = v
+                        cells[cy, w] = 0
             out[i, 2] += hit
 
 
@@ -310,31 +313,10 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, clai
     def part(k, i0, i1):
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
                     row_step, claims, claim_of[i0:i1], cover, cell_shift, cells[k], out[i0:i1],
-                    censor, False)
+                    censor, _NOT_KEPT)
 
     rows = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
     threads.split(ra.shape[1], part, _THREADED_FROM // 2, cells.shape[0], rows)
-
-
-@njit(**JIT)
-def _slot_cells(a, b, ra, rb, round_ends, prefix, cell_shift, bits, ones, zero, out, cells):
-    """The cells each of P slots of hypothesis 0 covers, one slot at a time.
-
-    Args: a, b, ra, rb, round_ends, prefix, cell_shift as ``_span_score``; bits: (Hc, NW)
-    uint64 scratch, all 0 (so again on return); ones: (1, Hc, NW) uint64 claims, zero: (1,)
-    int64 0, out: (1, 3) float64 scratch (the caller's: an array made here would compile a
-    function of its own for each kind); cells: (P, Hc, Wc) uint8 output, 1 = covered.
-    """
-    P = ra.shape[0]
-    for p in range(P):
-        _span_score(a[p:p + 1, 0:1], b[p:p + 1, 0:1], ra[p:p + 1, 0:1], rb[p:p + 1, 0:1],
-                    round_ends[p:p + 1], prefix, 1, ones, zero, True, cell_shift, bits, out,
-                    False, True)
-        for y in range(cells.shape[1]):
-            for x in range(cells.shape[2]):
-                cells[p, y, x] = (bits[y, x >> 6] >> np.uint64(x & 63)) & np.uint64(1)
-            for w in range(bits.shape[1]):
-                bits[y, w] = 0
 
 
 @njit(**JIT)
@@ -401,11 +383,29 @@ class SilhouetteScorer:
         self._ones = np.full((1, hc, nw), _ALL)
 
     def cells(self, shapes) -> np.ndarray:
-        """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers."""
-        out = np.empty((shapes.ra.shape[0],) + self.fg.shape, np.uint8)
-        _slot_cells(shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
-                    self.shift, self.scratch[0], self._ones, _ZERO, np.zeros((1, 3)), out)
-        return out
+        """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers.
+
+        The P slots are scored as P hypotheses of one primitive each (one call for the
+        flat-ended slots, one for the round: round_ends is per primitive), their covered
+        cells kept as bit rows and unpacked here (a kernel of its own would compile the
+        whole scorer into it again: 0.7 s of compile work on a cold start)."""
+        hc, wc = self.fg.shape
+        kept = np.zeros((shapes.ra.shape[0],) + self.scratch.shape[1:], np.uint64)
+        ends = np.asarray(shapes.round_ends, bool)
+        for rnd in (False, True):
+            slots = np.flatnonzero(ends == rnd)
+            if slots.size:
+                part = np.zeros((slots.size,) + kept.shape[1:], np.uint64)
+                _span_score(shapes.a[slots, 0][None], shapes.b[slots, 0][None],
+                            shapes.ra[slots, 0][None], shapes.rb[slots, 0][None],
+                            ends[slots[:1]], self.prefix, 1, self._ones,
+                            np.zeros(slots.size, np.int64), True, self.shift, self.scratch[0],
+                            np.zeros((slots.size, 3)), False, part)
+                kept[slots] = part
+        # bit k of word w (little-endian bytes) is cell 64 w + k of its row
+        bits = np.unpackbits(kept.astype("<u8", copy=False).view(np.uint8), axis=-1,
+                             bitorder="little")
+        return bits[..., :wc]
 
     def score(self, shapes, claims: np.ndarray | None = None,
               claim_of: np.ndarray | None = None) -> np.ndarray:
@@ -431,11 +431,12 @@ class SilhouetteScorer:
         if n >= _THREADED_FROM and self.scratch.shape[0] > 1:
             _span_score_threads(*args, self.scratch, out, self.censor)
         else:
-            _span_score(*args, self.scratch[0], out, self.censor, False)
+            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT)
         return out
 
 
-_ZERO = np.zeros(1, np.int64)  # the group of a single hypothesis
+#: ``_span_score``'s kept cells when none are kept
+_NOT_KEPT = np.zeros((0, 1, 1), np.uint64)
 
 #: hypotheses per call from which the scoring is split across threads (below, handing a
 #: slice to another thread costs more than it saves)
