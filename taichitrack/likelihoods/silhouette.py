@@ -385,27 +385,29 @@ class SilhouetteScorer:
     def cells(self, shapes) -> np.ndarray:
         """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers.
 
-        The P slots are scored as P hypotheses of one primitive each (one call for the
-        flat-ended slots, one for the round: round_ends is per primitive), their covered
-        cells kept as bit rows and unpacked here (a kernel of its own would compile the
-        whole scorer into it again: 0.7 s of compile work on a cold start)."""
-        hc, wc = self.fg.shape
+        The P slots are scored as P hypotheses of one round-ended primitive each, then the
+        flat-ended ones again one by one (round_ends is per primitive), their covered cells
+        kept as bit rows and unpacked here (a kernel of its own would compile the whole
+        scorer into it again: 0.7 s of compile work on a cold start)."""
         kept = np.zeros((shapes.ra.shape[0],) + self.scratch.shape[1:], np.uint64)
-        ends = np.asarray(shapes.round_ends, bool)
-        for rnd in (False, True):
-            slots = np.flatnonzero(ends == rnd)
-            if slots.size:
-                part = np.zeros((slots.size,) + kept.shape[1:], np.uint64)
-                _span_score(shapes.a[slots, 0][None], shapes.b[slots, 0][None],
-                            shapes.ra[slots, 0][None], shapes.rb[slots, 0][None],
-                            ends[slots[:1]], self.prefix, 1, self._ones,
-                            np.zeros(slots.size, np.int64), True, self.shift, self.scratch[0],
-                            np.zeros((slots.size, 3)), False, part)
-                kept[slots] = part
-        # bit k of word w (little-endian bytes) is cell 64 w + k of its row
-        bits = np.unpackbits(kept.astype("<u8", copy=False).view(np.uint8), axis=-1,
+        self._keep(shapes, slice(None), _ROUND, kept)
+        for p in np.flatnonzero(~np.asarray(shapes.round_ends, bool)):
+            kept[p] = 0
+            self._keep(shapes, slice(p, p + 1), _FLAT, kept[p:p + 1])
+        # bit k of word w (little-endian bytes) is cell 64 w + k of its row (unpacked
+        # flat: along the last axis of three NumPy takes 2.5 times as long)
+        bits = np.unpackbits(kept.astype("<u8", copy=False).view(np.uint8).reshape(-1),
                              bitorder="little")
-        return bits[..., :wc]
+        return bits.reshape(kept.shape[:2] + (-1,))[..., :self.fg.shape[1]]
+
+    def _keep(self, shapes, slots, ends, kept):
+        """Hypothesis 0's slots ``slots`` (a slice) as hypotheses of one primitive each, of
+        round or flat ``ends`` (1,): their covered cells into ``kept`` (k, Hc, NW), all 0."""
+        k = kept.shape[0]
+        _span_score(shapes.a[slots].transpose(1, 0, 2), shapes.b[slots].transpose(1, 0, 2),
+                    shapes.ra[slots].T, shapes.rb[slots].T, ends, self.prefix, 1, self._ones,
+                    np.zeros(k, np.int64), True, self.shift, self.scratch[0], np.zeros((k, 3)),
+                    False, kept)
 
     def score(self, shapes, claims: np.ndarray | None = None,
               claim_of: np.ndarray | None = None) -> np.ndarray:
@@ -437,6 +439,8 @@ class SilhouetteScorer:
 
 #: ``_span_score``'s kept cells when none are kept
 _NOT_KEPT = np.zeros((0, 1, 1), np.uint64)
+#: round_ends of one round-ended or flat-ended primitive (``SilhouetteScorer.cells``)
+_ROUND, _FLAT = np.array([True]), np.array([False])
 
 #: hypotheses per call from which the scoring is split across threads (below, handing a
 #: slice to another thread costs more than it saves)
