@@ -700,6 +700,74 @@ def test_subprocess_simulate_refuses_existing(session):
     assert sha256(session) == before
 
 
+def test_subprocess_output_is_whole_through_a_pipe(tracked, tmp_path):
+    """The command ends without Python's teardown (``taichitrack.cli.run``): what it wrote
+    to a pipe arrives whole, the same as to a file, and the exit code is main's."""
+    out = tmp_path / "a.csv"
+    p = run_cli("export", tracked, "--csv", "-")
+    assert p.returncode == 0, p.stderr
+    assert ok("export", tracked, "--csv", out) and p.stdout == out.read_text()
+    assert len(p.stdout.splitlines()) == N_FRAMES + 1
+    assert run_cli("--version").stdout.startswith("taichitrack, version")
+
+
+class _Exited(Exception):
+    pass
+
+
+@pytest.mark.parametrize("end, code, said", [(None, 0, ""), (0, 0, ""), (3, 3, ""),
+                                             ("stopped", 1, "stopped\n")])
+def test_run_ends_with_mains_exit_code(monkeypatch, capsys, end, code, said):
+    """``run`` runs the exit handlers, then ends the process with main's exit code (a
+    message for one prints it and exits 1, as Python does)."""
+    import atexit
+
+    import taichitrack.cli as cli
+
+    handlers = []
+
+    def fake_main():
+        print("result")
+        if end is not None:
+            raise SystemExit(end)
+
+    def fake_exit(c):
+        raise _Exited(c)
+
+    monkeypatch.setattr(cli, "main", fake_main)
+    monkeypatch.setattr(atexit, "_run_exitfuncs", lambda: handlers.append(1))
+    monkeypatch.setattr(cli.os, "_exit", fake_exit)
+    with pytest.raises(_Exited) as got:
+        cli.run()
+    assert got.value.args == (code,) and handlers == [1]
+    out = capsys.readouterr()
+    assert out.out == "result\n" and out.err == said
+
+
+def test_run_exits_as_usual_while_a_thread_runs(monkeypatch):
+    """A thread that is not a daemon still running: the usual exit (``sys.exit``), which
+    waits for it, rather than cutting it off."""
+    import threading
+
+    import taichitrack.cli as cli
+
+    def fake_exit(c):
+        raise AssertionError("os._exit with a thread still running")
+
+    monkeypatch.setattr(cli, "main", lambda: None)
+    monkeypatch.setattr(cli.os, "_exit", fake_exit)
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait)
+    worker.start()
+    try:
+        with pytest.raises(SystemExit) as got:
+            cli.run()
+        assert got.value.code == 0
+    finally:
+        stop.set()
+        worker.join()
+
+
 def test_subprocess_export_to_a_closed_pipe(tracked):
     """``taichitrack export S --csv - | head -0``: the reader is gone; no traceback."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))

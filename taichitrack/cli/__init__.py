@@ -7,6 +7,11 @@ line on stderr and a non-zero exit code. Results go to stdout only where asked (
 
 from __future__ import annotations
 
+import atexit
+import os
+import sys
+import threading
+
 import click
 
 from .. import __version__
@@ -23,3 +28,39 @@ for _command in (sessions.simulate, sessions.import_, tracking.track, tracking.e
                  tracking.evaluate, tracking.info, capture.record, capture.repair,
                  calibrate.calibrate, visualise.render, visualise.plot, visualise.report):
     main.add_command(_command)
+
+
+def run() -> None:
+    """The ``taichitrack`` console command: :func:`main`, then out without the interpreter's
+    teardown.
+
+    By the time ``main`` ends, every command has closed its files, stopped its threads and
+    its helper process and removed its temporary files. What is left is Python's teardown,
+    which with Numba's kernels loaded takes 0.15 s (0.4 s after a cold start's compiling:
+    LLVM freeing its code). So the exit handlers run (``atexit``), the streams are flushed
+    and the process ends with main's exit code (``os._exit``). Where a thread that is not a
+    daemon is still running, or this Python has no ``atexit._run_exitfuncs``, it exits as
+    usual. Tests and library callers use ``main``, which never ends the process this way.
+    """
+    try:
+        main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # SystemExit("message"): Python prints it, exit 1
+        print(code, file=sys.stderr)
+        code = 1
+    others = [t for t in threading.enumerate()
+              if t is not threading.current_thread() and not t.daemon and t.is_alive()]
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    if others or run_exit_handlers is None:
+        sys.exit(code)
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a reader that went away, a closed stream
+            pass
+    os._exit(code)
