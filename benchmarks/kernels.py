@@ -51,18 +51,14 @@ def _naive():
 def _span_args(args):
     """The oracle's argument list for a call of either span kernel (the mask for its row
     sums, the claims as cells; the scratch, which the oracle has no use for, left out)."""
+    from taichitrack.likelihoods.silhouette import unpack_cells
+
     a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, _scratch, out = \
         args[:13]
     mask = np.diff(prefix, axis=1).astype(np.uint8)
     wc = -(-mask.shape[1] // (1 << shift))  # cells a row
-    return (a, b, ra, rb, rnd, mask, row_step, _cells_of(claims, wc), claim_of, cover, shift,
+    return (a, b, ra, rb, rnd, mask, row_step, unpack_cells(claims, wc), claim_of, cover, shift,
             out, *args[13:14])  # the censor flag
-
-
-def _cells_of(bits, wc: int) -> np.ndarray:
-    """(G, Hc, NW) uint64 bit rows (likelihoods.silhouette.claim_bits) -> (G, Hc, wc) uint8."""
-    words = bits.astype("<u8").view(np.uint8)
-    return np.unpackbits(words, axis=-1, bitorder="little")[..., :wc]
 
 
 def _span_subset(args, idx, threads: bool):
@@ -117,6 +113,14 @@ def _oracles(nv):
     def limb(limb, R_lo, o_up, o_lo, end_lo, dims, R, t, K, a, b, ra, rb, p0, with_upper, i0):
         return nv.limb_shapes(limb, R_lo, o_up, o_lo, end_lo, dims, R, t, K, with_upper)
 
+    def claimable(fg_bits, cell_bits, lo, hi, centres, cx, cy, r2, _out):
+        from taichitrack.likelihoods.silhouette import unpack_cells
+
+        wc = centres.shape[1]
+        cells = unpack_cells(cell_bits, wc).astype(np.int16)
+        return (unpack_cells(fg_bits, wc), cells, cells.sum(axis=0), lo, hi, centres, cx, cy,
+                r2)
+
     def n_span(args):
         return args[2].shape[1]
 
@@ -136,7 +140,7 @@ def _oracles(nv):
         "_body_into": (lambda a: (nv.body_shapes, a[:8]), None),
         "_capsules_into": (lambda a: (nv.capsule, a[:6]), None),
         "_soles": (lambda a: (nv.soles, sole(*a)), None),
-        "_claimable_cells": (lambda a: (nv.claimable_cells, a[:9]), None),
+        "_claimable_cells": (lambda a: (nv.claimable_cells, claimable(*a)), None),
         "_systematic_resample_groups": (lambda a: (resample_groups, a[:2]), None),
         "_reflect_into": (lambda a: (nv.reflect_into, a), None),
         "_row_prefix": (lambda a: (nv.row_prefix, a), None),

@@ -30,6 +30,7 @@ from taichitrack.likelihoods.silhouette import (
     _span_score,
     _span_score_threads,
     claim_bits,
+    unpack_cells,
 )
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
@@ -366,17 +367,22 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
 
 
 def test_claimable_cells(rng):
-    fg = (rng.random((15, 20)) > 0.3).astype(np.uint8)
-    cells = (rng.random((6, 15, 20)) > 0.8).astype(np.int16)
-    count = cells.sum(axis=0)
-    ys, xs = np.mgrid[0:15, 0:20]
+    """As bit rows, against the naive twin on cells; 75 cells a row (two words)."""
+    fg = (rng.random((15, 75)) > 0.3).astype(np.uint8)
+    cells = (rng.random((6, 15, 75)) > 0.8).astype(np.int16)
+    ys, xs = np.mgrid[0:15, 0:75]
     centres = np.stack([xs * 4 + 2, ys * 4 + 2], axis=-1).astype(float)
-    for lo, hi, r2 in ((0, 6, -1.0), (2, 4, -1.0), (1, 2, 300.0), (3, 6, 0.0)):
-        got = np.empty((15, 20), np.uint8)
-        _claimable_cells(fg, cells, count, lo, hi, centres, 30.0, 21.0, r2, got)
-        want = naive.claimable_cells(fg, cells, count, lo, hi, centres, 30.0, 21.0, r2)
-        np.testing.assert_array_equal(got, want)
-    assert want.sum() == 0 and got.sum() == 0  # r2 = 0: only a cell exactly at the centre
+    fg_bits, cell_bits = claim_bits(fg[None])[0], claim_bits(cells)
+    cell_bits[:, :, 1] |= np.uint64(1) << np.uint64(63)  # beyond Wc: left out by fg's bits
+    for lo, hi, r2, cx in ((0, 6, -1.0, 30.0), (2, 4, -1.0, 30.0), (1, 2, 300.0, 30.0),
+                           (1, 2, 900.0, 250.0), (3, 6, 0.0, 30.0)):
+        got = np.empty((15, 2), np.uint64)
+        n = _claimable_cells(fg_bits, cell_bits, lo, hi, centres, cx, 21.0, r2, got)
+        want = naive.claimable_cells(fg, cells, cells.sum(axis=0), lo, hi, centres, cx, 21.0,
+                                     r2)
+        np.testing.assert_array_equal(unpack_cells(got, 75), want)
+        assert n == want.sum() and not (got[:, 1] >> np.uint64(11)).any()
+    assert n == 0  # r2 = 0: only a cell exactly at the centre
 
 
 def _resampled(lw, u0):

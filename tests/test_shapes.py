@@ -10,7 +10,12 @@ from taichitrack.body.model import BodyModel
 from taichitrack.body.subject import Subject
 from taichitrack.filter.geometry import PartGeometry
 from taichitrack.likelihoods import shapes as S
-from taichitrack.likelihoods.silhouette import SilhouetteScorer, _row_prefix
+from taichitrack.likelihoods.silhouette import (
+    SilhouetteScorer,
+    _row_prefix,
+    claim_bits,
+    unpack_cells,
+)
 
 CAM = look_at_camera((3.3, 0.0, 1.15), (0.0, 0.0, 0.95))
 MODEL = BodyModel(Subject())
@@ -106,8 +111,9 @@ def test_slot_cells_are_each_slots_coverage(rng):
     shapes = GEOM.body_shapes(_states(rng, 1))
     for v in (shapes.a, shapes.b):  # to the right: some slots in the rows' second word
         v[..., 0] += 90.0
-    cells = scorer.cells(shapes)
-    assert cells.shape == (15, 60, 80) and cells.dtype == np.uint8
+    bits = scorer.cells(shapes)
+    assert bits.shape == (15, 60, 2) and bits.dtype == np.uint64  # bit rows
+    cells = unpack_cells(bits, 80)
     assert cells[:, :, 64:].any() and cells[:, :, :64].any()
     assert not scorer.scratch.any()  # the scorer's scratch bits are left cleared
     for p in range(15):
@@ -121,6 +127,9 @@ def test_slot_cells_are_each_slots_coverage(rng):
     out = scorer.score(shapes, fg)
     assert out[0, 2] == (cells.max(axis=0) > 0).sum()
     assert not scorer.scratch.any()
+    # claims given as bit rows count the same
+    np.testing.assert_array_equal(scorer.score(shapes, scorer.fg_bits[None]), out)
+    np.testing.assert_array_equal(scorer.fg_bits, claim_bits(fg[None])[0])
     assert _row_prefix(mask)[5, -1] == mask[5].sum()
 
 

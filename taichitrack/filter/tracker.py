@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from ..body.limits import aligned, nearer_limits
+from ..body.limits import _sum3, aligned, nearer_limits
 from ..body.model import LOWER_PART, TORSO_LIMITS, UPPER_PART, BodyModel, standing
 from ..likelihoods.accel import G, _accel_loglik_limbs
 from ..likelihoods.extent import extent_loglik
@@ -125,14 +125,18 @@ class Tracker:
     def _silhouette(self, shapes: Shapes, obs: FrameInput, claims=None,
                     claim_of=None) -> np.ndarray:
         """Eq 16 (predicted pixels outside the silhouette) and, given the claimable cells
-        (one (Hc, Wc) set, or (G, Hc, Wc) with claim_of (N,) the set of each hypothesis),
-        the coverage term (claimable silhouette cells the hypothesis leaves unexplained)."""
-        out = obs.sil.score(shapes, claims, claim_of)
+        (``_claims``: G sets as bit rows and their counts, claim_of (N,) the set of each
+        hypothesis, None with one set), the coverage term (claimable silhouette cells the
+        hypothesis leaves unexplained)."""
+        if claims is None:
+            out = obs.sil.score(shapes)
+        else:
+            bits, counts = claims
+            out = obs.sil.score(shapes, bits, claim_of)
         frac = out[:, 0] / out[:, 1]
         ll = -(frac * frac) * self.inv_2var_s
         if claims is not None:
-            sets = claims.reshape((-1,) + claims.shape[-2:])
-            n_claim = sets.sum(axis=(1, 2))[claim_of if claim_of is not None else 0]
+            n_claim = counts[claim_of if claim_of is not None else 0]
             miss = 1.0 - out[:, 2] / np.maximum(n_claim, 1)
             ll -= np.where(n_claim >= 4, miss * miss, 0.0) * self.inv_2var_c
         return ll
@@ -172,16 +176,18 @@ class Tracker:
         return -(d * d) * self.inv_2var_st
 
     def _claims(self, obs: FrameInput, context: _Context, slots, centres=None, radii=None):
-        """(G, Hc, Wc) uint8: per group, the silhouette cells that no shape of the current
-        estimate outside the group's own slots slots[g] = (first, stop) explains,
-        optionally within radii[g] px of centres[g] (px)."""
-        out = np.empty((len(slots),) + obs.sil.fg.shape, np.uint8)
+        """Per group, the silhouette cells that no shape of the current estimate outside the
+        group's own slots slots[g] = (first, stop) explains, optionally within radii[g] px
+        of centres[g] (px): (G, Hc, NW) uint64 bit rows and (G,) int64 their counts."""
+        fg = obs.sil.fg_bits
+        out = np.empty((len(slots),) + fg.shape, np.uint64)
+        counts = np.empty(len(slots), np.int64)
         for k, (lo, hi) in enumerate(slots):
             cx, cy, r2 = ((0.0, 0.0, -1.0) if centres is None else
                           (centres[k, 0], centres[k, 1], radii[k] ** 2))
-            _claimable_cells(obs.sil.fg, context.cells, context.count, lo, hi,
-                             obs.cell_centres, float(cx), float(cy), float(r2), out[k])
-        return out
+            counts[k] = _claimable_cells(fg, context.cells, lo, hi, obs.cell_centres, float(cx),
+                                         float(cy), float(r2), out[k])
+        return out, counts
 
     def _accel_limbs(self, parts, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
         """(4, N) accelerometer log-likelihood of the limbs' segments ``parts`` (4,) with
@@ -340,7 +346,7 @@ class Tracker:
         if s.param_prior > 0:  # measurement uncertainty around the initial estimate
             dz = (U[:, :, 3:] - self.params0[:, None]) / (s.param_prior
                                                           * self.params_scale[:, None])
-            ll -= 0.5 * (dz * dz).sum(axis=2)
+            ll -= 0.5 * _sum3(dz * dz)  # the same sums, without a reduction's overhead
         xu, b = self._upper_estimate(U, ll)
         ang = est[6:26].reshape(4, 5)
         ang[:, :3] = xu[:, :3]
@@ -426,12 +432,10 @@ class _Context:
 
     def __init__(self, scorer, shapes: Shapes):
         self.scorer = scorer
-        self.cells = scorer.cells(shapes).astype(np.int16)
-        self.count = self.cells.sum(axis=0)
+        #: (15, Hc, NW) uint64 bit rows: the cells each slot covers
+        self.cells = scorer.cells(shapes)
 
     def set_slots(self, slots, shapes: Shapes):
         """Replace slots ``slots`` (a list or slice) by the slots of ``shapes`` (one
         hypothesis), in order."""
-        new = self.scorer.cells(shapes).astype(np.int16)
-        self.count += (new - self.cells[slots]).sum(axis=0)
-        self.cells[slots] = new
+        self.cells[slots] = self.scorer.cells(shapes)

@@ -217,7 +217,8 @@ def steps(n: int = 8) -> list:
     fg = np.zeros((-(-cam.height // cell), -(-cam.width // cell)), np.uint8)
     f = np.zeros((9, 3))
     f[:, 2] = G
-    obs = FrameInput(SimpleNamespace(fg=fg), np.zeros(fg.shape + (2,)), f,
+    fg_bits = silhouette.claim_bits(fg[None])[0]
+    obs = FrameInput(SimpleNamespace(fg=fg, fg_bits=fg_bits), np.zeros(fg.shape + (2,)), f,
                      np.zeros((9, 3), np.int8), np.zeros((9, 3)), np.ones(9, bool))
     seg_R, seg_end = eye9[None].repeat(n, axis=0), np.zeros((n, 9, 3))
 
@@ -231,8 +232,8 @@ def steps(n: int = 8) -> list:
         geom.upper_frames(np.eye(3), np.array([0.0, 0.0, 1.0]), p_upper)
 
     def claims():
-        cells = np.zeros((len(ROUND_BODY),) + fg.shape, np.int16)
-        tracker._claims(obs, SimpleNamespace(cells=cells, count=cells.sum(axis=0)), [(0, 3)])
+        cells = np.zeros((len(ROUND_BODY),) + fg_bits.shape, np.uint64)
+        tracker._claims(obs, SimpleNamespace(cells=cells), [(0, 3)])
 
     def extent():
         # an empty frame's edges (likelihoods.extent.SilhouetteExtent, whose kernel the

@@ -320,33 +320,48 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, clai
 
 
 @njit(**JIT)
-def _claimable_cells(fg, cells, count, lo, hi, centres, cx, cy, r2, out):
-    """The cells a part may explain: observed foreground that no shape outside the part's
-    own slots covers, optionally near where the part can reach.
+def _claimable_cells(fg, cells, lo, hi, centres, cx, cy, r2, out):
+    """The cells a part may explain, as bit rows: observed foreground that no shape
+    outside the part's own slots covers, optionally near where the part can reach.
 
     Args:
-        fg: (Hc, Wc) uint8 observed foreground cells. cells: (P, Hc, Wc) int16 the cells
-            each slot of the current estimate covers; count: (Hc, Wc) their sum over P.
+        fg: (Hc, NW) uint64 bit rows (``claim_bits``) of the observed foreground cells.
+        cells: (P, Hc, NW) uint64 the cells each slot of the current estimate covers
+            (``SilhouetteScorer.cells``).
         lo, hi: the part's own slots lo..hi-1. centres: (Hc, Wc, 2) cell centres, px.
         cx, cy, r2: keep only cells within sqrt(r2) px of (cx, cy); r2 < 0: everywhere.
-        out: (Hc, Wc) uint8 output, 1 = claimable.
+        out: (Hc, NW) uint64 output, a set bit = claimable.
+    Returns:
+        the number of claimable cells.
     """
-    Hc, Wc = fg.shape
+    Hc, nw = fg.shape
+    n = 0
     for y in range(Hc):
-        for x in range(Wc):
-            v = 0
-            if fg[y, x] != 0:
-                own = 0
-                for k in range(lo, hi):
-                    own += cells[k, y, x]
-                if count[y, x] == own:
-                    v = 1
-                    if r2 >= 0.0:
-                        dx = centres[y, x, 0] - cx
-                        dy = centres[y, x, 1] - cy
+        for w in range(nw):
+            v = fg[y, w]
+            if v != 0:
+                for k in range(cells.shape[0]):
+                    if k < lo or k >= hi:
+                        v &= ~cells[k, y, w]
+            if v != 0 and r2 >= 0.0:
+                for j in range(64):
+                    bit = np.uint64(1) << np.uint64(j)
+                    if v & bit:
+                        dx = centres[y, 64 * w + j, 0] - cx
+                        dy = centres[y, 64 * w + j, 1] - cy
                         if dx * dx + dy * dy > r2:
-                            v = 0
-            out[y, x] = v
+                            v &= ~bit
+            out[y, w] = v
+            n += _popcount(v)
+    return n
+
+
+def unpack_cells(bits: np.ndarray, wc: int) -> np.ndarray:
+    """(..., Hc, NW) uint64 bit rows (``claim_bits``'s layout) -> (..., Hc, wc) uint8 cells,
+    1 = set (``claim_bits`` undone)."""
+    b = np.ascontiguousarray(bits).astype("<u8", copy=False)
+    flat = np.unpackbits(b.view(np.uint8).reshape(-1), bitorder="little")  # flat: faster
+    return flat.reshape(b.shape[:-1] + (-1,))[..., :wc]
 
 
 class SilhouetteScorer:
@@ -367,6 +382,8 @@ class SilhouetteScorer:
         self.censor = bool(censor)
         self.prefix = _row_prefix(mask)
         self.fg = fg_cells
+        #: (Hc, NW) uint64 the foreground cells as bit rows (``claim_bits``)
+        self.fg_bits = claim_bits(fg_cells[None])[0]
         self.shift = int(np.log2(cell))
         if 1 << self.shift != cell:
             raise ValueError(f"Expected a power-of-2 cell size, got {cell}")
@@ -383,22 +400,19 @@ class SilhouetteScorer:
         self._ones = np.full((1, hc, nw), _ALL)
 
     def cells(self, shapes) -> np.ndarray:
-        """(P, Hc, Wc) uint8: the cells each slot of one hypothesis (N = 1) covers.
+        """(P, Hc, NW) uint64 bit rows (``claim_bits``'s layout; bits beyond Wc may be set):
+        the cells each slot of one hypothesis (N = 1) covers.
 
         The P slots are scored as P hypotheses of one round-ended primitive each, then the
         flat-ended ones again one by one (round_ends is per primitive), their covered cells
-        kept as bit rows and unpacked here (a kernel of its own would compile the whole
-        scorer into it again: 0.7 s of compile work on a cold start)."""
+        kept (a kernel of its own would compile the whole scorer into it again: 0.7 s of
+        compile work on a cold start)."""
         kept = np.zeros((shapes.ra.shape[0],) + self.scratch.shape[1:], np.uint64)
         self._keep(shapes, slice(None), _ROUND, kept)
         for p in np.flatnonzero(~np.asarray(shapes.round_ends, bool)):
             kept[p] = 0
             self._keep(shapes, slice(p, p + 1), _FLAT, kept[p:p + 1])
-        # bit k of word w (little-endian bytes) is cell 64 w + k of its row (unpacked
-        # flat: along the last axis of three NumPy takes 2.5 times as long)
-        bits = np.unpackbits(kept.astype("<u8", copy=False).view(np.uint8).reshape(-1),
-                             bitorder="little")
-        return bits.reshape(kept.shape[:2] + (-1,))[..., :self.fg.shape[1]]
+        return kept
 
     def _keep(self, shapes, slots, ends, kept):
         """Hypothesis 0's slots ``slots`` (a slice) as hypotheses of one primitive each, of
@@ -415,13 +429,17 @@ class SilhouetteScorer:
         ``shapes`` (filter.geometry.Shapes).
 
         claims: (Hc, Wc) uint8 cells every hypothesis may claim, or (G, Hc, Wc) with
-        claim_of (N,) int64 the group of each hypothesis; None: no coverage."""
+        claim_of (N,) int64 the group of each hypothesis, or such groups as (G, Hc, NW)
+        uint64 bit rows (``claim_bits``, as ``_claimable_cells`` makes them); None: no
+        coverage."""
         n = shapes.ra.shape[1]
         out = np.zeros((n, 3))
         cover = claims is not None
         if not cover:
             claims, claim_of = self._ones, None
-        else:  # as bit rows (C-contiguous, as the kernel takes them: taichitrack.jit)
+        elif claims.dtype == np.uint64:  # bit rows already (C-contiguous: taichitrack.jit)
+            claims = np.ascontiguousarray(claims.reshape((-1,) + self.fg_bits.shape))
+        else:  # as bit rows
             claims = claim_bits(claims.reshape((-1,) + self.fg.shape))
         if claim_of is None and claims.shape[0] == 1:
             claim_of = np.zeros(n, np.int64)
