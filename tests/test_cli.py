@@ -711,6 +711,44 @@ def test_subprocess_output_is_whole_through_a_pipe(tracked, tmp_path):
     assert run_cli("--version").stdout.startswith("taichitrack, version")
 
 
+_BUFFERED_MAIN = ("import sys, taichitrack.cli as c\n"
+                  "def main():\n"
+                  "    sys.stdout.write('x' * int(sys.argv[1]) + '\\n')  # left buffered\n"
+                  "c.main = main\n"
+                  "c.run()\n")
+
+
+def _buffered(stdout, size: int) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    env["PYTHONPATH"] = str(ROOT)
+    return subprocess.run([sys.executable, "-c", _BUFFERED_MAIN, str(size)], stdout=stdout,
+                          stderr=subprocess.PIPE, text=True, env=env, timeout=120)
+
+
+def test_run_flushes_what_is_left_in_the_buffers():
+    """Output still buffered when main ends reaches a pipe whole; output that cannot be
+    written (a full disk) is one line on stderr and exit code 120, as Python's own exit
+    gives, not a silent success."""
+    for size in (100, 100000):  # within the buffer, and beyond it
+        p = _buffered(subprocess.PIPE, size)
+        assert p.returncode == 0 and p.stdout == "x" * size + "\n", p.stderr
+    if not os.path.exists("/dev/full"):
+        return
+    with open("/dev/full", "w") as full:
+        p = _buffered(full, 100)
+    assert p.returncode == 120
+    assert p.stderr.strip() == "taichitrack: error: output lost: No space left on device"
+
+
+def test_run_with_a_stream_closed_at_the_start():
+    """Started with stdout closed (``>&-``), Python has no sys.stdout: the command still
+    ends with its own exit code."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run(f"'{sys.executable}' -m taichitrack.cli --version >&-", shell=True,
+                       stderr=subprocess.PIPE, text=True, env=env, timeout=120)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+
+
 class _Exited(Exception):
     pass
 

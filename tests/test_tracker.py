@@ -281,3 +281,56 @@ def test_the_torso_stage_reads_the_head_beside_the_hand_it_carries(monkeypatch):
     cauchy = 16.0 * np.log1p(np.array([0.58, 5.58]) ** 2 / 16.0) / (2 * 2.0**2)
     np.testing.assert_allclose(with_arms, -cauchy[0], atol=0.02)  # 0.58 px, as without
     np.testing.assert_allclose(without, -cauchy[1], atol=0.02)  # a hand over the head
+
+
+def test_the_claims_and_the_coverage_term_of_each_group():
+    """The cells each group may claim (``Tracker._claims``: silhouette cells that no slot
+    of the estimate outside the group's own covers, optionally within its reach) against
+    the naive twin on cells; the estimate's slots replaced (``_Context.set_slots``); and
+    the coverage term counting each hypothesis against its own group's claims."""
+    import naive
+
+    from taichitrack.likelihoods.silhouette import unpack_cells
+
+    t = _tracker(particles=6)
+    x = t.model.reference_state(0.0, 0.0, 0.0)
+    cam = t.geom.cam
+    mask = Renderer(t.model, cam).model_mask(x, include_extras=True)
+    grey = np.full((cam.height, cam.width, 3), 128, np.uint8)
+    observer = SilhouetteObserver(cam, BackgroundModel.fit([grey, grey]))
+    sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell,
+                           t.s.row_step(cam.height), t.s.use_censor)
+    fi = FrameInput(sil, observer.cell_centres, np.zeros((9, 3)), np.zeros((9, 3), np.int8),
+                    np.zeros((9, 3)), np.ones(9, bool))
+    ctx = tracker_module._Context(sil, t.geom.pose_shapes(t.model.forward(x)))
+    before = ctx.cells.copy()
+    moved = x.copy()
+    moved[0] += 0.08  # the torso 8 cm to the side
+    torso = t.geom.torso_shapes(*t.geom.torso_frames(moved[None, :6]))
+    ctx.set_slots(slice(0, 3), torso)
+    np.testing.assert_array_equal(ctx.cells[:3], sil.cells(torso))
+    np.testing.assert_array_equal(ctx.cells[3:], before[3:])
+    assert (ctx.cells[:3] != before[:3]).any()
+
+    wc = sil.fg.shape[1]
+    cells = unpack_cells(ctx.cells, wc).astype(np.int16)
+    groups = [(0, 3), (3, 15)]
+    centres, radii = np.array([[160.0, 100.0], [150.0, 150.0]]), np.array([40.0, 60.0])
+    for c, r in ((None, None), (centres, radii)):
+        claims = t._claims(fi, ctx, groups, c, r)
+        assert claims.bits.shape == (2,) + sil.fg_bits.shape
+        for k, (lo, hi) in enumerate(groups):
+            cx, cy, r2 = (0.0, 0.0, -1.0) if c is None else (*c[k], r[k] ** 2)
+            want = naive.claimable_cells(sil.fg, cells, cells.sum(axis=0), lo, hi,
+                                         fi.cell_centres, cx, cy, r2)
+            np.testing.assert_array_equal(unpack_cells(claims.bits[k], wc), want)
+            assert claims.counts[k] == want.sum() >= 4
+    assert claims.counts[0] != claims.counts[1]
+
+    shapes = t.geom.body_shapes(np.stack([x, moved]))
+    for claim_of in (np.array([0, 1]), np.array([1, 0])):
+        got = t._silhouette(shapes, fi, claims, claim_of)
+        out = sil.score(shapes, unpack_cells(claims.bits, wc), claim_of)
+        frac, n = out[:, 0] / out[:, 1], claims.counts[claim_of]
+        miss = 1.0 - out[:, 2] / n
+        np.testing.assert_allclose(got, -frac**2 * t.inv_2var_s - miss**2 * t.inv_2var_c)

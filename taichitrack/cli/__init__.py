@@ -8,6 +8,7 @@ line on stderr and a non-zero exit code. Results go to stdout only where asked (
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import sys
 import threading
@@ -60,7 +61,13 @@ def run() -> None:
     run_exit_handlers()
     for stream in (sys.stdout, sys.stderr):
         try:
-            stream.flush()
-        except (OSError, ValueError):  # a reader that went away, a closed stream
+            if stream is not None:  # None: started with the stream closed
+                stream.flush()
+        except (BrokenPipeError, ValueError):  # a reader that went away, a closed stream
             pass
+        except OSError as exc:  # what was written did not arrive (a full disk): say so
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                sys.stderr.write(f"taichitrack: error: output lost: {exc.strerror or exc}\n")
+                sys.stderr.flush()
+            code = code or 120  # as Python's own exit does
     os._exit(code)

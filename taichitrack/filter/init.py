@@ -186,7 +186,7 @@ _UP = np.array([0.0, 0.0, 1.0])
 def _body_score(geom: PartGeometry, states: np.ndarray, scorer: SilhouetteScorer,
                 w=(1.0, 1.0)):
     """Both-ways silhouette agreement of whole-body hypotheses (higher is better)."""
-    out = scorer.score(geom.body_shapes(states), scorer.fg)
+    out = scorer.score(geom.body_shapes(states), scorer.fg_bits[None])
     precision = 1.0 - out[:, 0] / out[:, 1]
     recall = out[:, 2] / max(int(scorer.fg.sum()), 1)
     return -(w[0] * (1 - precision) ** 2 + w[1] * (1 - recall) ** 2)

@@ -11,6 +11,7 @@ fits poorly is passed over again (``Tracker.step``).
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -125,18 +126,17 @@ class Tracker:
     def _silhouette(self, shapes: Shapes, obs: FrameInput, claims=None,
                     claim_of=None) -> np.ndarray:
         """Eq 16 (predicted pixels outside the silhouette) and, given the claimable cells
-        (``_claims``: G sets as bit rows and their counts, claim_of (N,) the set of each
-        hypothesis, None with one set), the coverage term (claimable silhouette cells the
-        hypothesis leaves unexplained)."""
+        (``Claims`` of G sets, claim_of (N,) the set of each hypothesis, None with one
+        set), the coverage term (claimable silhouette cells the hypothesis leaves
+        unexplained)."""
         if claims is None:
             out = obs.sil.score(shapes)
         else:
-            bits, counts = claims
-            out = obs.sil.score(shapes, bits, claim_of)
+            out = obs.sil.score(shapes, claims.bits, claim_of)
         frac = out[:, 0] / out[:, 1]
         ll = -(frac * frac) * self.inv_2var_s
         if claims is not None:
-            n_claim = counts[claim_of if claim_of is not None else 0]
+            n_claim = claims.counts[claim_of if claim_of is not None else 0]
             miss = 1.0 - out[:, 2] / np.maximum(n_claim, 1)
             ll -= np.where(n_claim >= 4, miss * miss, 0.0) * self.inv_2var_c
         return ll
@@ -178,7 +178,7 @@ class Tracker:
     def _claims(self, obs: FrameInput, context: _Context, slots, centres=None, radii=None):
         """Per group, the silhouette cells that no shape of the current estimate outside the
         group's own slots slots[g] = (first, stop) explains, optionally within radii[g] px
-        of centres[g] (px): (G, Hc, NW) uint64 bit rows and (G,) int64 their counts."""
+        of centres[g] (px), as ``Claims``."""
         fg = obs.sil.fg_bits
         out = np.empty((len(slots),) + fg.shape, np.uint64)
         counts = np.empty(len(slots), np.int64)
@@ -187,7 +187,7 @@ class Tracker:
                           (centres[k, 0], centres[k, 1], radii[k] ** 2))
             counts[k] = _claimable_cells(fg, context.cells, lo, hi, obs.cell_centres, float(cx),
                                          float(cy), float(r2), out[k])
-        return out, counts
+        return Claims(out, counts)
 
     def _accel_limbs(self, parts, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
         """(4, N) accelerometer log-likelihood of the limbs' segments ``parts`` (4,) with
@@ -419,6 +419,13 @@ _LIMBS = np.arange(4)
 _ONE_PART = [np.array([k], np.int64) for k in range(9)]
 _UPPER = np.array(UPPER_PART, np.int64)
 _LOWER = np.array(LOWER_PART, np.int64)
+
+
+class Claims(NamedTuple):
+    """The silhouette cells each of G groups of hypotheses may claim (``Tracker._claims``)."""
+
+    bits: np.ndarray    #: (G, Hc, NW) uint64 bit rows (likelihoods.silhouette.claim_bits)
+    counts: np.ndarray  #: (G,) int64 the cells set in each
 
 
 class _Context:

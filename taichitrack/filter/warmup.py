@@ -4,7 +4,7 @@ Numba compiles each kernel the first time it is called, one after another, on on
 first ``taichitrack track`` after an install spends about 14 s compiling before it tracks.
 With a cold cache, ``start`` launches ``python -m taichitrack.filter.warmup``, which calls
 the kernels the tracker needs on its first frame (the torso's and the limbs' stages: their
-kinematics, shapes, silhouette cells, accelerometer terms and resampling), the last first,
+kinematics, shapes, claimable cells, accelerometer terms and resampling), the last first,
 on the other core while the tracker compiles what it needs before (its eager kernels, the
 background model, the forward kinematics). Numba looks in its cache before it compiles,
 so the tracker loads what the helper has finished and compiles the rest itself; the
@@ -34,7 +34,7 @@ import numpy as np
 #: (module, kernel) the helper compiles, in its order. The tracker, from its start, compiles
 #: in the order it first calls them: its eager kernels at import, the background model,
 #: the forward kinematics, the torso's shapes, then all of these at once, on the first
-#: frame (the silhouette cells first, the lower segments last). The helper starts from the
+#: frame (the mask's row sums first, the lower segments last). The helper starts from the
 #: last of them and works back, so that the two meet in the middle (``steps``, each made by
 #: one process or the other: ``Helper.catch_up``); last, the silhouette residuals with
 #: which the refinement judges the filter's fit at the end.
@@ -242,7 +242,6 @@ def steps(n: int = 8) -> list:
                                 col_bottom=np.full(cam.width, -0.5), height=cam.height)
         extent_loglik(empty, np.zeros((n, 2)), np.ones(n), geom.soles(seg_R, seg_end), 4.0,
                       8.0)
-
 
     return [
         ("_project", lambda: geom.project(np.zeros((4, 3)))),

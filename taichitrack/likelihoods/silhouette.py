@@ -157,8 +157,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             prefix[y, x] = foreground pixels of row y left of column x.
         row_step: int, rows counted (1 = every row).
         claims: (G, Hc, NW) uint64 bit rows (``claim_bits``), a set bit = an observed
-            foreground cell the part may explain; particle i uses claims[claim_of[i]]
-            (claim_of: (N,) int64).
+            foreground cell the part may explain, none set beyond Wc; particle i uses
+            claims[claim_of[i]] (claim_of: (N,) int64).
         cover: bool, count the coverage (False: claims[0] stands for every particle's set
             and neither it nor cells is read or written).
         cell_shift: log2 of the cell size in pixels (cells of c = 2**cell_shift px, cell
@@ -173,13 +173,16 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             beyond the border is outside the silhouette.
         kept: (N, Hc, NW) uint64, all 0 on entry: each particle's covered cells, as
             ``cells`` held them before clearing (bits up to 64 NW - 1 of a row, beyond
-            Wc too); shape (0, Hc, NW): not kept.
+            Wc too); of shape (0, ...): not kept. Any other shape is refused (the kernel
+            would write beyond it).
     """
     P, n = ra.shape
     keep = kept.shape[0] > 0
     H = prefix.shape[0]
     W = prefix.shape[1] - 1
     Hc = cells.shape[0]
+    if keep and (kept.shape[0] != n or kept.shape[1] != Hc or kept.shape[2] != cells.shape[1]):
+        raise ValueError("kept must be (N, Hc, NW), as cells' rows, or empty")
     last_cx = 64 * cells.shape[1] - 1  # cells beyond the claims' Wc have no bit set in them
     cs = 1 << cell_shift
     half = cs // 2
@@ -325,7 +328,8 @@ def _claimable_cells(fg, cells, lo, hi, centres, cx, cy, r2, out):
     outside the part's own slots covers, optionally near where the part can reach.
 
     Args:
-        fg: (Hc, NW) uint64 bit rows (``claim_bits``) of the observed foreground cells.
+        fg: (Hc, NW) uint64 bit rows (``claim_bits``) of the observed foreground cells, none
+            set beyond Wc (so none of the output is either).
         cells: (P, Hc, NW) uint64 the cells each slot of the current estimate covers
             (``SilhouetteScorer.cells``).
         lo, hi: the part's own slots lo..hi-1. centres: (Hc, Wc, 2) cell centres, px.
@@ -361,7 +365,7 @@ def unpack_cells(bits: np.ndarray, wc: int) -> np.ndarray:
     1 = set (``claim_bits`` undone)."""
     b = np.ascontiguousarray(bits).astype("<u8", copy=False)
     flat = np.unpackbits(b.view(np.uint8).reshape(-1), bitorder="little")  # flat: faster
-    return flat.reshape(b.shape[:-1] + (-1,))[..., :wc]
+    return flat.reshape(b.shape[:-1] + (64 * b.shape[-1],))[..., :wc]
 
 
 class SilhouetteScorer:
@@ -418,8 +422,9 @@ class SilhouetteScorer:
         """Hypothesis 0's slots ``slots`` (a slice) as hypotheses of one primitive each, of
         round or flat ``ends`` (1,): their covered cells into ``kept`` (k, Hc, NW), all 0."""
         k = kept.shape[0]
-        _span_score(shapes.a[slots].transpose(1, 0, 2), shapes.b[slots].transpose(1, 0, 2),
-                    shapes.ra[slots].T, shapes.rb[slots].T, ends, self.prefix, 1, self._ones,
+        _span_score(shapes.a[slots, :1].transpose(1, 0, 2),
+                    shapes.b[slots, :1].transpose(1, 0, 2), shapes.ra[slots, :1].T,
+                    shapes.rb[slots, :1].T, ends, self.prefix, 1, self._ones,
                     np.zeros(k, np.int64), True, self.shift, self.scratch[0], np.zeros((k, 3)),
                     False, kept)
 
@@ -430,8 +435,8 @@ class SilhouetteScorer:
 
         claims: (Hc, Wc) uint8 cells every hypothesis may claim, or (G, Hc, Wc) with
         claim_of (N,) int64 the group of each hypothesis, or such groups as (G, Hc, NW)
-        uint64 bit rows (``claim_bits``, as ``_claimable_cells`` makes them); None: no
-        coverage."""
+        uint64 bit rows (``claim_bits``, as ``_claimable_cells`` makes them: none set
+        beyond Wc, unlike ``cells``'s); None: no coverage."""
         n = shapes.ra.shape[1]
         out = np.zeros((n, 3))
         cover = claims is not None
