@@ -173,16 +173,15 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             beyond the border is outside the silhouette.
         kept: (N, Hc, NW) uint64, all 0 on entry: each particle's covered cells, as
             ``cells`` held them before clearing (bits up to 64 NW - 1 of a row, beyond
-            Wc too); of shape (0, ...): not kept. Any other shape is refused (the kernel
-            would write beyond it).
+            Wc too); of shape (0, ...): not kept. Not checked (a raise in the kernel
+            costs 0.2 s of its compile): the only caller, ``SilhouetteScorer.cells``,
+            makes it.
     """
     P, n = ra.shape
     keep = kept.shape[0] > 0
     H = prefix.shape[0]
     W = prefix.shape[1] - 1
     Hc = cells.shape[0]
-    if keep and (kept.shape[0] != n or kept.shape[1] != Hc or kept.shape[2] != cells.shape[1]):
-        raise ValueError("kept must be (N, Hc, NW), as cells' rows, or empty")
     last_cx = 64 * cells.shape[1] - 1  # cells beyond the claims' Wc have no bit set in them
     cs = 1 << cell_shift
     half = cs // 2
