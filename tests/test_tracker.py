@@ -242,6 +242,20 @@ def test_mounting_calibration_recovers_a_sensor_tilted_on_its_segment():
     assert np.allclose(_rotation_between(a, a), np.eye(3))
 
 
+def _rendered_frame(t: Tracker, x: np.ndarray) -> FrameInput:
+    """The frame of the (38,) state x rendered by t's camera on a grey background, its
+    accelerometers reading gravity alone."""
+    cam = t.geom.cam
+    mask = Renderer(t.model, cam).model_mask(x, include_extras=True)
+    grey = np.full((cam.height, cam.width, 3), 128, np.uint8)
+    observer = SilhouetteObserver(cam, BackgroundModel.fit([grey, grey]))
+    sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell,
+                           t.s.row_step(cam.height), t.s.use_censor)
+    f = np.einsum("sji,j->si", t.model.forward(x).sensor_R, [0.0, 0.0, G])
+    return FrameInput(sil, observer.cell_centres, f, np.zeros((9, 3), np.int8),
+                      np.zeros((9, 3)), np.ones(9, bool), SilhouetteExtent(mask))
+
+
 def test_the_torso_stage_reads_the_head_beside_the_hand_it_carries(monkeypatch):
     """The left hand raised in front of the head (rendered): the torso stage gives the
     extent term the arms its hypotheses carry (each one's hand over its head), which
@@ -250,16 +264,7 @@ def test_the_torso_stage_reads_the_head_beside_the_hand_it_carries(monkeypatch):
     t = _tracker(particles=50, noise_torso_pos_m=0.0, noise_torso_rot_deg=0.0)
     x = t.model.reference_state(0.0, 0.0, 0.0)
     x[6], x[9] = np.radians(-150.0), np.radians(90.0)  # left shoulder and elbow
-    cam = t.geom.cam
-    mask = Renderer(t.model, cam).model_mask(x, include_extras=True)
-    grey = np.full((cam.height, cam.width, 3), 128, np.uint8)
-    observer = SilhouetteObserver(cam, BackgroundModel.fit([grey, grey]))
-    sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell,
-                           t.s.row_step(cam.height), t.s.use_censor)
-    pose = t.model.forward(x)
-    f = np.einsum("sji,j->si", pose.sensor_R, [0.0, 0.0, G])
-    fi = FrameInput(sil, observer.cell_centres, f, np.zeros((9, 3), np.int8),
-                    np.zeros((9, 3)), np.ones(9, bool), SilhouetteExtent(mask))
+    fi = _rendered_frame(t, x)
     calls = []
 
     def spy(obs, head, head_r, soles, sigma, robust, over=None):
@@ -294,14 +299,8 @@ def test_the_claims_and_the_coverage_term_of_each_group():
 
     t = _tracker(particles=6)
     x = t.model.reference_state(0.0, 0.0, 0.0)
-    cam = t.geom.cam
-    mask = Renderer(t.model, cam).model_mask(x, include_extras=True)
-    grey = np.full((cam.height, cam.width, 3), 128, np.uint8)
-    observer = SilhouetteObserver(cam, BackgroundModel.fit([grey, grey]))
-    sil = SilhouetteScorer(*observer.scorer_inputs(mask), observer.cell,
-                           t.s.row_step(cam.height), t.s.use_censor)
-    fi = FrameInput(sil, observer.cell_centres, np.zeros((9, 3)), np.zeros((9, 3), np.int8),
-                    np.zeros((9, 3)), np.ones(9, bool))
+    fi = _rendered_frame(t, x)
+    sil = fi.sil
     ctx = tracker_module._Context(sil, t.geom.pose_shapes(t.model.forward(x)))
     before = ctx.cells.copy()
     moved = x.copy()
