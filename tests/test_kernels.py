@@ -234,14 +234,14 @@ def test_span_score_keeps_each_particles_cells(rng):
     naive.span_score(a, b, ra, rb, rnd, mask, 2, claims, claim_of, True, 2, want)
     np.testing.assert_allclose(got, want)
     assert not scratch.any()
-    cells = np.unpackbits(kept.astype("<u8").view(np.uint8), axis=-1, bitorder="little")
-    assert cells[..., 64:wc].any()
+    cells = unpack_cells(kept, wc)
+    assert cells[..., 64:].any()
     for i in range(12):
         covered = np.zeros((hc, wc), np.uint8)
         naive.span_score(a[:, i:i + 1], b[:, i:i + 1], ra[:, i:i + 1], rb[:, i:i + 1], rnd,
                          mask, 2, np.ones((1, hc, wc), np.uint8), [0], True, 2,
                          np.zeros((1, 3)), covered=covered)
-        np.testing.assert_array_equal(cells[i, :, :wc], covered)
+        np.testing.assert_array_equal(cells[i], covered)
 
 
 def test_claim_bits_and_cell_words(rng):

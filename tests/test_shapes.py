@@ -124,22 +124,23 @@ def test_slot_cells_are_each_slots_coverage(rng):
         np.testing.assert_array_equal(cells[p], covered)
         assert cells[p].sum() > 0
     # scoring every slot at once counts the union of these cells
-    out = scorer.score(shapes, fg)
+    np.testing.assert_array_equal(scorer.fg_bits, claim_bits(fg[None])[0])
+    out = scorer.score(shapes, scorer.fg_bits[None])
     assert out[0, 2] == (cells.max(axis=0) > 0).sum()
     assert not scorer.scratch.any()
-    # claims given as bit rows count the same
-    np.testing.assert_array_equal(scorer.score(shapes, scorer.fg_bits[None]), out)
-    np.testing.assert_array_equal(scorer.fg_bits, claim_bits(fg[None])[0])
+    with pytest.raises(ValueError, match="bit rows"):  # cells, not their bit rows
+        scorer.score(shapes, fg[None])
     assert _row_prefix(mask)[5, -1] == mask[5].sum()
 
 
 def test_scoring_takes_strided_claims_and_groups(rng):
     """The span scorer declares its claims and groups C-contiguous (taichitrack.jit): the
-    scorer hands it the claims as bit rows of its own (``claim_bits``) and copies a strided
-    view of the groups, rather than refuse them."""
+    scorer copies strided views of the claims' bit rows and of the groups, rather than
+    refuse them."""
     mask = (rng.random((240, 320)) > 0.5).astype(np.uint8)
-    big = (rng.random((2, 120, 160)) > 0.5).astype(np.uint8)
-    claims = big[:, ::2, ::2]  # (2, 60, 80), strided
+    wide = np.zeros((2, 60, 4), np.uint64)
+    wide[:, :, ::2] = claim_bits((rng.random((2, 60, 80)) > 0.5).astype(np.uint8))
+    claims = wide[:, :, ::2]  # (2, 60, 2) bit rows, strided
     scorer = SilhouetteScorer(mask, np.ones((60, 80), np.uint8), 4, 2)
     shapes = GEOM.body_shapes(_states(rng, 6))
     groups = np.array([0, 0, 1, 1] * 3)[::2]  # (6,) 0, 1, 0, 1, ..., strided

@@ -329,7 +329,7 @@ def test_the_claims_and_the_coverage_term_of_each_group():
     shapes = t.geom.body_shapes(np.stack([x, moved]))
     for claim_of in (np.array([0, 1]), np.array([1, 0])):
         got = t._silhouette(shapes, fi, claims, claim_of)
-        out = sil.score(shapes, unpack_cells(claims.bits, wc), claim_of)
+        out = sil.score(shapes, claims.bits, claim_of)
         frac, n = out[:, 0] / out[:, 1], claims.counts[claim_of]
         miss = 1.0 - out[:, 2] / n
         np.testing.assert_allclose(got, -frac**2 * t.inv_2var_s - miss**2 * t.inv_2var_c)

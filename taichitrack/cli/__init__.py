@@ -51,7 +51,8 @@ def run() -> None:
     if code is None:
         code = 0
     elif not isinstance(code, int):  # SystemExit("message"): Python prints it, exit 1
-        print(code, file=sys.stderr)
+        if sys.stderr is not None:
+            print(code, file=sys.stderr)
         code = 1
     others = [t for t in threading.enumerate()
               if t is not threading.current_thread() and not t.daemon and t.is_alive()]

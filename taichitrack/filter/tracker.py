@@ -129,10 +129,7 @@ class Tracker:
         (``Claims`` of G sets, claim_of (N,) the set of each hypothesis, None with one
         set), the coverage term (claimable silhouette cells the hypothesis leaves
         unexplained)."""
-        if claims is None:
-            out = obs.sil.score(shapes)
-        else:
-            out = obs.sil.score(shapes, claims.bits, claim_of)
+        out = obs.sil.score(shapes, None if claims is None else claims.bits, claim_of)
         frac = out[:, 0] / out[:, 1]
         ll = -(frac * frac) * self.inv_2var_s
         if claims is not None:

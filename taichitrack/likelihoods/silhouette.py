@@ -432,19 +432,20 @@ class SilhouetteScorer:
         """(N, 3): pixels outside, pixels, claimable cells covered, over every slot of
         ``shapes`` (filter.geometry.Shapes).
 
-        claims: (Hc, Wc) uint8 cells every hypothesis may claim, or (G, Hc, Wc) with
-        claim_of (N,) int64 the group of each hypothesis, or such groups as (G, Hc, NW)
-        uint64 bit rows (``claim_bits``, as ``_claimable_cells`` makes them: none set
-        beyond Wc, unlike ``cells``'s); None: no coverage."""
+        claims: (G, Hc, NW) uint64 bit rows (``claim_bits``, as ``_claimable_cells`` makes
+        them; none set beyond Wc, unlike ``cells``'s), the cells each group of hypotheses
+        may claim, with claim_of (N,) int64 the group of each (None with one group);
+        None: no coverage."""
         n = shapes.ra.shape[1]
         out = np.zeros((n, 3))
         cover = claims is not None
         if not cover:
             claims, claim_of = self._ones, None
-        elif claims.dtype == np.uint64:  # bit rows already (C-contiguous: taichitrack.jit)
-            claims = np.ascontiguousarray(claims.reshape((-1,) + self.fg_bits.shape))
-        else:  # as bit rows
-            claims = claim_bits(claims.reshape((-1,) + self.fg.shape))
+        elif claims.dtype != np.uint64 or claims.shape[1:] != self.fg_bits.shape:
+            raise ValueError(f"Expected claims as (G, {', '.join(map(str, self.fg_bits.shape))})"
+                             f" uint64 bit rows, got {claims.shape} {claims.dtype}")
+        else:  # C-contiguous, as the kernel takes them (taichitrack.jit)
+            claims = np.ascontiguousarray(claims)
         if claim_of is None and claims.shape[0] == 1:
             claim_of = np.zeros(n, np.int64)
         elif claim_of is None or claim_of.shape != (n,):
