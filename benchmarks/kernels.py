@@ -70,7 +70,7 @@ def _span_subset(args, idx, threads: bool):
             np.ascontiguousarray(ra[:, idx]), np.ascontiguousarray(rb[:, idx]), rnd, prefix,
             row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift,
             np.zeros_like(cells), np.zeros((len(idx), 3)), args[13],
-            np.zeros((0, 1, 1), np.uint64))
+            np.zeros((0, 1, 1), np.uint64), np.empty((7, 4)))
 
 
 def _oracles(nv):
@@ -127,14 +127,14 @@ def _oracles(nv):
     return {
         "_span_score": (lambda a: (nv.span_score, _span_args(a)), n_span),
         "_span_score_threads": (lambda a: (nv.span_score, _span_args(a)), n_span),
-        "_accel_loglik_limbs": (lambda a: (accel_limbs, a), None),
-        "_torso_rotations": (lambda a: (nv.torso_rotations, a), None),
-        "_upper_frames_limbs": (lambda a: (loop_limbs(upper), a), None),
-        "_lower_frames_limbs": (lambda a: (loop_limbs(lower), a), None),
-        "_carry_lower": (lambda a: (nv.carry_lower, a), None),
+        "_accel_loglik_limbs": (lambda a: (accel_limbs, a[:13]), None),
+        "_torso_rotations": (lambda a: (nv.torso_rotations, a[:1]), None),
+        "_upper_frames_limbs": (lambda a: (loop_limbs(upper), a[:6]), None),
+        "_lower_frames_limbs": (lambda a: (loop_limbs(lower), a[:7]), None),
+        "_carry_lower": (lambda a: (nv.carry_lower, a[:4]), None),
         "_carry": (lambda a: (nv.carry, a[:5]), None),
         "_segments": (lambda a: (segments, a), None),
-        "_project": (lambda a: (nv.project, a), None),
+        "_project": (lambda a: (nv.project, a[:4]), None),
         "_torso_into": (lambda a: (nv.torso_shapes, a[:7]), None),
         "_limb_into": (lambda a: (limb, a), None),
         "_body_into": (lambda a: (nv.body_shapes, a[:8]), None),
@@ -143,7 +143,7 @@ def _oracles(nv):
         "_claimable_cells": (lambda a: (nv.claimable_cells, claimable(*a)), None),
         "_systematic_resample_groups": (lambda a: (resample_groups, a[:2]), None),
         "_reflect_into": (lambda a: (nv.reflect_into, a), None),
-        "_row_prefix": (lambda a: (nv.row_prefix, a), None),
+        "_row_prefix": (lambda a: (nv.row_prefix, a[:1]), None),
         "_column_edges": (lambda a: (nv.column_edges, a[:1]), None),
         "_edge_misfits": (lambda a: (nv.edge_misfits, a[:10]), None),
     }

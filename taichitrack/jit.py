@@ -1,6 +1,17 @@
 """Numba settings in one place. Every kernel is ``@njit(**JIT)``, ``@eager(...)`` or (a small
 one that only other kernels call) ``@njit(**INLINE)``: compiled, cached, no object-mode
-fallback (``njit`` never falls back to Python)."""
+fallback (``njit`` never falls back to Python).
+
+What a kernel's code asks of Numba is compiled on a cold start, in every process that
+compiles a kernel, so the kernels on the tracker's path keep to what costs nothing extra:
+
+- they make no arrays and return none: they write into outputs and scratch their callers
+  make (an array made in a kernel compiles NumPy's allocation for each kind of array, and
+  returning arrays compiles their boxing: 0.1-0.2 s a kernel);
+- they write Python's ``min`` and ``max`` of two numbers out (``b if b < a else a``, the
+  same result) and ``int()`` of a float as ``np.int64()``: Numba compiles the builtins as
+  a function of their own for each arity and type (0.025 s each).
+"""
 
 from __future__ import annotations
 

@@ -146,6 +146,15 @@ def random_frames(rng, model, gain):
 
 # ---------------------------------------------------------------------------- kernels
 
+def _pixels(model, frame, gain, chroma_threshold):
+    """``_segment_pixels`` of a frame into a fresh (H, W) uint8 array."""
+    st = model.settings
+    out = np.full((H, W), 7, np.uint8)
+    _segment_pixels(frame, model._planes, gain, chroma_threshold, st.dark_threshold,
+                    st.bright_threshold, st.diff_threshold, out)
+    return out
+
+
 @pytest.mark.parametrize("gain", [1.0, 0.91, 1.13])
 def test_segment_pixels_equals_the_numpy_twin(scene, gain):
     # The kernel computes in float32 with the gain folded into the thresholds and
@@ -157,9 +166,7 @@ def test_segment_pixels_equals_the_numpy_twin(scene, gain):
     st = model.settings
     rng = np.random.default_rng(7)
     for frame in random_frames(rng, model, gain):
-        got = _segment_pixels(frame, model._planes, gain, st.chroma_threshold,
-                              st.dark_threshold, st.bright_threshold, st.diff_threshold)
-        assert got.shape == (H, W) and got.dtype == np.uint8
+        got = _pixels(model, frame, gain, st.chroma_threshold)
         fg = got.mean()
         assert 0.2 < fg < 0.8  # both decisions well represented
         for dtype in (np.float64, np.float32):  # float32: the original code, literally
@@ -167,7 +174,9 @@ def test_segment_pixels_equals_the_numpy_twin(scene, gain):
             bad = got != want
             assert bad.sum() <= 3
             assert np.all(margin[bad] < 1e-5)
-        assert np.array_equal(model.raw_mask(frame, gain), got)
+        mask = model.raw_mask(frame, gain)
+        assert mask.shape == (H, W) and mask.dtype == np.uint8
+        assert np.array_equal(mask, got)
 
 
 def test_near_threshold_margins_are_rare_so_the_check_has_teeth(scene):
@@ -178,10 +187,8 @@ def test_near_threshold_margins_are_rare_so_the_check_has_teeth(scene):
     assert (margin < 0.02).sum() > 500
     # ... and the kernel is sensitive to them: a 1 % change of a threshold flips pixels.
     st = model.settings
-    a = _segment_pixels(frame, model._planes, 1.0, st.chroma_threshold, st.dark_threshold,
-                        st.bright_threshold, st.diff_threshold)
-    b = _segment_pixels(frame, model._planes, 1.0, st.chroma_threshold * 1.01,
-                        st.dark_threshold, st.bright_threshold, st.diff_threshold)
+    a = _pixels(model, frame, 1.0, st.chroma_threshold)
+    b = _pixels(model, frame, 1.0, st.chroma_threshold * 1.01)
     assert (a != b).sum() > 20
 
 
@@ -194,7 +201,8 @@ def test_gain_is_the_median_of_the_subsample(scene):
         gray = frame.astype(np.float64).mean(axis=2).ravel()[::GAIN_STRIDE] + 1.0
         ref = gray / (model.mean.astype(np.float64).mean(axis=2).ravel()[::GAIN_STRIDE]
                       + 1.0)
-        got = _gain(frame, model._inv_gray_mean, GAIN_STRIDE, 0.5, 2.0, 3072)
+        hist = np.full(3072, -1, np.int64)  # scratch: the kernel zeroes it
+        got = _gain(frame, model._inv_gray_mean, GAIN_STRIDE, 0.5, 2.0, 3072, hist)
         assert abs(got - np.median(ref)) <= bin_width
         # and close to the original: the exact median over every pixel
         assert model.gain(frame) == pytest.approx(naive_gain(frame, model.mean), abs=2e-3)

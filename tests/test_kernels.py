@@ -30,11 +30,13 @@ from taichitrack.likelihoods.silhouette import (
     _span_score,
     _span_score_threads,
     claim_bits,
+    row_prefix,
     unpack_cells,
 )
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
 NOT_KEPT = np.zeros((0, 1, 1), np.uint64)  # no particle's cells kept
+WORK = np.empty((7, 4))  # the span scorer's scratch
 
 
 @pytest.fixture
@@ -48,15 +50,18 @@ def _rot(rng, n):
 
 def test_torso_rotations(rng):
     e = rng.uniform(-3, 3, (50, 3))
-    np.testing.assert_allclose(_torso_rotations(e), naive.torso_rotations(e), atol=1e-12)
+    out = np.full((50, 3, 3), np.nan)
+    _torso_rotations(e, out)
+    np.testing.assert_allclose(out, naive.torso_rotations(e), atol=1e-12)
 
 
 def test_chain_rotations(rng):
     m = BodyModel(Subject())
     q = rng.uniform(-2, 2, (40, 3))
     Rb = _rot(rng, 1)[0]
-    np.testing.assert_allclose(_chain_rotations(Rb, m.upper_consts, SIGNS[1, :3], q),
-                               naive.chain_rotations(Rb, m.upper_consts, SIGNS[1, :3], q),
+    out = np.full((40, 3, 3), np.nan)
+    _chain_rotations(Rb, m.upper_consts, SIGNS[1, :3], q, out, np.full((2, 3, 3), np.nan))
+    np.testing.assert_allclose(out, naive.chain_rotations(Rb, m.upper_consts, SIGNS[1, :3], q),
                                atol=1e-12)
 
 
@@ -71,10 +76,12 @@ def test_segments(rng):
 
 
 def _frames(kernel, *args):
-    """A one-limb frames kernel's outputs R (N, 3, 3), o, end (N, 3), N = len(args[-1])."""
-    n = args[-1].shape[0]
-    out = np.full((n, 3, 3), np.nan), np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    kernel(*args, *out)
+    """A frames kernel's outputs R (..., N, 3, 3), o, end (..., N, 3), args[-1] of shape
+    (..., N, d) (one limb's or L limbs')."""
+    lead = args[-1].shape[:-1]
+    out = (np.full(lead + (3, 3), np.nan), np.full(lead + (3,), np.nan),
+           np.full(lead + (3,), np.nan))
+    kernel(*args, *out, np.full((3, 3, 3), np.nan))
     return out
 
 
@@ -109,7 +116,9 @@ def test_accel_loglik(rng, dynamics):
     sat = np.array([1, 0, -1], np.int8)
     sv = np.array([29.4, 0.0, -29.4])
     args = (R, o, mp, mR, p1, p2, 100.0, f, sat, sv, 0.7, dynamics)
-    np.testing.assert_allclose(_accel_loglik(*args), naive.accel_loglik(*args), rtol=1e-10)
+    out = np.full(n, np.nan)
+    _accel_loglik(*args, out, np.full((4, 3), np.nan))
+    np.testing.assert_allclose(out, naive.accel_loglik(*args), rtol=1e-10)
 
 
 def test_accel_loglik_limbs_are_each_sensor_alone(rng):
@@ -124,8 +133,9 @@ def test_accel_loglik_limbs_are_each_sensor_alone(rng):
     sat = rng.integers(-1, 2, (9, 3)).astype(np.int8)
     valid = np.ones(9, bool)
     valid[7] = False
-    got = _accel_loglik_limbs(R, o, parts, mp, mR, hist, 100.0, f, sat, sv, valid,
-                              np.full(9, 0.7), True)
+    got = np.full((4, 30), np.nan)
+    _accel_loglik_limbs(R, o, parts, mp, mR, hist, 100.0, f, sat, sv, valid, np.full(9, 0.7),
+                        True, got, np.full((4, 3), np.nan))
     for k, s in enumerate(parts):
         want = 0.0 if s == 7 else naive.accel_loglik(R[k], o[k], mp[s], mR[s], hist[0, s],
                                                      hist[1, s], 100.0, f[s], sat[s], sv[s],
@@ -138,7 +148,8 @@ def test_project(rng):
     R = _rot(rng, 1)[0] * 0 + np.eye(3)
     K = np.array([[300.0, 0, 160], [0, 300, 120], [0, 0, 1]])
     t = np.array([0.1, -0.2, 0.3])
-    uv, z = _project(pts, R, t, K)
+    uv, z = np.full((100, 2), np.nan), np.full(100, np.nan)
+    _project(pts, R, t, K, uv, z)
     uv2, z2 = naive.project(pts, R, t, K)
     np.testing.assert_allclose(uv, uv2, atol=1e-9)
     np.testing.assert_allclose(z, z2)
@@ -147,7 +158,10 @@ def test_project(rng):
 def test_row_prefix(rng):
     mask = (rng.random((13, 17)) > 0.5).astype(np.uint8) * rng.integers(1, 255, (13, 17),
                                                                          dtype=np.uint8)
-    np.testing.assert_array_equal(_row_prefix(mask), naive.row_prefix(mask))
+    np.testing.assert_array_equal(row_prefix(mask), naive.row_prefix(mask))
+    out = np.full((13, 18), -1, np.int32)
+    _row_prefix(mask, out)
+    np.testing.assert_array_equal(out, naive.row_prefix(mask))
 
 
 def _random_primitives(rng, height, P, n, lo, hi, spread, width=80):
@@ -169,8 +183,8 @@ def _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of, cases, 
     for row_step, cover in cases:
         got, want = np.zeros((n, 3)), np.zeros((n, 3))
         scratch = np.zeros(bits.shape[1:], np.uint64)
-        _span_score(a, b, ra, rb, rnd, _row_prefix(mask), row_step, bits, claim_of, cover,
-                    2, scratch, got, censor, NOT_KEPT)
+        _span_score(a, b, ra, rb, rnd, row_prefix(mask), row_step, bits, claim_of, cover,
+                    2, scratch, got, censor, NOT_KEPT, WORK)
         naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, want,
                          censor=censor)
         np.testing.assert_allclose(got, want)
@@ -208,9 +222,9 @@ def test_span_score_counts_cells_across_words(rng, width):
     out = np.zeros((1, 3))
     whole = np.ones((1,) + claims.shape[1:], np.uint8)
     wc = claims.shape[2]
-    _span_score(a[:1, :1], b[:1, :1], ra[:1, :1], rb[:1, :1], rnd[:1], _row_prefix(mask), 1,
+    _span_score(a[:1, :1], b[:1, :1], ra[:1, :1], rb[:1, :1], rnd[:1], row_prefix(mask), 1,
                 claim_bits(whole), ZERO, True, 2, np.zeros((10, -(-wc // 64)), np.uint64), out,
-                False, NOT_KEPT)
+                False, NOT_KEPT, WORK)
     assert out[0, 2] == 3 * wc  # the cell rows of centres 18, 22, 26, every column
 
 
@@ -229,8 +243,8 @@ def test_span_score_keeps_each_particles_cells(rng):
     kept = np.zeros((12,) + bits.shape[1:], np.uint64)
     scratch = np.zeros(bits.shape[1:], np.uint64)
     got, want = np.zeros((12, 3)), np.zeros((12, 3))
-    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of, True, 2, scratch,
-                got, False, kept)
+    _span_score(a, b, ra, rb, rnd, row_prefix(mask), 2, bits, claim_of, True, 2, scratch,
+                got, False, kept, WORK)
     naive.span_score(a, b, ra, rb, rnd, mask, 2, claims, claim_of, True, 2, want)
     np.testing.assert_allclose(got, want)
     assert not scratch.any()
@@ -281,11 +295,11 @@ def test_span_score_censored_border(rng, height):
     seg = (np.array([[[35.0, height - 10.0]]]), np.array([[[35.0, height + 20.0]]]),
            np.array([[3.0]]), np.array([[3.0]]), np.array([True]))
     bits = claim_bits(claims[:1])
-    _span_score(*seg, _row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
-                out, True, NOT_KEPT)
+    _span_score(*seg, row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
+                out, True, NOT_KEPT, WORK)
     below = np.zeros((1, 3))
-    _span_score(*seg, _row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
-                below, False, NOT_KEPT)
+    _span_score(*seg, row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
+                below, False, NOT_KEPT, WORK)
     assert out[0, 1] == below[0, 1] and out[0, 0] < below[0, 0]
 
 
@@ -301,14 +315,15 @@ def test_span_score_threads_match_the_serial_kernel(rng):
     rnd = np.array([True, False, True, True])
     want = np.zeros((n, 3))
     bits = claim_bits(claims)
-    _span_score(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of, True, 2,
-                np.zeros((15, 1), np.uint64), want, False, NOT_KEPT)
+    _span_score(a, b, ra, rb, rnd, row_prefix(mask), 2, bits, claim_of, True, 2,
+                np.zeros((15, 1), np.uint64), want, False, NOT_KEPT, WORK)
     for n_threads, n_scratch in ((1, 1), (2, 2), (3, 3), (7, 7), (3, 2)):
         got = np.zeros((n, 3))
         scratch = np.zeros((n_scratch, 15, 1), np.uint64)
         with threads.using(n_threads):
-            _span_score_threads(a, b, ra, rb, rnd, _row_prefix(mask), 2, bits, claim_of,
-                                True, 2, scratch, got, False)
+            _span_score_threads(a, b, ra, rb, rnd, row_prefix(mask), 2, bits, claim_of,
+                                True, 2, scratch, got, False,
+                                np.empty((n_scratch, 7, 4)))
         np.testing.assert_array_equal(got, want)
         assert not scratch.any()
 
@@ -324,22 +339,25 @@ def test_span_score_counts_pixels_and_cells():
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
     kept = np.zeros((1, 12, 1), np.uint64)
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, kept)
+    _span_score(*quad, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, kept,
+                WORK)
     assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
     assert out[0, 2] == sum(_popcount(w) for w in kept[0, :, 0]) == 10  # the kept cells
     assert not cells.any()  # the scratch cleared all the same
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
-    _span_score(*twice, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out2, False,
-                NOT_KEPT)
+    _span_score(*twice, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out2, False,
+                NOT_KEPT, WORK)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
     mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _span_score(*quad, _row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, NOT_KEPT)
+    _span_score(*quad, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, NOT_KEPT,
+                WORK)
     assert out[0, 0] == 11 * 11
     out = np.zeros((1, 3))  # rows 0 mod 2 (cells of 4 px): 5 of its rows 15..25: 16, ..., 24
-    _span_score(*quad, _row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, NOT_KEPT)
+    _span_score(*quad, row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, NOT_KEPT,
+                WORK)
     assert out[0, 1] == 21 * 5
 
 
@@ -358,8 +376,9 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
             d = half * np.array([np.cos(th), np.sin(th)])
             out = np.zeros((1, 3))
             _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
-                        np.array([[r]]), np.array([True]), _row_prefix(mask), 1, claim,
-                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, NOT_KEPT)
+                        np.array([[r]]), np.array([True]), row_prefix(mask), 1, claim,
+                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, NOT_KEPT,
+                        WORK)
             q = pix - (c - d)
             t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
             want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()
@@ -420,7 +439,7 @@ def test_four_limbs_at_once_are_each_limb_alone(rng):
               rng.uniform(0.05, 0.5, (120, 3))].reshape(4, 30, 6)
     sides = np.array([1.0, -1.0, 1.0, -1.0])
     signs = np.ascontiguousarray(SIGNS[:, :3])
-    got = _upper_frames_limbs(Rb, o, sides, m.upper_consts, signs, x)
+    got = _frames(_upper_frames_limbs, Rb, o, sides, m.upper_consts, signs, x)
     for k in range(4):
         want = _frames(_upper_frames, Rb, o, sides[k], m.upper_consts, signs[k], x[k])
         for g, w in zip(got, want):
@@ -429,7 +448,8 @@ def test_four_limbs_at_once_are_each_limb_alone(rng):
     q = rng.uniform(-2, 2, (4, 30, 2))
     lengths = np.array([0.25, 0.26, 0.4, 0.41])
     signs = np.ascontiguousarray(SIGNS[:, 3:])
-    got = _lower_frames_limbs(R_up, m.lower_base, m.lower_consts, signs, o_lo, lengths, q)
+    got = _frames(_lower_frames_limbs, R_up, m.lower_base, m.lower_consts, signs, o_lo,
+                  lengths, q)
     for k in range(4):
         want = _frames(_lower_frames, R_up[k], m.lower_base, m.lower_consts, signs[k],
                        o_lo[k], lengths[k], q[k])
@@ -444,8 +464,9 @@ def test_carry_lower(rng):
     o_lo = rng.normal(size=(4, 20, 3))
     M = _rot(rng, 4)
     lengths = rng.uniform(0.2, 0.5, 4)
-    for g, w in zip(_carry_lower(R_up, o_lo, M, lengths),
-                    naive.carry_lower(R_up, o_lo, M, lengths)):
+    got = np.full((4, 20, 3, 3), np.nan), np.full((4, 20, 3), np.nan)
+    _carry_lower(R_up, o_lo, M, lengths, *got)
+    for g, w in zip(got, naive.carry_lower(R_up, o_lo, M, lengths)):
         np.testing.assert_allclose(g, w, atol=1e-12)
 
 
@@ -454,9 +475,8 @@ def test_resample_groups_are_each_group_alone(rng):
 
     lw = rng.normal(size=(4, 50)) * 3
     u0 = rng.random(4)
-    out = np.empty((4, 50), np.int64)
-    got = _systematic_resample_groups(lw, u0, out)
-    assert got is out
+    got = np.full((4, 50), -1, np.int64)
+    _systematic_resample_groups(lw, u0, got, np.full(50, np.nan))
     np.testing.assert_array_equal(resample(lw, u0), got)
     for k in range(4):
         np.testing.assert_array_equal(got[k], naive.systematic_resample(lw[k], u0[k]))

@@ -12,8 +12,8 @@ from taichitrack.filter.geometry import PartGeometry
 from taichitrack.likelihoods import shapes as S
 from taichitrack.likelihoods.silhouette import (
     SilhouetteScorer,
-    _row_prefix,
     claim_bits,
+    row_prefix,
     unpack_cells,
 )
 
@@ -130,7 +130,7 @@ def test_slot_cells_are_each_slots_coverage(rng):
     assert not scorer.scratch.any()
     with pytest.raises(ValueError, match="bit rows"):  # cells, not their bit rows
         scorer.score(shapes, fg[None])
-    assert _row_prefix(mask)[5, -1] == mask[5].sum()
+    assert row_prefix(mask)[5, -1] == mask[5].sum()
 
 
 def test_scoring_takes_strided_claims_and_groups(rng):

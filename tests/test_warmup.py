@@ -234,7 +234,8 @@ def test_declared_compiles_the_declared_signatures_alone(tmp_path):
             "from taichitrack.body import kernels as k\n"
             "assert k._chain_rotations.signatures == []\n"
             "declared(k._chain_rotations)\n"
-            "k._chain_rotations(np.eye(3), np.zeros((2, 3, 3)), np.ones(2), np.zeros((5, 2)))\n"
+            "k._chain_rotations(np.eye(3), np.zeros((2, 3, 3)), np.ones(2), np.zeros((5, 2)),\n"
+            "                   np.zeros((5, 3, 3)), np.zeros((2, 3, 3)))\n"
             "print(len(k._chain_rotations.signatures), k._chain_rotations.signatures[0][0].layout)")
     r = _python(code, tmp_path / "cache")
     assert r.returncode == 0, r.stderr

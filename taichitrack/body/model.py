@@ -156,7 +156,8 @@ class BodyModel:
         seg_o = np.empty((n, 9, 3))
         seg_end = np.empty((n, 9, 3))
         _segments(x, self.R0, self.upper_consts, self.lower_base, self.lower_consts, SIGNS,
-                  self.lower_length, float(self.m.torso_length), seg_R, seg_o, seg_end)
+                  self.lower_length, float(self.m.torso_length), seg_R, seg_o, seg_end,
+                  np.empty((5, 3, 3)))
         return seg_R, seg_o, seg_end
 
     def forward(self, state: np.ndarray) -> Pose:

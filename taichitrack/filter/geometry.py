@@ -90,28 +90,39 @@ class PartGeometry:
     # -- kinematics ---------------------------------------------------------------------
     def torso_frames(self, x: np.ndarray):
         """(N, 6) torso particles -> frames R (N, 3, 3), pelvis o (N, 3), world."""
-        return _torso_rotations(np.ascontiguousarray(x[:, 3:6])), np.ascontiguousarray(x[:, 0:3])
+        R = np.empty((x.shape[0], 3, 3))
+        _torso_rotations(np.ascontiguousarray(x[:, 3:6]), R)
+        return R, np.ascontiguousarray(x[:, 0:3])
 
     def upper_frames(self, R_torso: np.ndarray, o_torso: np.ndarray, x: np.ndarray):
         """The four limbs' upper segments: x (4, N, 6) particles (3 angles, |y|, z,
         length) below the torso at R_torso (3, 3), o_torso (3,) -> R (4, N, 3, 3),
         o (4, N, 3) shoulder/hip, end (4, N, 3) elbow/knee, world."""
         mdl = self.model
-        return _upper_frames_limbs(R_torso @ mdl.R0, o_torso, _SIDES, mdl.upper_consts,
-                                   _SIGNS_UP, x)
+        L, n = x.shape[:2]
+        R, o, end = np.empty((L, n, 3, 3)), np.empty((L, n, 3)), np.empty((L, n, 3))
+        _upper_frames_limbs(R_torso @ mdl.R0, o_torso, _SIDES, mdl.upper_consts, _SIGNS_UP, x,
+                            R, o, end, np.empty((3, 3, 3)))
+        return R, o, end
 
     def lower_frames(self, R_upper: np.ndarray, o_lower: np.ndarray, x: np.ndarray):
         """The four limbs' lower segments: x (4, N, 2) particles below the upper segments
         R_upper (4, 3, 3), o_lower (4, 3) -> R (4, N, 3, 3), o (4, N, 3), end (4, N, 3)."""
         mdl = self.model
-        return _lower_frames_limbs(R_upper, mdl.lower_base, mdl.lower_consts, _SIGNS_LO,
-                                   o_lower, mdl.lower_length, x)
+        L, n = x.shape[:2]
+        R, o, end = np.empty((L, n, 3, 3)), np.empty((L, n, 3)), np.empty((L, n, 3))
+        _lower_frames_limbs(R_upper, mdl.lower_base, mdl.lower_consts, _SIGNS_LO, o_lower,
+                            mdl.lower_length, x, R, o, end, np.empty((3, 3, 3)))
+        return R, o, end
 
     # -- projection ---------------------------------------------------------------------
     def project(self, pts: np.ndarray):
         """(N, 3) world m -> uv (N, 2) px in the ideal image, depth (N,) m."""
         c = self.cam
-        return _project(np.ascontiguousarray(pts), c.R, c.t, c.K)
+        n = pts.shape[0]
+        uv, z = np.empty((n, 2)), np.empty(n)
+        _project(np.ascontiguousarray(pts), c.R, c.t, c.K, uv, z)
+        return uv, z
 
     # -- shapes (the predicted silhouette) ---------------------------------------------------
     def torso_shapes(self, R: np.ndarray, o: np.ndarray) -> Shapes:
@@ -174,7 +185,10 @@ class PartGeometry:
         (4, N, 3, 3), distal ends o_lo (4, N, 3)) at their joint angles in ``pose``:
         R (4, N, 3, 3) and wrist/ankle (4, N, 3), world."""
         M = np.einsum("lji,ljk->lik", pose.seg_R[list(UPPER_PART)], pose.seg_R[list(LOWER_PART)])
-        return _carry_lower(R_up, o_lo, M, self.model.lower_length)
+        L, n = o_lo.shape[:2]
+        R, end = np.empty((L, n, 3, 3)), np.empty((L, n, 3))
+        _carry_lower(R_up, o_lo, M, self.model.lower_length, R, end)
+        return R, end
 
     def limbs_shapes(self, R_lo, o_up, o_lo, end_lo, with_upper=True) -> Shapes:
         """The four limbs' silhouettes in one Shapes of 4 N hypotheses, limb by limb

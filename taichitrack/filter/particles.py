@@ -58,21 +58,20 @@ def _systematic_resample(logw, u0, c, idx):
 
 
 @njit(**JIT)
-def _systematic_resample_groups(logw, u0, out):
+def _systematic_resample_groups(logw, u0, out, c):
     """``_systematic_resample`` of G filters side by side: logw (G, N), u0 (G,) ->
-    out (G, N) int64 (the caller's: an int64 array made here would compile a function
-    of its own), the indices into each filter's own particles; returns out."""
-    g, n = logw.shape
-    c = np.empty(n)
-    for k in range(g):
+    out (G, N) int64, written: the indices into each filter's own particles; c (N,)
+    float64 scratch (arrays the caller makes: taichitrack.jit)."""
+    for k in range(logw.shape[0]):
         _systematic_resample(logw[k], u0[k], c, out[k])
-    return out
 
 
 def resample(logw: np.ndarray, u0: np.ndarray) -> np.ndarray:
     """Systematic resampling of G filters side by side: logw (G, N) float64 log-weights,
     u0 (G,) uniform numbers in [0, 1) -> (G, N) int64 indices of the particles kept."""
-    return _systematic_resample_groups(logw, u0, np.empty(logw.shape, np.int64))
+    out = np.empty(logw.shape, np.int64)
+    _systematic_resample_groups(logw, u0, out, np.empty(logw.shape[1]))
+    return out
 
 
 def propagate(particles: np.ndarray, sigma: np.ndarray, lo: np.ndarray, hi: np.ndarray,

@@ -96,6 +96,7 @@ class Tracker:
         self.state = None  # (38,) the last estimate
         self.pose = None  # its forward kinematics
         self.hist = None  # (2, 9, 3) estimated sensor positions at t-1, t-2, m, world
+        self._work = np.empty((4, 3))  # the accelerometer kernel's scratch
         #: seconds spent per stage of the filter, summed over the frames
         self.timing: dict[str, float] = {}
 
@@ -141,12 +142,7 @@ class Tracker:
     def _acc(self, part: int, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
         """The accelerometer term of N hypotheses R (N, 3, 3), o (N, 3) of one part: the
         limbs' kernel on one filter (one kernel to compile for both, not two)."""
-        m = self.model
-        return _accel_loglik_limbs(R[None], o[None], _ONE_PART[part], m.mount_p,
-                                   m.mount_R, self.hist, self.inv_dt2, obs.f, obs.sat,
-                                   obs.sat_value, obs.valid,
-                                   self.inv_2var_a if dynamics else self.inv_2var_g,
-                                   dynamics)[0]
+        return self._accel(_ONE_PART[part], R[None], o[None], obs, dynamics)[0]
 
     def _gravity_weights(self, obs: FrameInput) -> np.ndarray:
         """(9,) 1 / (2 sigma^2) of each sensor this frame for the gravity-only term (eq 15).
@@ -191,11 +187,18 @@ class Tracker:
         frames R (4, N, 3, 3) and origins o (4, N, 3)."""
         if not self.s.use_accel:
             return np.zeros(R.shape[:2])
+        return self._accel(parts, R, o, obs, dynamics)
+
+    def _accel(self, parts, R, o, obs: FrameInput, dynamics: bool) -> np.ndarray:
+        """(L, N) the accelerometer kernel on segments ``parts`` (L,), R (L, N, 3, 3),
+        o (L, N, 3)."""
         m = self.model
-        return _accel_loglik_limbs(R, o, parts, m.mount_p, m.mount_R, self.hist, self.inv_dt2,
-                                   obs.f, obs.sat, obs.sat_value, obs.valid,
-                                   self.inv_2var_a if dynamics else self.inv_2var_g,
-                                   dynamics)
+        out = np.empty(R.shape[:2])
+        _accel_loglik_limbs(R, o, parts, m.mount_p, m.mount_R, self.hist, self.inv_dt2, obs.f,
+                            obs.sat, obs.sat_value, obs.valid,
+                            self.inv_2var_a if dynamics else self.inv_2var_g, dynamics, out,
+                            self._work)
+        return out
 
     def _regions(self, origins: np.ndarray, lengths: np.ndarray, radii: np.ndarray):
         """Pixel discs around the proximal joints origins (4, 3) (world m) that segments

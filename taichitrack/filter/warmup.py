@@ -258,7 +258,7 @@ def steps(n: int = 8) -> list:
         ("_accel_loglik_limbs", lambda: tracker._accel_limbs(_UPPER, R4, o4, obs, False)),
         ("_reflect_into", lambda: propagate(np.zeros((n, 6)), np.ones(6), *tracker.lim_torso,
                                             rng)),
-        ("_row_prefix", lambda: silhouette._row_prefix(mask)),
+        ("_row_prefix", lambda: silhouette.row_prefix(mask)),
         ("_outside_distance", lambda: _silhouette_residuals(model, geom)),
     ]
 

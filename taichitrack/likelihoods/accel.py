@@ -31,7 +31,7 @@ def specific_force(acc_w: np.ndarray, R_sensor: np.ndarray) -> np.ndarray:
 
 @njit(**INLINE)
 def _accel_loglik(seg_R, seg_o, mount_p, mount_R, p_prev1, p_prev2, inv_dt2, f_meas, sat,
-                  sat_value, inv_2var, dynamics):
+                  sat_value, inv_2var, dynamics, out, work):
     """Log-likelihood (eq 13) of one sensor's reading for every particle.
 
     Args:
@@ -46,13 +46,12 @@ def _accel_loglik(seg_R, seg_o, mount_p, mount_R, p_prev1, p_prev2, inv_dt2, f_m
         sat_value: (3,) the acceleration a saturated axis reads, m/s^2.
         inv_2var: 1 / (2 sigma_a^2), s^4/m^2.
         dynamics: include the body-motion term (eq 14) or gravity alone (eq 15).
-    Returns:
-        (N,) float64 log-likelihood (0 = perfect agreement).
+        out: (N,) float64, written: the log-likelihood (0 = perfect agreement).
+        work: (4, 3) float64 scratch.
     """
     n = seg_R.shape[0]
-    out = np.empty(n)
-    Rs = np.empty((3, 3))
-    a = np.empty(3)
+    Rs = work[:3]
+    a = work[3]
     for i in range(n):
         for r in range(3):
             p = seg_o[i, r]
@@ -71,18 +70,20 @@ def _accel_loglik(seg_R, seg_o, mount_p, mount_R, p_prev1, p_prev2, inv_dt2, f_m
         for c in range(3):
             f = Rs[0, c] * a[0] + Rs[1, c] * a[1] + Rs[2, c] * a[2]
             d = f - f_meas[c]
+            # min and max written out (taichitrack.jit)
             if sat[c] > 0:  # true value at or above the saturated reading
-                d = min(f - sat_value[c], 0.0)
+                d = f - sat_value[c]
+                d = 0.0 if 0.0 < d else d
             elif sat[c] < 0:
-                d = max(f - sat_value[c], 0.0)
+                d = f - sat_value[c]
+                d = 0.0 if 0.0 > d else d
             err += d * d
         out[i] = -err * inv_2var
-    return out
 
 
 @njit(**JIT)
 def _accel_loglik_limbs(seg_R, seg_o, parts, mount_p, mount_R, hist, inv_dt2, f_meas, sat,
-                        sat_value, valid, inv_2var, dynamics):
+                        sat_value, valid, inv_2var, dynamics, out, work):
     """``_accel_loglik`` of L segments' filters side by side.
 
     Args:
@@ -93,17 +94,16 @@ def _accel_loglik_limbs(seg_R, seg_o, parts, mount_p, mount_R, hist, inv_dt2, f_
         f_meas, sat_value: (9, 3) m/s^2; sat: (9, 3) int8; valid: (9,) bool, a reading.
         inv_2var: (9,) 1 / (2 sigma_a^2) per sensor, s^4/m^2.
         inv_dt2, dynamics: as ``_accel_loglik``.
-    Returns:
-        (L, N) log-likelihood; 0 where the segment's sensor has no reading.
+        out: (L, N) float64, written: the log-likelihood; 0 where the segment's sensor has
+            no reading. work: (4, 3) float64 scratch.
     """
     L, n = seg_o.shape[0], seg_o.shape[1]
-    out = np.zeros((L, n))
     for k in range(L):
         s = parts[k]
         if valid[s]:
-            ll = _accel_loglik(seg_R[k], seg_o[k], mount_p[s], mount_R[s], hist[0, s],
-                               hist[1, s], inv_dt2, f_meas[s], sat[s], sat_value[s],
-                               inv_2var[s], dynamics)
+            _accel_loglik(seg_R[k], seg_o[k], mount_p[s], mount_R[s], hist[0, s], hist[1, s],
+                          inv_dt2, f_meas[s], sat[s], sat_value[s], inv_2var[s], dynamics,
+                          out[k], work)
+        else:
             for i in range(n):
-                out[k, i] = ll[i]
-    return out
+                out[k, i] = 0.0

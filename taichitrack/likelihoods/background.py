@@ -86,8 +86,14 @@ def _gain_reference(mean: np.ndarray) -> tuple[np.ndarray, int]:
     return np.ascontiguousarray(1.0 / gray), stride
 
 
+def _gain_of(frame: np.ndarray, inv_gray_mean: np.ndarray, stride: int, bounds) -> float:
+    """``_gain`` of a frame, its histogram over bounds (lo, hi) in _GAIN_BINS bins."""
+    return float(_gain(frame, inv_gray_mean, stride, bounds[0], bounds[1], _GAIN_BINS,
+                       np.empty(_GAIN_BINS, np.int64)))
+
+
 @njit(**JIT)
-def _gain(frame, inv_gray_mean, stride, lo, hi, nbins):
+def _gain(frame, inv_gray_mean, stride, lo, hi, nbins, hist):
     """Global gain (flicker): median of r = (mean_c I + 1) / (mean_c mu + 1) over every
     ``stride``-th pixel, from a histogram.
 
@@ -98,13 +104,15 @@ def _gain(frame, inv_gray_mean, stride, lo, hi, nbins):
         stride: sampling step over the row-major pixel index.
         lo, hi: histogram range of r, dimensionless; the result is clamped to it.
         nbins: histogram bins over [lo, hi).
+        hist: (nbins,) int64 scratch (arrays the caller makes: taichitrack.jit).
     Returns:
         float64 gain in [lo, hi], dimensionless: the sample median, linearly interpolated
         inside its bin, so within (hi - lo) / nbins of the exact one (np.median).
     """
     fr = frame.reshape(frame.size)
     n = inv_gray_mean.shape[0]
-    hist = np.zeros(nbins, np.int64)
+    for b in range(nbins):
+        hist[b] = 0
     below = 0
     above = 0
     scale = nbins / (hi - lo)
@@ -117,7 +125,7 @@ def _gain(frame, inv_gray_mean, stride, lo, hi, nbins):
         elif r >= hi:
             above += 1
         else:
-            b = int((r - lo) * scale)
+            b = np.int64((r - lo) * scale)  # int(), written out (taichitrack.jit)
             if b >= nbins:  # rounding just below hi
                 b = nbins - 1
             hist[b] += 1
@@ -137,7 +145,7 @@ def _gain(frame, inv_gray_mean, stride, lo, hi, nbins):
 
 @njit(**JIT)
 def _segment_pixels(frame, planes, gain, chroma_threshold, dark_threshold,
-                    bright_threshold, diff_threshold):
+                    bright_threshold, diff_threshold, out):
     """Per-pixel foreground decision (before morphology), see the module docstring.
 
     Args:
@@ -148,8 +156,7 @@ def _segment_pixels(frame, planes, gain, chroma_threshold, dark_threshold,
         gain: global gain g > 0, dimensionless.
         chroma_threshold: CD threshold, spreads. dark_threshold, bright_threshold: alpha
             bounds, dimensionless. diff_threshold: |I - g mu| / (g sigma) bound, spreads.
-    Returns:
-        (H, W) uint8, 1 = foreground, 0 = background.
+        out: (H, W) uint8, C-contiguous, written: 1 = foreground, 0 = background.
 
     The gain is folded into the thresholds: with a0 = sum_c(I mu / sigma^2) / den
     (= alpha g), foreground is
@@ -169,7 +176,7 @@ def _segment_pixels(frame, planes, gain, chroma_threshold, dark_threshold,
     is1 = planes[4]
     is2 = planes[5]
     iden = planes[6]
-    out = np.empty(n, np.uint8)
+    flat = out.reshape(n)
     g = np.float32(gain)
     near_t = np.float32(diff_threshold * gain)
     dark_t = np.float32(dark_threshold * gain)
@@ -185,14 +192,17 @@ def _segment_pixels(frame, planes, gain, chroma_threshold, dark_threshold,
         s0 = is0[p]
         s1 = is1[p]
         s2 = is2[p]
-        d = max(abs(b0 - g * m0) * s0, abs(b1 - g * m1) * s1, abs(b2 - g * m2) * s2)
+        d = abs(b0 - g * m0) * s0  # the max of three, written out (taichitrack.jit)
+        d1 = abs(b1 - g * m1) * s1
+        d = d1 if d1 > d else d
+        d2 = abs(b2 - g * m2) * s2
+        d = d2 if d2 > d else d
         a0 = (b0 * m0 * s0 * s0 + b1 * m1 * s1 * s1 + b2 * m2 * s2 * s2) * iden[p]
         r0 = (b0 - a0 * m0) * s0
         r1 = (b1 - a0 * m1) * s1
         r2 = (b2 - a0 * m2) * s2
         fg = (r0 * r0 + r1 * r1 + r2 * r2 > chroma_t2) | (a0 < dark_t) | (a0 > bright_t)
-        out[p] = fg & (d >= near_t)
-    return out.reshape(H, W)
+        flat[p] = fg & (d >= near_t)
 
 
 class BackgroundModel:
@@ -264,9 +274,9 @@ class BackgroundModel:
             x = f.astype(np.float64)
             if ref is None:
                 ref = _gain_reference(x)
-            g = float(_gain(f, ref[0], ref[1], *_GAIN_RANGE, _GAIN_BINS))
+            g = _gain_of(f, *ref, _GAIN_RANGE)
             if not _GAIN_RANGE[0] < g < _GAIN_RANGE[1]:  # clamped: exposure still settling
-                g = float(_gain(f, ref[0], ref[1], *_FIT_GAIN_RANGE, _GAIN_BINS))
+                g = _gain_of(f, *ref, _FIT_GAIN_RANGE)
             x /= g
             s1 = x if s1 is None else s1 + x
             s2 = x * x if s2 is None else s2 + x * x
@@ -294,8 +304,7 @@ class BackgroundModel:
         return self._gain(self._check(frame))
 
     def _gain(self, frame: np.ndarray) -> float:
-        return float(_gain(frame, self._inv_gray_mean, self._stride, _GAIN_RANGE[0],
-                           _GAIN_RANGE[1], _GAIN_BINS))
+        return _gain_of(frame, self._inv_gray_mean, self._stride, _GAIN_RANGE)
 
     def raw_mask(self, frame: np.ndarray, gain: float | None = None) -> np.ndarray:
         """Per-pixel decision before morphology: (H, W) uint8 0/1.
@@ -307,9 +316,11 @@ class BackgroundModel:
         frame = self._check(frame)
         g = self._gain(frame) if gain is None else float(gain)
         st = self.settings
-        return _segment_pixels(frame, self._planes, g, float(st.chroma_threshold),
-                               float(st.dark_threshold), float(st.bright_threshold),
-                               float(st.diff_threshold))
+        out = np.empty(frame.shape[:2], np.uint8)
+        _segment_pixels(frame, self._planes, g, float(st.chroma_threshold),
+                        float(st.dark_threshold), float(st.bright_threshold),
+                        float(st.diff_threshold), out)
+        return out
 
     def segment(self, frame: np.ndarray) -> np.ndarray:
         """Foreground mask of one frame.

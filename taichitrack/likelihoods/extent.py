@@ -131,7 +131,9 @@ def _explained(c, level, edge, oa, ob, ora, orb, i):
         if ra < 0.0:
             continue
         ax, ay, bx, by = oa[q, i, 0], oa[q, i, 1], ob[q, i, 0], ob[q, i, 1]
-        if min(ay - ra, by - rb) >= level:  # nowhere as high
+        # min and max, int() written out (taichitrack.jit)
+        ta, tb = ay - ra, by - rb
+        if (tb if tb < ta else ta) >= level:  # nowhere as high
             continue
         top = np.inf
         for k in range(_OVER_SAMPLES):
@@ -139,7 +141,8 @@ def _explained(c, level, edge, oa, ob, ora, orb, i):
             r = ra + t * (rb - ra)
             dx = c - (ax + t * (bx - ax))
             if abs(dx) < r:
-                top = min(top, ay + t * (by - ay) - np.sqrt(r * r - dx * dx))
+                v = ay + t * (by - ay) - np.sqrt(r * r - dx * dx)
+                top = v if v < top else top
         if top < level and edge - top <= _OVER_GUARD:
             return True
     return False
@@ -155,9 +158,9 @@ def _head_misfit(u, v, r, col_top, height, oa, ob, ora, orb, i):
     uc, half = np.rint(u), 0.5 * r
     top = height + 0.5
     level = v - r + _OVER_MARGIN
-    k = int(np.ceil(half))
+    k = np.int64(np.ceil(half))
     for j in range(-k, k + 1):
-        c = int(uc) + j
+        c = np.int64(uc) + j
         if abs(j) <= half and 0 <= c < w and col_top[c] < top:
             if not _explained(float(c), level, col_top[c], oa, ob, ora, orb, i):
                 top = col_top[c]
@@ -182,8 +185,8 @@ def _foot_misfit(sole, others, col_bottom, height):
     v, left, right = sole[0], sole[1], sole[2]
     if not (left <= right) or right < -0.5 or left >= w - 0.5:  # NaN too
         return 0.0
-    c0 = 0 if left < 0.0 else int(np.floor(left + 0.5))
-    c1 = w - 1 if right > w - 1 else int(np.floor(right + 0.5))
+    c0 = 0 if left < 0.0 else np.int64(np.floor(left + 0.5))
+    c1 = w - 1 if right > w - 1 else np.int64(np.floor(right + 0.5))
     low = -0.5
     for c in range(c0, c1 + 1):
         mine = True

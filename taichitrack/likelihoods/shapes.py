@@ -36,7 +36,7 @@ def _pixel(x, y, z, R_cw, t_cw, K):
     cx = R_cw[0, 0] * x + R_cw[0, 1] * y + R_cw[0, 2] * z + t_cw[0]
     cy = R_cw[1, 0] * x + R_cw[1, 1] * y + R_cw[1, 2] * z + t_cw[1]
     cz = R_cw[2, 0] * x + R_cw[2, 1] * y + R_cw[2, 2] * z + t_cw[2]
-    d = max(cz, 1e-3)
+    d = 1e-3 if 1e-3 > cz else cz  # max(cz, 1e-3), written out (taichitrack.jit)
     return K[0, 0] * cx / d + K[0, 1] * cy / d + K[0, 2], K[1, 1] * cy / d + K[1, 2], cz
 
 
@@ -47,10 +47,10 @@ def _capsule_into(x0, y0, z0, x1, y1, z1, radius, R_cw, t_cw, K, a, b, ra, rb, p
     within 5 cm of its plane) ra = -1."""
     u, v, za = _pixel(x0, y0, z0, R_cw, t_cw, K)
     a[p, i, 0], a[p, i, 1] = u, v
-    ra[p, i] = K[0, 0] * radius / max(za, 1e-3)
+    ra[p, i] = K[0, 0] * radius / (1e-3 if 1e-3 > za else za)
     u, v, zb = _pixel(x1, y1, z1, R_cw, t_cw, K)
     b[p, i, 0], b[p, i, 1] = u, v
-    rb[p, i] = K[0, 0] * radius / max(zb, 1e-3)
+    rb[p, i] = K[0, 0] * radius / (1e-3 if 1e-3 > zb else zb)
     if za < 0.05 or zb < 0.05:
         ra[p, i] = -1.0
 
@@ -73,25 +73,29 @@ def _torso_into(R, o, dims, R_cw, t_cw, K, cam_c, a, b, ra, rb, p0):
         vy = oy + 0.5 * tl * zy - cam_c[1]
         vz = oz + 0.5 * tl * zz - cam_c[2]
         ex, ey, ez = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
-        en = max(np.sqrt(ex * ex + ey * ey + ez * ez), 1e-9)
+        en = np.sqrt(ex * ex + ey * ey + ez * ez)
+        en = 1e-9 if 1e-9 > en else en  # max(en, 1e-9), written out
         ext = (wh * abs(ex * R[i, 0, 1] + ey * R[i, 1, 1] + ez * R[i, 2, 1])
                + dh * abs(ex * R[i, 0, 0] + ey * R[i, 1, 0] + ez * R[i, 2, 0])) / en
-        vn = max(np.sqrt(vx * vx + vy * vy + vz * vz), 1e-9)
+        vn = np.sqrt(vx * vx + vy * vy + vz * vz)
+        vn = 1e-9 if 1e-9 > vn else vn
         near = 0.5 * (wh * abs(vx * R[i, 0, 1] + vy * R[i, 1, 1] + vz * R[i, 2, 1])
                       + dh * abs(vx * R[i, 0, 0] + vy * R[i, 1, 0] + vz * R[i, 2, 0])) / vn
         hd = dims[HIP_DROP]
         u, v, za = _pixel(ox - hd * zx, oy - hd * zy, oz - hd * zz, R_cw, t_cw, K)
         a[p0, i, 0], a[p0, i, 1] = u, v
-        ra[p0, i] = fx * ext / max(za - near, 1e-3)
+        d = za - near
+        ra[p0, i] = fx * ext / (1e-3 if 1e-3 > d else d)
         u, v, zb = _pixel(ox + tl * zx, oy + tl * zy, oz + tl * zz, R_cw, t_cw, K)
         b[p0, i, 0], b[p0, i, 1] = u, v
-        rb[p0, i] = fx * ext / max(zb - near, 1e-3)
+        d = zb - near
+        rb[p0, i] = fx * ext / (1e-3 if 1e-3 > d else d)
         if za < 0.05 or zb < 0.05:
             ra[p0, i] = -1.0
         # head: a disc at the head centre
         h = tl + nl
         u, v, z = _pixel(ox + h * zx, oy + h * zy, oz + h * zz, R_cw, t_cw, K)
-        r = fx * hr / max(z, 1e-3)
+        r = fx * hr / (1e-3 if 1e-3 > z else z)
         a[p0 + 1, i, 0], a[p0 + 1, i, 1] = u, v
         b[p0 + 1, i, 0], b[p0 + 1, i, 1] = u, v
         ra[p0 + 1, i] = -1.0 if z < 0.05 else r

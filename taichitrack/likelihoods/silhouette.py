@@ -18,12 +18,11 @@ from ..jit import B1, C2, F2, F3, I4_2, I8_1, INLINE, JIT, U8_2, U8_3, b1, eager
 
 
 @njit(**JIT)
-def _project(points, R_cw, t_cw, K):
+def _project(points, R_cw, t_cw, K, uv, z):
     """Pinhole projection. points: (N, 3) world m; R_cw (3, 3), t_cw (3,) world -> camera;
-    K (3, 3) pixels. Returns uv (N, 2) pixels and depth (N,) m (camera z)."""
+    K (3, 3) pixels. Writes uv (N, 2) pixels and depth z (N,) m (camera z), float64 (the
+    kernels write into arrays their callers make: taichitrack.jit)."""
     n = points.shape[0]
-    uv = np.empty((n, 2))
-    z = np.empty(n)
     for i in range(n):
         x = R_cw[0, 0] * points[i, 0] + R_cw[0, 1] * points[i, 1] + R_cw[0, 2] * points[i, 2]
         y = R_cw[1, 0] * points[i, 0] + R_cw[1, 1] * points[i, 1] + R_cw[1, 2] * points[i, 2]
@@ -36,7 +35,6 @@ def _project(points, R_cw, t_cw, K):
             d = 1e-3
         uv[i, 0] = K[0, 0] * x / d + K[0, 1] * y / d + K[0, 2]
         uv[i, 1] = K[1, 1] * y / d + K[1, 2]
-    return uv, z
 
 
 @njit(**INLINE)
@@ -51,7 +49,8 @@ def _edges(qx, qy, ylo, yhi, x0, y0, sl):
         if ya == yb:
             ylo[e], yhi[e], sl[e] = 1.0, -1.0, 0.0
         else:
-            ylo[e], yhi[e] = min(ya, yb), max(ya, yb)
+            ylo[e] = yb if yb < ya else ya  # min and max (taichitrack.jit)
+            yhi[e] = yb if yb > ya else ya
             sl[e] = (xb - xa) / (yb - ya)
 
 
@@ -65,8 +64,8 @@ def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
     for e in range(4):
         if ylo[e] <= y <= yhi[e]:
             x = x0[e] + (y - y0[e]) * sl[e]
-            lo = min(lo, x)
-            hi = max(hi, x)
+            lo = x if x < lo else lo  # min(lo, x), max(hi, x) (taichitrack.jit)
+            hi = x if x > hi else hi
     if rnd:
         lo, hi = _with_disc(y, ax, ay, r0, lo, hi)
         lo, hi = _with_disc(y, bx, by, r1, lo, hi)
@@ -75,12 +74,14 @@ def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
 
 @njit(**INLINE)
 def _with_disc(y, cx, cy, r, lo, hi):
-    """[lo, hi] widened by the section of the disc (centre cx, cy; radius r px) at row y."""
+    """[lo, hi] widened by the section of the disc (centre cx, cy; radius r px) at row y.
+    (Here and in the other kernels min and max are written out: taichitrack.jit.)"""
     d = y - cy
     h2 = r * r - d * d
     if h2 >= 0.0:
         h = np.sqrt(h2)
-        return min(lo, cx - h), max(hi, cx + h)
+        left, right = cx - h, cx + h
+        return (left if left < lo else lo), (right if right > hi else hi)
     return lo, hi
 
 
@@ -133,9 +134,9 @@ def claim_bits(cells: np.ndarray) -> np.ndarray:
     return packed.view("<u8").astype(np.uint64, copy=False)
 
 
-@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3))
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3, C2))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, cells, out, censor, kept):
+                cell_shift, cells, out, censor, kept, work):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -176,6 +177,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             Wc too); of shape (0, ...): not kept. Not checked (a raise in the kernel
             costs 0.2 s of its compile): the only caller, ``SilhouetteScorer.cells``,
             makes it.
+        work: (7, 4) float64 scratch.
     """
     P, n = ra.shape
     keep = kept.shape[0] > 0
@@ -196,9 +198,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         step = cs
         while row_step % step != 0:
             step //= 2
-    qx = np.empty(4)
-    qy = np.empty(4)
-    ylo, yhi, ex, ey, sl = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
+    qx, qy, ylo, yhi, ex, ey, sl = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     for i in range(n):
         cy_lo = Hc  # the cell rows this particle covers: cy_lo..cy_hi
         cy_hi = -1
@@ -225,27 +225,31 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             _edges(qx, qy, ylo, yhi, ex, ey, sl)
             if rnd:  # the end edges are diameters of the end discs: inside them
                 ylo[1], yhi[1], ylo[3], yhi[3] = 1.0, -1.0, 1.0, -1.0
-            # min and max of two floats only: each arity and type of the builtins compiles
-            # as a function of its own (0.02 s each of a cold start)
-            ymin = min(min(qy[0], qy[1]), min(qy[2], qy[3]))
-            ymax = max(max(qy[0], qy[1]), max(qy[2], qy[3]))
+            # min and max written out (taichitrack.jit)
+            ymin = qy[0]
+            ymax = qy[0]
+            for e in range(1, 4):
+                ymin = qy[e] if qy[e] < ymin else ymin
+                ymax = qy[e] if qy[e] > ymax else ymax
             if rnd:
-                ymin = min(min(ymin, ay - r0), by - r1)
-                ymax = max(max(ymax, ay + r0), by + r1)
+                ymin = ay - r0 if ay - r0 < ymin else ymin
+                ymin = by - r1 if by - r1 < ymin else ymin
+                ymax = ay + r0 if ay + r0 > ymax else ymax
+                ymax = by + r1 if by + r1 > ymax else ymax
             # whole numbers: counted in int64 (exact), added to out as float64 at the end
             cnt = 0
             bad = 0
-            y = int(np.ceil(ymin))
+            y = np.int64(np.ceil(ymin))
             y += (half - y) % step
-            ylast = int(np.floor(ymax))
+            ylast = np.int64(np.floor(ymax))
             while y <= ylast:
                 counted = step == row_step or (y - off) % row_step == 0
                 centres = cover and ((y - half) & (cs - 1)) == 0
                 if counted or centres:
                     lo, hi = _span(float(y), ylo, yhi, ex, ey, sl, rnd, ax, ay, r0, bx, by,
                                    r1)
-                    x0 = int(np.ceil(lo))
-                    x1 = int(np.floor(hi))
+                    x0 = np.int64(np.ceil(lo))
+                    x1 = np.int64(np.floor(hi))
                     if counted and x1 >= x0:
                         k = x1 - x0 + 1
                         cnt += k
@@ -278,8 +282,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                             cy_hi = cy if cy > cy_hi else cy_hi
                 y += step
             if cnt == 0:  # smaller than one pixel row: test the pixel at its centre
-                ix = int(np.floor(ax + 0.5 * dx + 0.5))
-                iy = int(np.floor(ay + 0.5 * dy + 0.5))
+                ix = np.int64(np.floor(ax + 0.5 * dx + 0.5))
+                iy = np.int64(np.floor(ay + 0.5 * dy + 0.5))
                 cnt = 1
                 if censor:
                     ix = _clamp(ix, 0, W - 1)
@@ -305,17 +309,18 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
 
 
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                        cell_shift, cells, out, censor):
+                        cell_shift, cells, out, censor, work):
     """``_span_score`` over contiguous slices of the particles side by side
-    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, slice
-    k using cells[k]. The slices are of about equal work: each particle's is taken as
-    the rows its primitives span (the four limbs' particles side by side: the legs' cost
-    half as much again as the arms'). Every particle's result is that of the serial kernel
-    on all of them, whatever the number of slices."""
+    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, and
+    work (T, 7, 4) float64, slice k using cells[k] and work[k]. The slices are of about
+    equal work: each particle's is taken as the rows its primitives span (the four limbs'
+    particles side by side: the legs' cost half as much again as the arms'). Every
+    particle's result is that of the serial kernel on all of them, whatever the number of
+    slices."""
     def part(k, i0, i1):
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
                     row_step, claims, claim_of[i0:i1], cover, cell_shift, cells[k], out[i0:i1],
-                    censor, _NOT_KEPT)
+                    censor, _NOT_KEPT, work[k])
 
     rows = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
     threads.split(ra.shape[1], part, _THREADED_FROM // 2, cells.shape[0], rows)
@@ -383,7 +388,7 @@ class SilhouetteScorer:
                  censor: bool = False):
         self.mask = mask
         self.censor = bool(censor)
-        self.prefix = _row_prefix(mask)
+        self.prefix = row_prefix(mask)
         self.fg = fg_cells
         #: (Hc, NW) uint64 the foreground cells as bit rows (``claim_bits``)
         self.fg_bits = claim_bits(fg_cells[None])[0]
@@ -397,6 +402,8 @@ class SilhouetteScorer:
         #: (T, Hc, NW) uint64 the kernels' scratch bit rows, one per thread, all 0
         nw = -(-wc // 64)
         self.scratch = np.zeros((threads.count(), hc, nw), np.uint64)
+        #: (T, 7, 4) float64 the kernels' other scratch, one per thread
+        self.work = np.empty((threads.count(), 7, 4))
         #: (1, Hc, NW) every bit set: the claims where none are read (no coverage) or only
         #: the covered bits are (``cells``); made on the observations' worker thread, so
         #: with one NumPy call
@@ -425,7 +432,7 @@ class SilhouetteScorer:
                     shapes.b[slots, :1].transpose(1, 0, 2), shapes.ra[slots, :1].T,
                     shapes.rb[slots, :1].T, ends, self.prefix, 1, self._ones,
                     np.zeros(k, np.int64), True, self.shift, self.scratch[0], np.zeros((k, 3)),
-                    False, kept)
+                    False, kept, self.work[0])
 
     def score(self, shapes, claims: np.ndarray | None = None,
               claim_of: np.ndarray | None = None) -> np.ndarray:
@@ -454,9 +461,9 @@ class SilhouetteScorer:
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
         if n >= _THREADED_FROM and self.scratch.shape[0] > 1:
-            _span_score_threads(*args, self.scratch, out, self.censor)
+            _span_score_threads(*args, self.scratch, out, self.censor, self.work)
         else:
-            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT)
+            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT, self.work[0])
         return out
 
 
@@ -470,12 +477,18 @@ _ROUND, _FLAT = np.array([True]), np.array([False])
 _THREADED_FROM = 64
 
 
-@njit(**JIT)
-def _row_prefix(mask):
+def row_prefix(mask: np.ndarray) -> np.ndarray:
     """(H, W) uint8 mask -> (H, W + 1) int32 prefix sums of its nonzero pixels along each
     row: out[y, x] = count of mask[y, :x] != 0."""
+    out = np.empty((mask.shape[0], mask.shape[1] + 1), np.int32)
+    _row_prefix(mask, out)
+    return out
+
+
+@njit(**JIT)
+def _row_prefix(mask, out):
+    """``row_prefix`` of the (H, W) uint8 mask into out (H, W + 1) int32."""
     h, w = mask.shape
-    out = np.empty((h, w + 1), np.int32)
     for y in range(h):
         c = 0
         out[y, 0] = 0
@@ -483,4 +496,3 @@ def _row_prefix(mask):
             if mask[y, x] != 0:
                 c += 1
             out[y, x + 1] = c
-    return out

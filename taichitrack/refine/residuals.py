@@ -44,14 +44,16 @@ def _cover_one(a, b, ra, rb, q, out, i):
             dx, dy = b[p, i, 0] - a[p, i, 0], b[p, i, 1] - a[p, i, 1]
             wx, wy = q[k, 0] - a[p, i, 0], q[k, 1] - a[p, i, 1]
             t = (wx * dx + wy * dy) / (dx * dx + dy * dy + 1e-9)
-            t = min(max(t, 0.0), 1.0)
+            # min and max, int() written out (taichitrack.jit)
+            t = 0.0 if 0.0 > t else t
+            t = 1.0 if 1.0 < t else t
             ex, ey = wx - t * dx, wy - t * dy
             d = np.sqrt(ex * ex + ey * ey) - (ra[p, i] + t * (rb[p, i] - ra[p, i]))
             if d < best:
                 best = d
                 if best <= 0.0:  # covered: the result is 0 whatever the other shapes
                     break
-        out[i, k] = max(best, 0.0)
+        out[i, k] = 0.0 if 0.0 > best else best
 
 
 @njit(**JIT)
@@ -89,9 +91,12 @@ def _outside_one(a, b, ra, rb, dist, out, i):
                     continue
                 x = a[p, i, 0] + s * dx + _ACROSS[ui] * half * nx
                 y = a[p, i, 1] + s * dy + _ACROSS[ui] * half * ny
-                x = min(max(x, 0.0), w - 1.001)
-                y = min(max(y, 0.0), h - 1.001)
-                x0, y0 = int(x), int(y)
+                # min and max, int() written out (taichitrack.jit)
+                x = 0.0 if 0.0 > x else x
+                x = w - 1.001 if w - 1.001 < x else x
+                y = 0.0 if 0.0 > y else y
+                y = h - 1.001 if h - 1.001 < y else y
+                x0, y0 = np.int64(x), np.int64(y)
                 fx, fy = x - x0, y - y0
                 out[i, k] = (dist[y0, x0] * (1 - fx) * (1 - fy)
                              + dist[y0, x0 + 1] * fx * (1 - fy)
