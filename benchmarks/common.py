@@ -234,6 +234,27 @@ class CpuWatch:
         self.other_cores = max(0.0, other / wall)
 
 
+def machine_probe(rounds: int = 3) -> float:
+    """Seconds a fixed piece of work takes on this machine now, the least of ``rounds``
+    (0.1-0.2 s here): a loop of Python arithmetic and NumPy square roots and sums.
+    A shared host's other virtual machines can make the same CPUs twice as slow for minutes
+    at a time without /proc/stat showing it (no steal time, no other processes: CpuWatch
+    sees nothing); a larger probe means a slower machine when it was taken."""
+    import numpy as np
+
+    x = np.arange(200_000, dtype=np.float64)
+    best = float("inf")
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        s = 0
+        for i in range(1_000_000):
+            s += i * i
+        for _ in range(50):
+            float(np.sqrt(x).sum())
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
 def wait_for_idle(limit_s: float, threshold: float = 0.25, window_s: float = 3.0,
                   log=print) -> float:
     """Wait (at most ``limit_s``) until other processes use under ``threshold`` CPUs over a

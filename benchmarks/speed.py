@@ -16,6 +16,7 @@ from .common import (
     CpuWatch,
     cli_env,
     load_average,
+    machine_probe,
     md_table,
     num,
     run_child,
@@ -27,6 +28,8 @@ from .common import (
 WARMUP_FRAMES = 10
 BUSY = 0.25  # other processes' CPUs above which a measurement counts as disturbed
 EXTRA_TRIES = 2
+#: rounds of the first run, cold and warm (one of each varies by a second or more)
+FIRST_RUNS = 3
 
 
 def _timed(session, particles: int, seed: int, max_frames=None):
@@ -69,6 +72,7 @@ def measure(path, particles: int, sweep, repeats: int, seed: int, idle_wait_s: f
            "warmup_frames": WARMUP_FRAMES,
            "idle_before": wait_for_idle(idle_wait_s, log=log) if idle_wait_s > 0 else None}
     counts = [particles] + sorted(set(sweep) - {particles})
+    out["probe_before"] = machine_probe()
     runs = {}
     with Session.open(path) as s:
         t0 = time.perf_counter()
@@ -91,24 +95,31 @@ def measure(path, particles: int, sweep, repeats: int, seed: int, idle_wait_s: f
             log(f"[speed] {p} particles: {best['fps']:.1f} frames/s "
                 f"({best['frames']} frames in {best['wall_s']:.2f} s, best of {len(tries)}; "
                 f"other processes {best['other_cpus']:.2f} CPUs)")
+    out["probe_after"] = machine_probe()
     out["runs"] = [runs[p] for p in sorted(runs)]
     out["headline"] = runs[particles]
     return out
 
 
-def first_run(path, particles: int, seed: int, log=print) -> dict:
-    """Wall time of a fresh ``taichitrack track`` process: empty Numba cache, then warm."""
+def first_run(path, particles: int, seed: int, log=print, rounds: int = FIRST_RUNS) -> dict:
+    """Wall time of a fresh ``taichitrack track`` process, ``rounds`` times: with an empty
+    Numba cache (a folder of its own each round), then warm (the same folder, now
+    filled), each after a machine probe (common.machine_probe)."""
     TMP_DIR.mkdir(parents=True, exist_ok=True)
-    out = {}
-    with tempfile.TemporaryDirectory(dir=TMP_DIR, prefix="numba-cache-") as cache:
-        env = cli_env(numba_cache_dir=cache)
-        for name in ("cold", "warm"):
-            with scratch_copy(path) as copy, CpuWatch() as cpu:
-                r = run_child(track_cmd(copy, particles, seed), env).check(f"track ({name})")
-            out[name] = {"wall_s": r.wall_s, "max_rss_mib": r.max_rss_mib,
-                         "other_cpus": cpu.other_cores}
-            log(f"[speed] CLI track, {name} Numba cache: {r.wall_s:.1f} s (other processes "
-                f"{cpu.other_cores:.2f} CPUs)")
+    out = {"cold": [], "warm": []}
+    for k in range(rounds):
+        with tempfile.TemporaryDirectory(dir=TMP_DIR, prefix="numba-cache-") as cache:
+            env = cli_env(numba_cache_dir=cache)
+            for name in ("cold", "warm"):
+                probe = machine_probe()
+                with scratch_copy(path) as copy, CpuWatch() as cpu:
+                    r = run_child(track_cmd(copy, particles, seed), env).check(
+                        f"track ({name})")
+                out[name].append({"wall_s": r.wall_s, "max_rss_mib": r.max_rss_mib,
+                                  "other_cpus": cpu.other_cores, "probe_s": probe})
+                log(f"[speed] CLI track, {name} Numba cache ({k + 1}/{rounds}): "
+                    f"{r.wall_s:.1f} s (other processes {cpu.other_cores:.2f} CPUs, "
+                    f"probe {1000 * probe:.0f} ms)")
     return out
 
 
@@ -117,7 +128,8 @@ def render(res: dict) -> str:
     idle = res.get("idle_before")
     idle_s = "" if idle is None else f", other processes {idle:.2f} CPUs busy just before it"
     fr = res.get("first_run") or {}
-    others = [r["other_cpus"] for r in res["runs"]] + [r["other_cpus"] for r in fr.values()]
+    others = [r["other_cpus"] for r in res["runs"]] + [r["other_cpus"] for rs in fr.values()
+                                                       for r in rs]
     lines = [
         f"Session: `tai-chi`, seed {res['seed']}, {facts['frames']} frames "
         f"({facts['duration_s']:.1f} s at 10 fps, {facts['size'][0]}×{facts['size'][1]}). "
@@ -127,7 +139,12 @@ def render(res: dict) -> str:
         f"than {BUSY} CPUs busy). The section runs alone and serially, nothing else of the "
         f"benchmark beside it (load average before it: {res['load_before']}{idle_s}). "
         "*Other CPUs* is how many CPUs other processes on the machine kept busy, on average, "
-        "during the measurement (from /proc/stat).",
+        "during the measurement (from /proc/stat). *Probe* is `common.machine_probe`, the "
+        "same fixed work (Python arithmetic, NumPy) timed before each measurement: the host's "
+        "other virtual machines can slow these CPUs down by half for minutes at a time, which "
+        "/proc/stat does not show; a larger probe, a slower machine."
+        + (f" Probe before the in-process runs {1000 * res['probe_before']:.0f} ms, after "
+           f"them {1000 * res['probe_after']:.0f} ms." if "probe_before" in res else ""),
         "",
     ]
     if max(others) > BUSY:
@@ -151,24 +168,34 @@ def render(res: dict) -> str:
               md_table(["particles per part", "frames", "wall (s)", "frames/s", "ms/frame",
                         "other CPUs"], rows), ""]
     if fr:
-        c, w = fr["cold"], fr["warm"]
-        lines += [
-            f"First run: `python -m taichitrack.cli track SESSION --quiet --particles "
-            f"{res['particles']}` on the same session in a fresh process, with "
-            "`NUMBA_CACHE_DIR` set to an empty temporary folder (cold: every kernel "
-            "compiled) and then to the same, now filled, folder (warm). Wall time includes "
-            "interpreter start, imports, tracking and writing the result.", "",
-            md_table(["run", "wall (s)", "other CPUs"],
-                     [["cold Numba cache", num(c["wall_s"]), num(c["other_cpus"], 2)],
-                      ["warm Numba cache", num(w["wall_s"]), num(w["other_cpus"], 2)],
-                      ["compile overhead (cold − warm)", num(c["wall_s"] - w["wall_s"]), ""]]),
-            ""]
+        lines += _first_run_lines(fr, res["particles"])
     if res.get("kernels"):
         from .kernels import render as kernels_render
 
         lines += [kernels_render(res["kernels"]), ""]
     lines.append(f"Section time {res['wall_s']:.0f} s.")
     return "\n".join(lines)
+
+
+def _first_run_lines(fr: dict, particles: int) -> list:
+    """The first run's paragraph and table: every round's wall time, their median, and the
+    probe before each."""
+    def med(rs):
+        return float(np.median([r["wall_s"] for r in rs]))
+
+    rows = [[f"{name} Numba cache", " / ".join(num(r["wall_s"]) for r in fr[name]),
+             num(med(fr[name])), " / ".join(f"{1000 * r['probe_s']:.0f}" for r in fr[name]),
+             num(max(r["other_cpus"] for r in fr[name]), 2)] for name in ("cold", "warm")]
+    rows.append(["compile overhead (cold − warm, medians)", "",
+                 num(med(fr["cold"]) - med(fr["warm"])), "", ""])
+    return [
+        f"First run: `python -m taichitrack.cli track SESSION --quiet --particles "
+        f"{particles}` on the same session in a fresh process, {len(fr['cold'])} rounds, "
+        "each with `NUMBA_CACHE_DIR` set to an empty temporary folder of its own (cold: every "
+        "kernel compiled) and then to the same, now filled, folder (warm). Wall time "
+        "includes interpreter start, imports, tracking and writing the result.", "",
+        md_table(["run", "wall, each round (s)", "median (s)", "probe before each (ms)",
+                  "other CPUs (most)"], rows), ""]
 
 
 # -- stages -----------------------------------------------------------------------------------

@@ -142,3 +142,22 @@ def test_robustness_tells_an_options_rows_apart_from_the_levels():
     assert ("With an option of `taichitrack track`: ×2, `--shadow-threshold 0.55` 23.0 mm, "
             "1.15× the baseline (holds); ×4, `--shadow-threshold 0.55` 70.0 mm, 3.50× the "
             "baseline (breaks).") in text
+
+
+def test_machine_probe_times_the_same_work_each_time():
+    common = _bench("common")
+    a, b = common.machine_probe(rounds=1), common.machine_probe(rounds=2)
+    assert 0 < a < 30 and 0 < b < 30
+
+
+def test_first_run_table_gives_every_round_and_the_medians():
+    speed = _bench("speed")
+    fr = {name: [{"wall_s": w, "max_rss_mib": 1.0, "other_cpus": c, "probe_s": p}
+                 for w, c, p in rows]
+          for name, rows in (("cold", [(9.5, 0.0, 0.07), (12.0, 0.1, 0.12), (10.0, 0.0, 0.08)]),
+                             ("warm", [(2.9, 0.0, 0.07), (3.0, 0.0, 0.07), (3.5, 0.3, 0.11)]))}
+    text = "\n".join(speed._first_run_lines(fr, 500))
+    assert "3 rounds" in text
+    assert "| cold Numba cache | 9.5 / 12.0 / 10.0 | 10.0 | 70 / 120 / 80 | 0.10 |" in text
+    assert "| warm Numba cache | 2.9 / 3.0 / 3.5 | 3.0 | 70 / 70 / 110 | 0.30 |" in text
+    assert "| compile overhead (cold − warm, medians) |  | 7.0 |  |  |" in text

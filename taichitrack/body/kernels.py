@@ -12,6 +12,7 @@ from numba import njit
 
 from ..jit import F1, F2, F3, INLINE, JIT, eager
 
+
 @njit(**INLINE)
 def _euler_into(yaw, pitch, roll, out):
     """out (3, 3) = Rz(yaw) Ry(pitch) Rx(roll), radians."""
