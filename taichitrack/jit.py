@@ -5,12 +5,14 @@ fallback (``njit`` never falls back to Python).
 What a kernel's code asks of Numba is compiled on a cold start, in every process that
 compiles a kernel, so the kernels on the tracker's path keep to what costs nothing extra:
 
-- they make no arrays and return none: they write into outputs and scratch their callers
-  make (an array made in a kernel compiles NumPy's allocation for each kind of array, and
-  returning arrays compiles their boxing: 0.1-0.2 s a kernel);
-- they write Python's ``min`` and ``max`` of two numbers out (``b if b < a else a``, the
-  same result) and ``int()`` of a float as ``np.int64()``: Numba compiles the builtins as
-  a function of their own for each arity and type (0.025 s each).
+- they make no arrays and return none (a number at most): they write into outputs and
+  scratch their callers make (an array made in a kernel compiles NumPy's allocation for
+  each kind of array, and returning arrays compiles their boxing: 0.1-0.2 s a kernel);
+- they write Python's ``min(a, b)`` and ``max(a, b)`` out as ``b if b < a else a`` and
+  ``b if b > a else a`` (the builtins' own rule, NaN included; more arguments fold left
+  to right, or in the tree the old nested calls made) and ``int()`` of a float as
+  ``np.int64()``: Numba compiles the builtins as a function of their own for each arity
+  and type (0.025 s each).
 """
 
 from __future__ import annotations

@@ -144,7 +144,7 @@ def test_robustness_tells_an_options_rows_apart_from_the_levels():
             "baseline (breaks).") in text
 
 
-def test_machine_probe_times_the_same_work_each_time():
+def test_machine_probe_gives_seconds():
     common = _bench("common")
     a, b = common.machine_probe(rounds=1), common.machine_probe(rounds=2)
     assert 0 < a < 30 and 0 < b < 30

@@ -8,6 +8,7 @@ from taichitrack import threads
 from taichitrack.body.kernels import (
     _chain_rotations,
     _lower_frames,
+    _segments,
     _torso_rotations,
     _upper_frames,
 )
@@ -36,7 +37,7 @@ from taichitrack.likelihoods.silhouette import (
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
 NOT_KEPT = np.zeros((0, 1, 1), np.uint64)  # no particle's cells kept
-WORK = np.empty((7, 4))  # the span scorer's scratch
+WORK = np.full((7, 4), np.nan)  # the span scorer's scratch
 
 
 @pytest.fixture
@@ -71,7 +72,14 @@ def test_segments(rng):
     x[:, :6] += rng.normal(0, 0.5, (25, 6))
     x[:, 6:26] = rng.uniform(-2, 2, (25, 20))
     x[:, 26:] *= rng.uniform(0.8, 1.2, (25, 12))
-    for g, w in zip(m.segments(x), naive.segments(m, x)):
+    want = naive.segments(m, x)
+    for g, w in zip(m.segments(x), want):
+        np.testing.assert_allclose(g, w, atol=1e-12)
+    # the kernel itself: it writes every output and reads no scratch before writing it
+    got = np.full((25, 9, 3, 3), np.nan), np.full((25, 9, 3), np.nan), np.full((25, 9, 3), np.nan)
+    _segments(x, m.R0, m.upper_consts, m.lower_base, m.lower_consts, SIGNS, m.lower_length,
+              float(m.m.torso_length), *got, np.full((5, 3, 3), np.nan))
+    for g, w in zip(got, want):
         np.testing.assert_allclose(g, w, atol=1e-12)
 
 

@@ -32,7 +32,8 @@ def _euler_into(yaw, pitch, roll, out):
 
 @njit(**JIT)
 def _torso_rotations(euler, out):
-    """(N, 3) yaw, pitch, roll radians -> out (N, 3, 3) Rz(yaw) Ry(pitch) Rx(roll)."""
+    """(N, 3) yaw, pitch, roll radians -> out (N, 3, 3) float64, written: Rz(yaw) Ry(pitch)
+    Rx(roll)."""
     for i in range(euler.shape[0]):
         _euler_into(euler[i, 0], euler[i, 1], euler[i, 2], out[i])
 
@@ -86,7 +87,7 @@ def _upper_frames(R_base, o_base, side, consts, signs, x, R, o, end, work):
         R: (N, 3, 3) segment frames, o: (N, 3) shoulder/hip (o_base + R_base (-z, side y,
             0)) and end: (N, 3) elbow/knee (o - length * the segment's z axis), world:
             outputs.
-        work: (3, 3, 3) float64 scratch.
+        work: (k, 3, 3) float64 scratch, k >= 2 (the first two used).
     """
     _chain_rotations(R_base, consts, signs, x[:, 0:3], R, work[:2])
     for i in range(x.shape[0]):

@@ -177,7 +177,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             Wc too); of shape (0, ...): not kept. Not checked (a raise in the kernel
             costs 0.2 s of its compile): the only caller, ``SilhouetteScorer.cells``,
             makes it.
-        work: (7, 4) float64 scratch.
+        work: (7, 4) float64 scratch, C-contiguous.
     """
     P, n = ra.shape
     keep = kept.shape[0] > 0
@@ -225,12 +225,13 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             _edges(qx, qy, ylo, yhi, ex, ey, sl)
             if rnd:  # the end edges are diameters of the end discs: inside them
                 ylo[1], yhi[1], ylo[3], yhi[3] = 1.0, -1.0, 1.0, -1.0
-            # min and max written out (taichitrack.jit)
-            ymin = qy[0]
-            ymax = qy[0]
-            for e in range(1, 4):
-                ymin = qy[e] if qy[e] < ymin else ymin
-                ymax = qy[e] if qy[e] > ymax else ymax
+            # min(min(q0, q1), min(q2, q3)) and the max alike, written out (taichitrack.jit)
+            lo01 = qy[1] if qy[1] < qy[0] else qy[0]
+            lo23 = qy[3] if qy[3] < qy[2] else qy[2]
+            ymin = lo23 if lo23 < lo01 else lo01
+            hi01 = qy[1] if qy[1] > qy[0] else qy[0]
+            hi23 = qy[3] if qy[3] > qy[2] else qy[2]
+            ymax = hi23 if hi23 > hi01 else hi01
             if rnd:
                 ymin = ay - r0 if ay - r0 < ymin else ymin
                 ymin = by - r1 if by - r1 < ymin else ymin
