@@ -14,6 +14,27 @@ from taichitrack.filter import warmup
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: prepended to a fresh process's code: ``_compiled`` collects the module of every function
+#: Numba compiles there (taichitrack's kernels, or Numba's own overloads: an allocation or a
+#: builtin that a kernel asks for, compiled on every cold start: taichitrack.jit)
+_LISTEN = r"""
+from numba.core import event
+_compiled = []
+class _Listener(event.Listener):
+    def on_start(self, e):
+        pass
+    def on_end(self, e):
+        _compiled.append(e.data["dispatcher"].py_func.__module__)
+event.register("numba:compile", _Listener())
+"""
+#: the helper's process as ``python -m taichitrack.filter.warmup`` runs it, then what it
+#: compiled
+_HELPER = _LISTEN + r"""
+import json, runpy
+runpy.run_module("taichitrack.filter.warmup", run_name="__main__")
+print(json.dumps({"compiled": _compiled}))
+"""
+
 #: run in a fresh process on the cold cache the helper filled: track a few frames and
 #: report, for the LATE kernels, whether Numba compiled or loaded them, and which kernels
 #: have more than one compiled version
@@ -58,9 +79,10 @@ def test_tracking_after_the_helper_loads_the_late_kernels(tmp_path):
     cache = tmp_path / "numba-cache"  # empty: a fresh install
     probe = _python("from taichitrack.filter import warmup; print(warmup.cold())", cache)
     assert probe.stdout.split() == ["True"], probe.stderr  # cold: the tracker would start one
-    helper = subprocess.run([sys.executable, "-m", "taichitrack.filter.warmup"],
-                            env=_env(cache), capture_output=True, text=True, timeout=600)
+    helper = _python(_HELPER, cache)
     assert helper.returncode == 0, helper.stderr
+    compiled = json.loads(helper.stdout.strip().splitlines()[-1])["compiled"]
+    assert compiled and all(m.startswith("taichitrack.") for m in compiled), compiled
     # the kernels the tracker compiles first are left to it (the helper declares the eager
     # ones it calls, compiled at the tracker's import, only when it gets there: here, alone,
     # it compiles them; in the helper nothing compiles at import)
@@ -89,7 +111,7 @@ def test_stop_ends_a_running_helper_removes_its_folder_and_ignores_none(tmp_path
 
 #: in a fresh process on an empty cache: the helper and the tracker side by side, as
 #: ``taichitrack track`` runs them; who made each step, and what the tracker compiled
-_BOTH = r"""
+_BOTH = _LISTEN + r"""
 import json, os, sys
 from taichitrack.filter import warmup
 helper = warmup.start()
@@ -105,7 +127,7 @@ claims = {f[:-6]: int(open(os.path.join(helper.folder, f)).read())
 misses = {k: sum(d.stats.cache_misses.values())
           for (_, k), d in zip(warmup.LATE, warmup._dispatchers())}
 print(json.dumps({"tracker": os.getpid(), "helper": helper.process.pid, "claims": claims,
-                  "misses": misses}))
+                  "misses": misses, "compiled": _compiled}))
 warmup.stop(helper)
 """
 
@@ -122,6 +144,9 @@ def test_the_tracker_and_the_helper_compile_no_step_twice(tmp_path):
     r = _python(_BOTH, tmp_path / "cache", session)
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout.strip().splitlines()[-1])
+    # the tracker's process compiles taichitrack's kernels and nothing of Numba's own
+    assert got["compiled"] and all(m.startswith("taichitrack.") for m in got["compiled"]), \
+        got["compiled"]
     names = [name for name, _ in warmup.steps(2)]
     assert sorted(got["claims"]) == sorted(names)
     assert set(got["claims"].values()) <= {got["tracker"], got["helper"]}
