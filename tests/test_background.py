@@ -202,7 +202,7 @@ def test_gain_is_the_median_of_the_subsample(scene):
         ref = gray / (model.mean.astype(np.float64).mean(axis=2).ravel()[::GAIN_STRIDE]
                       + 1.0)
         hist = np.full(3072, -1, np.int64)  # scratch: the kernel zeroes it
-        got = _gain(frame, model._inv_gray_mean, GAIN_STRIDE, 0.5, 2.0, 3072, hist)
+        got = _gain(frame, model._inv_gray_mean, GAIN_STRIDE, 0.5, 2.0, hist)
         assert abs(got - np.median(ref)) <= bin_width
         # and close to the original: the exact median over every pixel
         assert model.gain(frame) == pytest.approx(naive_gain(frame, model.mean), abs=2e-3)

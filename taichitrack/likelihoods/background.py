@@ -88,12 +88,12 @@ def _gain_reference(mean: np.ndarray) -> tuple[np.ndarray, int]:
 
 def _gain_of(frame: np.ndarray, inv_gray_mean: np.ndarray, stride: int, bounds) -> float:
     """``_gain`` of a frame, its histogram over bounds (lo, hi) in _GAIN_BINS bins."""
-    return float(_gain(frame, inv_gray_mean, stride, bounds[0], bounds[1], _GAIN_BINS,
+    return float(_gain(frame, inv_gray_mean, stride, bounds[0], bounds[1],
                        np.empty(_GAIN_BINS, np.int64)))
 
 
 @njit(**JIT)
-def _gain(frame, inv_gray_mean, stride, lo, hi, nbins, hist):
+def _gain(frame, inv_gray_mean, stride, lo, hi, hist):
     """Global gain (flicker): median of r = (mean_c I + 1) / (mean_c mu + 1) over every
     ``stride``-th pixel, from a histogram.
 
@@ -103,14 +103,15 @@ def _gain(frame, inv_gray_mean, stride, lo, hi, nbins, hist):
             pixels (row-major index 0, stride, 2 stride...), 1 / grey level.
         stride: sampling step over the row-major pixel index.
         lo, hi: histogram range of r, dimensionless; the result is clamped to it.
-        nbins: histogram bins over [lo, hi).
-        hist: (nbins,) int64 scratch (arrays the caller makes: taichitrack.jit).
+        hist: (nbins,) int64 scratch, the histogram's bins over [lo, hi) (arrays the caller
+            makes: taichitrack.jit).
     Returns:
         float64 gain in [lo, hi], dimensionless: the sample median, linearly interpolated
         inside its bin, so within (hi - lo) / nbins of the exact one (np.median).
     """
     fr = frame.reshape(frame.size)
     n = inv_gray_mean.shape[0]
+    nbins = hist.shape[0]
     for b in range(nbins):
         hist[b] = 0
     below = 0
