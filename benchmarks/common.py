@@ -235,15 +235,16 @@ class CpuWatch:
 
 
 def machine_probe(rounds: int = 3) -> float:
-    """Seconds a fixed piece of work takes on this machine now, the least of ``rounds``
-    (0.1-0.2 s here): a loop of Python arithmetic and NumPy square roots and sums.
+    """Seconds a fixed piece of work takes on this machine now, the median of ``rounds``
+    (0.07-0.14 s here): a loop of Python arithmetic and NumPy square roots and sums.
     A shared host's other virtual machines can make the same CPUs twice as slow for minutes
     at a time without /proc/stat showing it (no steal time, no other processes: CpuWatch
-    sees nothing); a larger probe means a slower machine when it was taken."""
+    sees nothing); a larger probe means a slower machine when it was taken. The median,
+    not the least: the speed flips within seconds, and the least would hide a slow spell."""
     import numpy as np
 
     x = np.arange(200_000, dtype=np.float64)
-    best = float("inf")
+    times = []
     for _ in range(rounds):
         t0 = time.perf_counter()
         s = 0
@@ -251,8 +252,8 @@ def machine_probe(rounds: int = 3) -> float:
             s += i * i
         for _ in range(50):
             float(np.sqrt(x).sum())
-        best = min(best, time.perf_counter() - t0)
-    return best
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def wait_for_idle(limit_s: float, threshold: float = 0.25, window_s: float = 3.0,
