@@ -218,7 +218,7 @@ def steps(n: int = 8) -> list:
     f = np.zeros((9, 3))
     f[:, 2] = G
     fg_bits = silhouette.claim_bits(fg[None])[0]
-    obs = FrameInput(SimpleNamespace(fg=fg, fg_bits=fg_bits), np.zeros(fg.shape + (2,)), f,
+    obs = FrameInput(SimpleNamespace(fg_bits=fg_bits), np.zeros(fg.shape + (2,)), f,
                      np.zeros((9, 3), np.int8), np.zeros((9, 3)), np.ones(9, bool))
     seg_R, seg_end = eye9[None].repeat(n, axis=0), np.zeros((n, 9, 3))
 
