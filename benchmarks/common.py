@@ -325,11 +325,12 @@ def load_average() -> str:
 
 # -- markdown -----------------------------------------------------------------------------------
 def md_table(headers, rows, right=None) -> str:
-    """A markdown table; columns in ``right`` (default: all but the first) right-aligned."""
+    """A markdown table; columns in ``right`` (default: all but the first) right-aligned; a
+    "|" in a cell is escaped (it would end the cell)."""
     right = set(range(1, len(headers)) if right is None else right)
     out = ["| " + " | ".join(headers) + " |",
            "|" + "|".join("---:" if i in right else "---" for i in range(len(headers))) + "|"]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    out += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
     return "\n".join(out)
 
 

@@ -1,15 +1,17 @@
-"""taichitrack benchmarks: accuracy, speed and peak memory; prints the numbers and writes
-docs/benchmarks.md (``make bench``).
+"""taichitrack benchmarks: accuracy, ablation, robustness, speed and peak memory; prints the
+numbers and writes docs/benchmarks.md (``make bench``).
 
-    .venv/bin/python benchmarks/run.py                  # everything (about 45 min on 2 cores)
+    .venv/bin/python benchmarks/run.py                  # everything (about 110 min on 2 cores)
     .venv/bin/python benchmarks/run.py --no-full        # memory: 600 frames of the 10-min session
     .venv/bin/python benchmarks/run.py --quick          # smoke test (about 2 min)
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
 
 Simulated sessions are cached in out/bench/sessions/ (git-ignored), keyed by their
 parameters and the simulator's source; ``--fresh`` simulates them again. Accuracy (and
-robustness, its sweeps of worse conditions) runs in ``--jobs`` worker processes; speed and
-memory always run alone, one measurement at a time.
+the ablation and robustness, on its sessions and on worse conditions) runs in ``--jobs``
+worker processes; speed and memory always run alone, one measurement at a time. The
+numbers go to out/bench/results.json too, each section's from the run that measured it
+last.
 """
 
 from __future__ import annotations
@@ -31,8 +33,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `python benchmarks/run.py` puts only benchmarks/ there
     sys.path.insert(0, str(ROOT))
 
-SECTIONS = ("accuracy", "speed", "memory", "robustness")
-TITLES = {"accuracy": "Accuracy", "speed": "Speed", "memory": "Memory",
+SECTIONS = ("accuracy", "ablation", "speed", "memory", "robustness")
+TITLES = {"accuracy": "Accuracy", "ablation": "Ablation", "speed": "Speed", "memory": "Memory",
           "robustness": "Robustness"}
 QUICK_MOTIONS = ("hands-on-hips", "tai-chi")
 
@@ -57,6 +59,7 @@ class Plan:
     idle_wait_s: float = 60.0
     robust_motions: tuple[str, ...] = ()   # robustness: base motions and variant keys
     robust_variants: tuple[str, ...] = ()
+    ablation: tuple[str, ...] = ()  # ablation: the components taken out (ablation.COMPONENTS)
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -105,7 +108,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def make_plan(args) -> Plan:
-    from benchmarks import robustness
+    from benchmarks import ablation, robustness
     from benchmarks.accuracy import SEEDS, SWEEP, bvh_clips
     from taichitrack.simulate.motions import BUILTIN
 
@@ -115,6 +118,7 @@ def make_plan(args) -> Plan:
              motions=tuple(BUILTIN), clips=bvh_clips(), idle_wait_s=args.idle_wait,
              acc_sweep=SWEEP, acc_seeds=SEEDS)
     p.robust_motions, p.robust_variants = robustness.selection(args.quick)
+    p.ablation = ablation.selection(args.quick)
     if args.quick:
         p.motions, p.clips, p.seconds = QUICK_MOTIONS, p.clips[:1], 8.0
         p.sweep, p.repeats = (100,), args.repeats or 1
@@ -262,6 +266,33 @@ def robustness_result(plan, specs, report: Path, log) -> dict:
     return res
 
 
+def ablation_result(plan, specs, accuracy, robust, report: Path, log) -> dict:
+    """The ablation in the worker pool (``run_tasks``), judged against the spread over
+    seeds of ``accuracy`` and ``robust`` (accuracy and robustness sections' results at
+    these sources, or None), and its plot, a PNG in the folder beside the report."""
+    from benchmarks import ablation, plots
+
+    res = ablation.measure(plan, specs, run_tasks, log)
+    cond_sd = (robust or {}).get("summary", {}).get("seed_sd_mm")
+    res["summary"] = ablation.summarize(res, ablation.seed_sd(accuracy), cond_sd)
+    png = ablation.plot(res, plots.plot_dir(report) / "ablation.png")
+    res["plot"] = plots.link(report, png)
+    log(f"[ablation] wrote {png}")
+    return res
+
+
+def previous_results(path: Path, source_hash: str) -> dict:
+    """The sections of an earlier results.json measured at the same package sources (for a
+    section judged against another's numbers, and kept beside this run's); {} if none."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    if old.get("meta", {}).get("code", {}).get("source_hash") != source_hash:
+        return {}
+    return {k: v for k, v in old.items() if k in SECTIONS}
+
+
 # -- the report ----------------------------------------------------------------------------------
 def _marker(name: str, end: bool = False) -> str:
     return f"<!-- {'/' if end else ''}section:{name} -->"
@@ -337,7 +368,7 @@ def command_line(argv) -> str:
 
 
 def main(argv=None) -> int:
-    from benchmarks import accuracy, memory, robustness, speed
+    from benchmarks import ablation, accuracy, memory, robustness, speed
     from benchmarks.common import (
         BENCH_DIR,
         SimSpec,
@@ -395,11 +426,22 @@ def main(argv=None) -> int:
         timings["simulation + accuracy"] = pool_s
     elif others:
         timings["simulation"] = pool_s
+    results_path = BENCH_DIR / ("results-quick.json" if plan.quick else "results.json")
+    earlier = previous_results(results_path, meta["code"]["source_hash"])
     if "robustness" in plan.sections:  # in the pool, before the sections that run alone
         res = robustness_result(plan, rob_specs, out_path, log)
         results["robustness"] = res
         blocks["robustness"] = section_block("robustness", robustness.render(res), meta)
         timings["robustness"] = res["wall_s"]
+    if "ablation" in plan.sections:  # in the pool: the accuracy section's sessions, and the
+        # robustness section's (after it: judged against both sections' seeds)
+        specs = acc_specs or accuracy.specs(plan.motions, plan.clips, plan.seconds, plan.seed)
+        res = ablation_result(plan, specs, results.get("accuracy", earlier.get("accuracy")),
+                              results.get("robustness", earlier.get("robustness")), out_path,
+                              log)
+        results["ablation"] = res
+        blocks["ablation"] = section_block("ablation", ablation.render(res), meta)
+        timings["ablation"] = res["wall_s"]
     if "speed" in plan.sections:
         log("[speed] running alone, serially")
         res = speed_result(plan, speed_spec, log)
@@ -415,8 +457,7 @@ def main(argv=None) -> int:
     timings["total"] = time.perf_counter() - t_all
     meta["source_hash_end"] = current_source_hash()
     write_report(out_path, blocks, meta, timings)
-    (BENCH_DIR / ("results-quick.json" if plan.quick else "results.json")).write_text(
-        json.dumps(results, indent=1, default=str))
+    results_path.write_text(json.dumps({**earlier, **results}, indent=1, default=str))
     for name in SECTIONS:
         if name in blocks:
             print(f"\n{blocks[name]}")

@@ -161,3 +161,142 @@ def test_first_run_table_gives_every_round_and_the_medians():
     assert "| cold Numba cache | 9.5 / 12.0 / 10.0 | 10.0 | 70 / 120 / 80 | 0.10 |" in text
     assert "| warm Numba cache | 2.9 / 3.0 / 3.5 | 3.0 | 70 / 70 / 110 | 0.30 |" in text
     assert "| compile overhead (cold − warm, medians) |  | 7.0 |  |  |" in text
+
+
+#: what each ablation component's ``off`` must turn to the paper's choice: a property of
+#: TrackSettings (a callable: a value the settings give)
+_ABLATED = {
+    "refine": "refine_windows", "smoothing": "smoothing", "mean": "estimator",
+    "coverage": "use_coverage", "lookahead": "use_lookahead", "extent": "use_extent",
+    "stance": "use_stance", "censor": "use_censor", "passes": "n_passes", "mirror": "mirror",
+    "mirror-cost": "mirror_jump_cost", "drift": "drift", "gravity": "use_dynamics",
+    "robust-accel": "robust_accel", "mounting": "calibrate_mounting",
+    "shadow": lambda s: (s.choose_shadow_threshold, s.background().dark_threshold),
+    "feet": "fit_foot",
+}
+
+
+def test_each_ablation_component_takes_out_one_change_to_the_papers_choice():
+    """With a component's ``off`` the default method makes the paper's choice in what that
+    component names, and only there: every other property stays the default's."""
+    from taichitrack.filter.settings import TrackSettings
+
+    ab = _bench("ablation")
+    assert set(_ABLATED) == set(ab.BY_KEY)
+
+    def value(s, prop):
+        return prop(s) if callable(prop) else getattr(s, prop)
+
+    default, paper = TrackSettings(), TrackSettings(method="paper")
+    for c in ab.COMPONENTS:
+        changes = {k: (0.05 if v == ab.FILE_RADIUS else v) for k, v in c.off}
+        off = TrackSettings(**changes)
+        for key, prop in _ABLATED.items():
+            if key == c.key:
+                assert value(off, prop) == value(paper, prop) != value(default, prop), key
+            else:
+                assert value(off, prop) == value(default, prop), (c.key, key)
+
+
+def test_the_ablation_is_judged_against_the_seeds_spread():
+    ab = _bench("ablation")
+    res = {"components": ["coverage", "passes", "drift"], "particles": 5, "seed": 0,
+           "jobs": 1, "wall_s": 1.0, "track_s": 1.0, "frames": 10, "rows": [
+               {"label": "a", "source": "built-in", "runs": {
+                   "default": {"mpjpe_mm": 20.0}, "coverage": {"mpjpe_mm": 30.0},
+                   "passes": {"mpjpe_mm": 21.0}, "drift": {"mpjpe_mm": 10.0}}},
+               {"label": "b", "source": "BVH", "runs": {
+                   "default": {"mpjpe_mm": 40.0}, "coverage": {"mpjpe_mm": 44.0},
+                   "passes": {"mpjpe_mm": 39.0}, "drift": {"mpjpe_mm": 36.0}}},
+               {"label": "c", "source": "BVH", "runs": {  # one run failed: left out
+                   "default": {"mpjpe_mm": 40.0}, "coverage": {"error": "x"},
+                   "passes": {"mpjpe_mm": 1.0}, "drift": {"mpjpe_mm": 1.0}}}]}
+    for m in ab.METRICS[1:]:
+        for r in res["rows"]:
+            for run in r["runs"].values():
+                run.setdefault(m, 1.0)
+    summ = ab.summarize(res, 1.0)  # a difference's bar: 2 sqrt(2) = 2.83 mm
+    c = summ["components"]
+    assert summ["motions"] == ["a", "b"]
+    assert c["coverage"] == {"delta_mm": 7.0, "worse_on": 2, "verdict": "helps"}
+    assert c["passes"] == {"delta_mm": 0.0, "worse_on": 1, "verdict": "within the noise"}
+    assert c["drift"] == {"delta_mm": -7.0, "worse_on": 0, "verdict": "hurts"}
+    assert ab.summarize(res, None)["components"]["passes"]["verdict"] == "within the noise"
+    assert ab.summarize(res, None)["components"]["drift"]["verdict"] == "hurts"
+    text = ab.render({**res, "summary": summ})
+    assert "| none (the default method) | – | 20.0 | 40.0 | 30.0 | – | – | – |" in text
+    assert "| eq 16 alone | 30.0 | 44.0 | 37.0 | +7.0 | 2 of 2 | **helps** |" in text
+    assert "(±2.8 mm)" in text and "on the suite 1 of 3 changes clearly help" in text
+    assert "; 1 hurts: drift -7.0 mm (worse on 0 of 2 without it)" in text
+    assert "; 1 within the noise: passes +0.0 mm (worse on 1 of 2 without it)." in text
+
+
+def test_the_results_of_earlier_runs_are_kept_only_at_the_same_sources(tmp_path):
+    import json
+
+    run = _bench("run")
+    path = tmp_path / "results.json"
+    assert run.previous_results(path, "abc") == {}
+    path.write_text(json.dumps({"meta": {"code": {"source_hash": "abc"}},
+                                "accuracy": {"rows": []}, "plan": "x"}))
+    assert run.previous_results(path, "abc") == {"accuracy": {"rows": []}}
+    assert run.previous_results(path, "def") == {}
+    path.write_text("{not json")
+    assert run.previous_results(path, "abc") == {}
+    plan = run.make_plan(run.parse_args([]))
+    assert plan.ablation == tuple(_bench("ablation").BY_KEY)
+    assert run.make_plan(run.parse_args(["--quick"])).ablation == \
+        _bench("ablation").QUICK_COMPONENTS
+
+
+def test_the_ablation_takes_some_changes_out_under_the_conditions_they_were_made_for():
+    """A component with a CONDITIONS entry is also tracked, with and without it, on the
+    robustness section's sessions of that condition, and judged there on its own."""
+    ab, rb = _bench("ablation"), _bench("robustness")
+    plan = SimpleNamespace(ablation=("coverage", "mounting"), seed=0, particles=5, jobs=1)
+    assert set(ab.condition_specs(plan)) == {"mount-10"}
+    tracked = []
+
+    def run_tasks(jobs, first, on_done):
+        for tag, _, _ in first:
+            if tag[0] == "sim":
+                for t2, _, _ in on_done(tag, {"wall_s": 0.0}):
+                    tracked.append((t2[1].label, t2[1].options, t2[2]))
+                    worse = t2[2] == "mounting" and t2[1].options != ()
+                    on_done(t2, {"frames": 3, "wall_s": 0.1, "mpjpe_mm": 30.0 if worse
+                                 else 20.0, "root_relative_mpjpe_mm": 1.0,
+                                 "angle_error_deg": 1.0})
+            else:
+                tracked.append((tag[1].label, tag[1].options, tag[2]))
+                on_done(tag, {"frames": 3, "wall_s": 0.1, "mpjpe_mm": 20.0,
+                              "root_relative_mpjpe_mm": 1.0, "angle_error_deg": 1.0})
+
+    common = _bench("common")
+    spec = common.SimSpec("hands-on-hips", motion="hands-on-hips", seed=0)
+    real = common.SimSpec.path
+    try:  # every session counts as not yet simulated: its "sim" task first
+        common.SimSpec.path = property(lambda self: SimpleNamespace(is_file=lambda: False))
+        res = ab.measure(plan, [spec], run_tasks, log=lambda *a: None)
+    finally:
+        common.SimSpec.path = real
+    mount = rb.BY_KEY["mount-10"].options
+    assert sorted(k for label, opts, k in tracked if opts == ()) == [
+        "coverage", "default", "mounting"]
+    assert sorted((label, k) for label, opts, k in tracked if opts == mount) == sorted(
+        (m, k) for m in rb.BASE_MOTIONS for k in ("default", "mounting"))
+    summ = ab.summarize(res, None, 1.0)
+    (row,) = summ["conditions"]
+    assert row["key"] == "mounting" and row["delta_mm"] == 10.0 and row["verdict"] == "helps"
+    assert row["worse_on"] == len(rb.BASE_MOTIONS)
+    text = ab.render({**res, "summary": summ})
+    assert "| the sensors' tilts from the reference hold | mounting 10° | 20.0 | 30.0 | +10.0 |" \
+        in text
+    assert "under the conditions they were made for: mounting helps (+10.0 mm)." in text
+
+
+def test_md_table_escapes_a_pipe_in_a_cell():
+    from benchmarks.common import md_table
+
+    table = md_table(["name", "x"], [["sigma grown with | |f| - g |", 1]])
+    assert table.splitlines()[2] == "| sigma grown with \\| \\|f\\| - g \\| | 1 |"
+    assert all(line.replace("\\|", "").count("|") == 3 for line in table.splitlines())
