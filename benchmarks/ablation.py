@@ -108,11 +108,37 @@ def condition_specs(plan) -> dict:
                 for m in robustness.BASE_MOTIONS] for v in variants}
 
 
-def measure(plan, specs: list[SimSpec], run_tasks, log=print) -> dict:
+def known_baselines(plan, specs: list[SimSpec], accuracy: dict | None,
+                    robust: dict | None) -> dict:
+    """{SimSpec: the default method's run on it} that the accuracy section (on ``specs``)
+    and the robustness section (on the CONDITIONS' sessions) already tracked at the plan's
+    particles and seed: their results (at these sources, or None), so that the ablation
+    does not track them again. The same function tracked them (``track_task``)."""
+    from . import robustness
+
+    def same(res):
+        return bool(res) and res.get("particles") == plan.particles and \
+            res.get("seed") == plan.seed
+
+    out = {}
+    if same(accuracy):
+        runs = {r["label"]: r["runs"].get(BASELINE) for r in accuracy["rows"]}
+        out.update({s: runs[s.label] for s in specs if _ok(runs.get(s.label))})
+    if same(robust):
+        rows = {r["key"]: r["runs"] for r in robust["rows"]}
+        for v, cspecs in condition_specs(plan).items():
+            if v in rows and not robustness.BY_KEY[v].track:
+                out.update({s: rows[v][s.label] for s in cspecs
+                            if _ok(rows[v].get(s.label))})
+    return out
+
+
+def measure(plan, specs: list[SimSpec], run_tasks, log=print, known=None) -> dict:
     """Track every session of ``specs`` (the accuracy section's; simulated here when not
     cached) with the default method and with each of ``plan.ablation`` taken out, and the
     robustness section's sessions of each component's condition (CONDITIONS) with the
-    default and without the component, in ``run_tasks`` (benchmarks/run.py's pool).
+    default and without the component, in ``run_tasks`` (benchmarks/run.py's pool);
+    ``known``: {SimSpec: the default's run} already tracked (:func:`known_baselines`).
     Returns the rows for :func:`render`."""
     from .common import simulate_spec
 
@@ -124,11 +150,13 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print) -> dict:
         for s in cspecs:
             tasks.setdefault(s, [BASELINE])
             tasks[s] += [k for k in plan.ablation if CONDITIONS.get(k) == v]
-    runs: dict = {}
+    runs = {(s, BASELINE): r for s, r in (known or {}).items() if s in tasks}
+    reused = set(runs)
+    todo = {s: [k for k in ks if (s, k) not in runs] for s, ks in tasks.items()}
 
     def jobs(spec):
         return [(("track", spec, k), ablation_task, (str(spec.path), plan.particles,
-                                                      plan.seed, k)) for k in tasks[spec]]
+                                                      plan.seed, k)) for k in todo[spec]]
 
     def on_done(tag, out):
         kind, spec, key = tag
@@ -136,7 +164,7 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print) -> dict:
             err = {"error": f"{type(out).__name__}: {out}"}
             log(f"[ablation] {spec.stem} {key}: FAILED {err['error']}")
             if kind == "sim":
-                runs.update({(spec, k): err for k in tasks[spec]})
+                runs.update({(spec, k): err for k in todo[spec]})
             else:
                 runs[spec, key] = err
             return []
@@ -148,9 +176,11 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print) -> dict:
         return []
 
     first = [(("sim", s, None), simulate_spec, (s, s.path)) for s in tasks
-             if not s.path.is_file()]
+             if todo[s] and not s.path.is_file()]
     first += [j for s in tasks if s.path.is_file() for j in jobs(s)]
-    log(f"[ablation] {len(tasks)} sessions, {len(keys)} settings, {plan.jobs} worker(s)")
+    log(f"[ablation] {len(tasks)} sessions, {len(keys)} settings, {plan.jobs} worker(s); "
+        f"the default's runs on {len(reused)} of them from the accuracy and robustness "
+        "sections")
     run_tasks(plan.jobs, first, on_done)
 
     def outcome(s, k):
@@ -160,9 +190,10 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print) -> dict:
             for s in specs]
     cond = [{"variant": v, "runs": {s.label: {k: outcome(s, k) for k in tasks[s]}
                                     for s in cspecs}} for v, cspecs in conditions.items()]
-    ok = [r for r in runs.values() if "error" not in r]
+    ok = [r for tag, r in runs.items() if "error" not in r and tag not in reused]
     return {"rows": rows, "conditions": cond, "components": list(plan.ablation),
             "particles": plan.particles, "seed": plan.seed, "jobs": plan.jobs,
+            "reused": len(reused),
             "wall_s": time.perf_counter() - t0,
             "track_s": sum(r["wall_s"] for r in ok), "frames": sum(r["frames"] for r in ok)}
 
@@ -274,7 +305,9 @@ def render(res: dict) -> str:
                        right=range(1, 2 + len(res["components"]))), ""]
     lines.append(f"Section time {res['wall_s']:.0f} s with {res['jobs']} worker process(es) "
                  f"(tracking {res['track_s']:.0f} s of worker time, {res['frames']} frames "
-                 "tracked in all).")
+                 "tracked in all; the default method's runs on "
+                 f"{res.get('reused', 0)} sessions taken from the accuracy and robustness "
+                 "sections).")
     return "\n".join(lines)
 
 

@@ -272,7 +272,8 @@ def ablation_result(plan, specs, accuracy, robust, report: Path, log) -> dict:
     these sources, or None), and its plot, a PNG in the folder beside the report."""
     from benchmarks import ablation, plots
 
-    res = ablation.measure(plan, specs, run_tasks, log)
+    known = ablation.known_baselines(plan, specs, accuracy, robust)
+    res = ablation.measure(plan, specs, run_tasks, log, known)
     cond_sd = (robust or {}).get("summary", {}).get("seed_sd_mm")
     res["summary"] = ablation.summarize(res, ablation.seed_sd(accuracy), cond_sd)
     png = ablation.plot(res, plots.plot_dir(report) / "ablation.png")

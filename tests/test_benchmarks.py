@@ -300,3 +300,47 @@ def test_md_table_escapes_a_pipe_in_a_cell():
     table = md_table(["name", "x"], [["sigma grown with | |f| - g |", 1]])
     assert table.splitlines()[2] == "| sigma grown with \\| \\|f\\| - g \\| | 1 |"
     assert all(line.replace("\\|", "").count("|") == 3 for line in table.splitlines())
+
+
+def test_the_ablation_takes_the_defaults_runs_the_other_sections_made():
+    """The default method's runs the accuracy and robustness sections made at the same
+    particles and seed are not tracked again: the rows carry them, and only the runs
+    tracked here count in the section's tracking time."""
+    ab, rb = _bench("ablation"), _bench("robustness")
+    common = _bench("common")
+    plan = SimpleNamespace(ablation=("coverage", "mounting"), seed=0, particles=5, jobs=1)
+    suite = common.SimSpec("hands-on-hips", motion="hands-on-hips", seed=0)
+    mount = ab.condition_specs(plan)["mount-10"]
+
+    def run(mm):
+        return {"frames": 3, "wall_s": 100.0, "mpjpe_mm": mm, "root_relative_mpjpe_mm": 1.0,
+                "angle_error_deg": 1.0}
+
+    accuracy = {"particles": 5, "seed": 0, "rows": [
+        {"label": "hands-on-hips", "runs": {"default": run(11.0)}}]}
+    robust = {"particles": 5, "seed": 0, "rows": [
+        {"key": "mount-10", "runs": {m: run(12.0) for m in rb.BASE_MOTIONS}},
+        {"key": "baseline", "runs": {m: run(99.0) for m in rb.BASE_MOTIONS}}]}
+    known = ab.known_baselines(plan, [suite], accuracy, robust)
+    assert known == {suite: run(11.0), **{s: run(12.0) for s in mount}}
+    assert ab.known_baselines(plan, [suite], {**accuracy, "particles": 6}, None) == {}
+    assert ab.known_baselines(plan, [suite], None, {**robust, "seed": 1}) == {}
+    tracked = []
+
+    def run_tasks(jobs, first, on_done):
+        for tag, _, _ in first:
+            assert tag[0] == "track"
+            tracked.append((tag[1], tag[2]))
+            on_done(tag, {**run(20.0), "wall_s": 1.0})
+
+    real = common.SimSpec.path
+    try:  # every session counts as simulated
+        common.SimSpec.path = property(lambda self: SimpleNamespace(is_file=lambda: True))
+        res = ab.measure(plan, [suite], run_tasks, log=lambda *a: None, known=known)
+    finally:
+        common.SimSpec.path = real
+    assert sorted(k for s, k in tracked if s == suite) == ["coverage", "mounting"]
+    assert sorted(k for s, k in tracked if s != suite) == ["mounting"] * len(mount)
+    assert res["rows"][0]["runs"]["default"]["mpjpe_mm"] == 11.0
+    assert {r["default"]["mpjpe_mm"] for r in res["conditions"][0]["runs"].values()} == {12.0}
+    assert res["reused"] == 1 + len(mount) and res["track_s"] == len(tracked) * 1.0
