@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .accuracy import seeds_summary, track_task
+from .accuracy import SEED_SEP, seeds_summary, track_task
 from .common import SimSpec, md_table, num
 
 
@@ -98,6 +98,27 @@ def ablation_task(path: str, particles: int, seed: int, key: str) -> dict:
     return track_task(path, "default", particles, seed, changes)
 
 
+def run_key(key: str, offset: int = 0) -> str:
+    """A run's key in a row's runs: the component (or BASELINE) at the plan's tracker seed,
+    ``key#k`` at the seed ``k`` further (the accuracy section's ``default#k``)."""
+    return key if offset == 0 else f"{key}{SEED_SEP}{offset}"
+
+
+def _parse(key: str) -> tuple[str, int]:
+    name, _, k = key.partition(SEED_SEP)
+    return name, int(k or 0)
+
+
+def definition(key: str) -> str:
+    """What a run of component ``key`` (or BASELINE) tracks with: the default configuration
+    and the component's changes, as text (kept with the results: an earlier run is reused
+    only where its definition is the same)."""
+    from .accuracy import CONFIGS
+
+    return repr((sorted(CONFIGS["default"].items()), () if key == BASELINE else
+                 BY_KEY[key].off))
+
+
 def condition_specs(plan) -> dict:
     """{robustness Variant key: its sessions of the base motions} for the CONDITIONS of the
     components of ``plan.ablation``."""
@@ -108,61 +129,85 @@ def condition_specs(plan) -> dict:
                 for m in robustness.BASE_MOTIONS] for v in variants}
 
 
+def _same(plan, res) -> bool:
+    return bool(res) and res.get("particles") == plan.particles and \
+        res.get("seed") == plan.seed
+
+
 def known_baselines(plan, specs: list[SimSpec], accuracy: dict | None,
                     robust: dict | None) -> dict:
-    """{SimSpec: the default method's run on it} that the accuracy section (on ``specs``)
-    and the robustness section (on the CONDITIONS' sessions) already tracked at the plan's
+    """{(SimSpec, run key): run} of the default method that the accuracy section (on
+    ``specs``: at the plan's seed and at its further seeds, ``default#k``) and the
+    robustness section (on the CONDITIONS' sessions) already tracked at the plan's
     particles and seed: their results (at these sources, or None), so that the ablation
     does not track them again. The same function tracked them (``track_task``)."""
     from . import robustness
 
-    def same(res):
-        return bool(res) and res.get("particles") == plan.particles and \
-            res.get("seed") == plan.seed
-
     out = {}
-    if same(accuracy):
-        runs = {r["label"]: r["runs"].get(BASELINE) for r in accuracy["rows"]}
-        out.update({s: runs[s.label] for s in specs if _ok(runs.get(s.label))})
-    if same(robust):
+    if _same(plan, accuracy):
+        rows = {r["label"]: r["runs"] for r in accuracy["rows"]}
+        for s in specs:
+            out.update({(s, k): r for k, r in rows.get(s.label, {}).items()
+                        if _parse(k)[0] == BASELINE and _ok(r)})
+    if _same(plan, robust):
         rows = {r["key"]: r["runs"] for r in robust["rows"]}
         for v, cspecs in condition_specs(plan).items():
             if v in rows and not robustness.BY_KEY[v].track:
-                out.update({s: rows[v][s.label] for s in cspecs
+                out.update({(s, BASELINE): rows[v][s.label] for s in cspecs
                             if _ok(rows[v].get(s.label))})
     return out
 
 
-def measure(plan, specs: list[SimSpec], run_tasks, log=print, known=None) -> dict:
-    """Track every session of ``specs`` (the accuracy section's; simulated here when not
-    cached) with the default method and with each of ``plan.ablation`` taken out, and the
-    robustness section's sessions of each component's condition (CONDITIONS) with the
-    default and without the component, in ``run_tasks`` (benchmarks/run.py's pool);
-    ``known``: {SimSpec: the default's run} already tracked (:func:`known_baselines`).
-    Returns the rows for :func:`render`."""
+def earlier_runs(plan, specs: list[SimSpec], earlier: dict | None) -> dict:
+    """{(SimSpec, run key): run} of an earlier ablation result at these sources (or None)
+    with the plan's particles and seed: its suite rows on ``specs``, its condition sessions
+    and its runs over further seeds (``seeds``), errors left out. The same sources track
+    the same numbers, bit for bit: ``--only ablation`` tracks only what is missing."""
+    if not _same(plan, earlier):
+        return {}
+    defs = earlier.get("definitions", {})
+
+    def same(k, run):
+        name = _parse(k)[0]
+        return _ok(run) and (name == BASELINE or name in BY_KEY) and \
+            defs.get(name) == definition(name)
+
+    by_label = {s.label: s for s in specs}
+    out = {}
+    for rows in (earlier.get("rows", []), (earlier.get("seeds") or {}).get("rows", [])):
+        for r in rows:
+            if r["label"] in by_label:
+                out.update({(by_label[r["label"]], k): v for k, v in r["runs"].items()
+                            if same(k, v)})
+    for c in earlier.get("conditions", []):
+        cspecs = {s.label: s for s in condition_specs(plan).get(c["variant"], [])}
+        for label, runs in c["runs"].items():
+            if label in cspecs:
+                out.update({(cspecs[label], k): v for k, v in runs.items() if same(k, v)})
+    return out
+
+
+def track(plan, tasks: dict, run_tasks, log=print, known=None, name="ablation") -> dict:
+    """Track ``tasks`` {SimSpec: [run key]} (simulating the sessions not cached) in
+    ``run_tasks`` (benchmarks/run.py's pool), but for the runs ``known`` {(SimSpec, run
+    key): run} gives. Returns {"runs": {(SimSpec, run key): run or {"error"}}, "reused":
+    the known runs used, "track_s", "frames": the tracked runs' worker time and frames}."""
     from .common import simulate_spec
 
-    t0 = time.perf_counter()
-    keys = (BASELINE, *plan.ablation)
-    tasks = {s: list(keys) for s in specs}
-    conditions = condition_specs(plan)
-    for v, cspecs in conditions.items():
-        for s in cspecs:
-            tasks.setdefault(s, [BASELINE])
-            tasks[s] += [k for k in plan.ablation if CONDITIONS.get(k) == v]
-    runs = {(s, BASELINE): r for s, r in (known or {}).items() if s in tasks}
+    runs = {(s, k): r for (s, k), r in (known or {}).items() if k in tasks.get(s, ())}
     reused = set(runs)
     todo = {s: [k for k in ks if (s, k) not in runs] for s, ks in tasks.items()}
 
     def jobs(spec):
-        return [(("track", spec, k), ablation_task, (str(spec.path), plan.particles,
-                                                      plan.seed, k)) for k in todo[spec]]
+        return [(("track", spec, k), ablation_task,
+                 (str(spec.path), plan.particles, plan.seed + _parse(k)[1], _parse(k)[0]))
+                for k in todo[spec]]
 
     def on_done(tag, out):
         kind, spec, key = tag
         if isinstance(out, Exception):
             err = {"error": f"{type(out).__name__}: {out}"}
-            log(f"[ablation] {spec.stem} {key}: FAILED {err['error']}")
+            log(f"[{name}] {spec.stem} {key}: FAILED {err['error']}")
             if kind == "sim":
                 runs.update({(spec, k): err for k in todo[spec]})
             else:
@@ -171,17 +216,52 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print, known=None) -> dic
         if kind == "sim":
             return jobs(spec)
         runs[spec, key] = out
-        log(f"[ablation] {spec.stem:<40s} {key:<12s} MPJPE {out['mpjpe_mm']:6.1f} mm "
+        log(f"[{name}] {spec.stem:<40s} {key:<14s} MPJPE {out['mpjpe_mm']:6.1f} mm "
             f"({out['frames']} frames, {out['wall_s']:.1f} s)")
         return []
 
     first = [(("sim", s, None), simulate_spec, (s, s.path)) for s in tasks
              if todo[s] and not s.path.is_file()]
     first += [j for s in tasks if s.path.is_file() for j in jobs(s)]
-    log(f"[ablation] {len(tasks)} sessions, {len(keys)} settings, {plan.jobs} worker(s); "
-        f"the default's runs on {len(reused)} of them from the accuracy and robustness "
-        "sections")
+    log(f"[{name}] {len(tasks)} sessions, {sum(map(len, tasks.values()))} runs, "
+        f"{plan.jobs} worker(s); {len(reused)} runs taken from earlier sections at these "
+        "sources")
     run_tasks(plan.jobs, first, on_done)
+    ok = [r for tag, r in runs.items() if "error" not in r and tag not in reused]
+    return {"runs": runs, "reused": len(reused), "track_s": sum(r["wall_s"] for r in ok),
+            "frames": sum(r["frames"] for r in ok),
+            "reused_s": sum(runs[t].get("wall_s", 0.0) for t in reused)}
+
+
+def time_line(what: str, res: dict) -> str:
+    """``what`` took res["wall_s"]: the runs tracked here and those taken from other
+    sections and earlier runs (with the worker time they took then)."""
+    text = (f"{what} {res['wall_s']:.0f} s with {res['jobs']} worker process(es): "
+            f"{res['track_s']:.0f} s of worker time tracking {res['frames']} frames")
+    if res.get("reused"):
+        text += (f"; {res['reused']} runs ({res.get('reused_s', 0.0):.0f} s of worker time "
+                 "when they were tracked) taken from the accuracy and robustness sections "
+                 "and earlier runs at these sources")
+    return text + "."
+
+
+def measure(plan, specs: list[SimSpec], run_tasks, log=print, known=None) -> dict:
+    """Track every session of ``specs`` (the accuracy section's; simulated here when not
+    cached) with the default method and with each of ``plan.ablation`` taken out, and the
+    robustness section's sessions of each component's condition (CONDITIONS) with the
+    default and without the component, in ``run_tasks`` (benchmarks/run.py's pool);
+    ``known``: {(SimSpec, run key): run} already tracked (:func:`known_baselines`,
+    :func:`earlier_runs`). Returns the rows for :func:`render`."""
+    t0 = time.perf_counter()
+    keys = (BASELINE, *plan.ablation)
+    tasks = {s: list(keys) for s in specs}
+    conditions = condition_specs(plan)
+    for v, cspecs in conditions.items():
+        for s in cspecs:
+            tasks.setdefault(s, [BASELINE])
+            tasks[s] += [k for k in plan.ablation if CONDITIONS.get(k) == v]
+    done = track(plan, tasks, run_tasks, log, known)
+    runs = done["runs"]
 
     def outcome(s, k):
         return runs.get((s, k), {"error": "not run"})
@@ -190,12 +270,12 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print, known=None) -> dic
             for s in specs]
     cond = [{"variant": v, "runs": {s.label: {k: outcome(s, k) for k in tasks[s]}
                                     for s in cspecs}} for v, cspecs in conditions.items()]
-    ok = [r for tag, r in runs.items() if "error" not in r and tag not in reused]
     return {"rows": rows, "conditions": cond, "components": list(plan.ablation),
+            "definitions": {k: definition(k) for k in keys},
             "particles": plan.particles, "seed": plan.seed, "jobs": plan.jobs,
-            "reused": len(reused),
-            "wall_s": time.perf_counter() - t0,
-            "track_s": sum(r["wall_s"] for r in ok), "frames": sum(r["frames"] for r in ok)}
+            "reused": done["reused"], "reused_s": done["reused_s"],
+            "wall_s": time.perf_counter() - t0, "track_s": done["track_s"],
+            "frames": done["frames"]}
 
 
 def seed_sd(accuracy: dict | None) -> float | None:
@@ -296,18 +376,17 @@ def render(res: dict) -> str:
     lines += ["MPJPE (mm, means over motions):", "",
               md_table(["change taken out", "paper", "built-in", "BVH", "all", "Δ all",
                         "worse on", "verdict"], table, right=range(2, 7)), ""]
+    from . import ablation_seeds
+
     lines += [_in_short(res, summ, n), ""]
     lines += _condition_lines(summ)
+    lines += ablation_seeds.render(res)
     per = [[r["label"], *(num(r["runs"][k]["mpjpe_mm"]) if _ok(r["runs"].get(k)) else "–"
                           for k in (BASELINE, *res["components"]))] for r in res["rows"]]
     lines += ["Per motion, MPJPE (mm) with each change taken out:", "",
               md_table(["motion", "default", *res["components"]], per,
                        right=range(1, 2 + len(res["components"]))), ""]
-    lines.append(f"Section time {res['wall_s']:.0f} s with {res['jobs']} worker process(es) "
-                 f"(tracking {res['track_s']:.0f} s of worker time, {res['frames']} frames "
-                 "tracked in all; the default method's runs on "
-                 f"{res.get('reused', 0)} sessions taken from the accuracy and robustness "
-                 "sections).")
+    lines.append(time_line("Section time", res))
     return "\n".join(lines)
 
 
@@ -327,7 +406,9 @@ def _in_short(res: dict, summ: dict, n: int) -> str:
     if cond:
         text += "; under the conditions they were made for: " + ", ".join(
             f"{r['key']} {r['verdict']} ({r['delta_mm']:+.1f} mm)" for r in cond)
-    return text + "."
+    from . import ablation_seeds
+
+    return text + ablation_seeds.in_short(res) + "."
 
 
 def _condition_lines(summ: dict) -> list[str]:
@@ -379,9 +460,22 @@ def plot(res: dict, path):
         if v > top:
             ax.text(i, top * 0.97, f"+{v:.0f}", ha="center", va="top", fontsize=7,
                     color="white", rotation=90, zorder=4)
+    fu = (res.get("seeds") or {}).get("summary")
+    if fu:  # the follow-up's mean over seeds, where it ran
+        more = [(i, fu["components"][k]["delta_mm"]) for i, k in enumerate(keys)
+                if fu["components"].get(k, {}).get("delta_mm") is not None]
+        if more:
+            seeds = ", ".join(str(res["seed"] + o) for o in fu["seeds"])
+            ax.plot([i for i, _ in more], [d for _, d in more], "D", color="black", ms=4,
+                    zorder=3, label=f"mean over seeds {seeds}")
+            if fu["bar_mm"]:
+                for y in (-fu["bar_mm"], fu["bar_mm"]):
+                    ax.axhline(y, color="black", lw=0.6, ls="--", zorder=1,
+                               label=None if y < 0 else "the noise over seeds")
     if band:
         ax.axhspan(-band, band, color=plots.GREY, alpha=0.2, lw=0, zorder=1,
-                   label="within the noise")
+                   label="the noise at one seed")
+    if band or fu:
         ax.legend(fontsize=8, frameon=False, loc="upper right")
     ax.axhline(0.0, color="black", lw=0.8, zorder=1)
     ax.set_xticks(x, keys, rotation=60, ha="right", fontsize=8)

@@ -1,7 +1,7 @@
 """taichitrack benchmarks: accuracy, ablation, robustness, speed and peak memory; prints the
 numbers and writes docs/benchmarks.md (``make bench``).
 
-    .venv/bin/python benchmarks/run.py                  # everything (about 110 min on 2 cores)
+    .venv/bin/python benchmarks/run.py                  # everything (about 140 min on 2 cores)
     .venv/bin/python benchmarks/run.py --no-full        # memory: 600 frames of the 10-min session
     .venv/bin/python benchmarks/run.py --quick          # smoke test (about 2 min)
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
@@ -87,7 +87,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="before the speed section, wait up to this long for other processes "
                          "to leave the CPUs idle (default 60; 0: do not wait)")
     ap.add_argument("--seed", type=int, default=0, help="simulator and tracker seed (default 0)")
-    ap.add_argument("--fresh", action="store_true", help="simulate the cached sessions again")
+    ap.add_argument("--fresh", action="store_true",
+                    help="simulate the cached sessions again, and track again the ablation's "
+                         "runs an earlier results.json holds at the same sources")
     ap.add_argument("--out", type=Path, default=None,
                     help="report to write (default docs/benchmarks.md; --quick: "
                          "out/bench/benchmarks-quick.md)")
@@ -266,16 +268,28 @@ def robustness_result(plan, specs, report: Path, log) -> dict:
     return res
 
 
-def ablation_result(plan, specs, accuracy, robust, report: Path, log) -> dict:
+def ablation_result(plan, specs, accuracy, robust, report: Path, log, earlier=None) -> dict:
     """The ablation in the worker pool (``run_tasks``), judged against the spread over
     seeds of ``accuracy`` and ``robust`` (accuracy and robustness sections' results at
-    these sources, or None), and its plot, a PNG in the folder beside the report."""
-    from benchmarks import ablation, plots
+    these sources, or None), the changes not shown to help taken out at the accuracy
+    section's further seeds (benchmarks/ablation_seeds.py), and its plot, a PNG in the
+    folder beside the report. ``earlier``: an earlier ablation result at these sources,
+    whose runs are not tracked again."""
+    from benchmarks import ablation, ablation_seeds, plots
 
-    known = ablation.known_baselines(plan, specs, accuracy, robust)
+    known = {**ablation.earlier_runs(plan, specs, earlier),
+             **ablation.known_baselines(plan, specs, accuracy, robust)}
     res = ablation.measure(plan, specs, run_tasks, log, known)
     cond_sd = (robust or {}).get("summary", {}).get("seed_sd_mm")
-    res["summary"] = ablation.summarize(res, ablation.seed_sd(accuracy), cond_sd)
+    sd = ablation.seed_sd(accuracy)
+    res["summary"] = ablation.summarize(res, sd, cond_sd)
+    keys, seeds = ablation_seeds.undecided(res["summary"]), ablation_seeds.offsets(accuracy)
+    if keys and seeds:
+        log(f"[ablation] not clearly helping at seed {plan.seed}: {', '.join(keys)}; taken out "
+            f"at seeds {', '.join(str(plan.seed + k) for k in seeds)} as well")
+        res["seeds"] = ablation_seeds.measure(plan, specs, keys, seeds, run_tasks, log, known)
+        res["seeds"]["summary"] = ablation_seeds.summarize(res, sd)
+        res["wall_s"] += res["seeds"]["wall_s"]
     png = ablation.plot(res, plots.plot_dir(report) / "ablation.png")
     res["plot"] = plots.link(report, png)
     log(f"[ablation] wrote {png}")
@@ -439,7 +453,7 @@ def main(argv=None) -> int:
         specs = acc_specs or accuracy.specs(plan.motions, plan.clips, plan.seconds, plan.seed)
         res = ablation_result(plan, specs, results.get("accuracy", earlier.get("accuracy")),
                               results.get("robustness", earlier.get("robustness")), out_path,
-                              log)
+                              log, None if args.fresh else earlier.get("ablation"))
         results["ablation"] = res
         blocks["ablation"] = section_block("ablation", ablation.render(res), meta)
         timings["ablation"] = res["wall_s"]

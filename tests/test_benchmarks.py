@@ -322,7 +322,7 @@ def test_the_ablation_takes_the_defaults_runs_the_other_sections_made():
         {"key": "mount-10", "runs": {m: run(12.0) for m in rb.BASE_MOTIONS}},
         {"key": "baseline", "runs": {m: run(99.0) for m in rb.BASE_MOTIONS}}]}
     known = ab.known_baselines(plan, [suite], accuracy, robust)
-    assert known == {suite: run(11.0), **{s: run(12.0) for s in mount}}
+    assert known == {(suite, "default"): run(11.0), **{(s, "default"): run(12.0) for s in mount}}
     assert ab.known_baselines(plan, [suite], {**accuracy, "particles": 6}, None) == {}
     assert ab.known_baselines(plan, [suite], None, {**robust, "seed": 1}) == {}
     tracked = []
@@ -344,3 +344,132 @@ def test_the_ablation_takes_the_defaults_runs_the_other_sections_made():
     assert res["rows"][0]["runs"]["default"]["mpjpe_mm"] == 11.0
     assert {r["default"]["mpjpe_mm"] for r in res["conditions"][0]["runs"].values()} == {12.0}
     assert res["reused"] == 1 + len(mount) and res["track_s"] == len(tracked) * 1.0
+
+
+def _fake_run(mm):
+    return {"frames": 3, "wall_s": 1.0, "mpjpe_mm": mm, "root_relative_mpjpe_mm": 1.0,
+            "angle_error_deg": 1.0}
+
+
+def test_an_ablation_run_at_the_same_sources_is_not_tracked_again():
+    """``earlier_runs``: an earlier ablation's runs at the plan's particles and seed whose
+    component is defined as now; another particle count or a changed definition: none."""
+    ab = _bench("ablation")
+    common = _bench("common")
+    plan = SimpleNamespace(ablation=("coverage", "mounting"), seed=0, particles=5, jobs=1)
+    suite = common.SimSpec("hands-on-hips", motion="hands-on-hips", seed=0)
+    mount = ab.condition_specs(plan)["mount-10"]
+    defs = {k: ab.definition(k) for k in ("default", "coverage", "mounting")}
+    earlier = {"particles": 5, "seed": 0, "definitions": defs, "rows": [
+        {"label": "hands-on-hips", "runs": {"default": _fake_run(10.0),
+                                            "coverage": _fake_run(30.0),
+                                            "mounting": {"error": "x"}}},
+        {"label": "not-in-the-suite", "runs": {"default": _fake_run(1.0)}}],
+        "conditions": [{"variant": "mount-10", "runs": {
+            mount[0].label: {"default": _fake_run(12.0), "mounting": _fake_run(40.0)}}}],
+        "seeds": {"rows": [{"label": "hands-on-hips", "runs": {
+            "coverage#1": _fake_run(31.0), "default#1": _fake_run(11.0)}}]}}
+    got = ab.earlier_runs(plan, [suite], earlier)
+    assert got == {(suite, "default"): _fake_run(10.0), (suite, "coverage"): _fake_run(30.0),
+                   (mount[0], "default"): _fake_run(12.0),
+                   (mount[0], "mounting"): _fake_run(40.0),
+                   (suite, "coverage#1"): _fake_run(31.0), (suite, "default#1"): _fake_run(11.0)}
+    assert ab.earlier_runs(plan, [suite], {**earlier, "particles": 6}) == {}
+    assert ab.earlier_runs(plan, [suite], {**earlier, "definitions": {}}) == {}
+    changed = {**earlier, "definitions": {**defs, "coverage": "(other)"}}
+    assert (suite, "coverage") not in ab.earlier_runs(plan, [suite], changed)
+    assert (suite, "default") in ab.earlier_runs(plan, [suite], changed)
+    tracked = []
+
+    def run_tasks(jobs, first, on_done):
+        for tag, _, _args in first:
+            tracked.append((tag[1], tag[2]))
+            on_done(tag, _fake_run(20.0))
+
+    real = common.SimSpec.path
+    try:
+        common.SimSpec.path = property(lambda self: SimpleNamespace(is_file=lambda: True))
+        res = ab.measure(plan, [suite], run_tasks, log=lambda *a: None, known=got)
+    finally:
+        common.SimSpec.path = real
+    assert sorted(k for spec, k in tracked if spec == suite) == ["mounting"]
+    assert sorted(k for spec, k in tracked if spec == mount[0]) == []
+    assert sorted(k for spec, k in tracked if spec in mount[1:]) == ["default", "default",
+                                                                    "mounting", "mounting"]
+    assert res["reused"] == 4
+    assert res["rows"][0]["runs"]["coverage"]["mpjpe_mm"] == 30.0
+    assert res["definitions"] == defs
+
+
+def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tmp_path):
+    """The follow-up tracks each undecided component (and the default where the accuracy
+    section has no run) at the further seeds, and judges the mean of the per-seed
+    differences against the bar of a difference between two means over that many seeds."""
+    ab, fu = _bench("ablation"), _bench("ablation_seeds")
+    common = _bench("common")
+    summ = {"components": {"coverage": {"verdict": "helps"},
+                           "drift": {"verdict": "within the noise"},
+                           "smoothing": {"verdict": "hurts"},
+                           "mounting": {"verdict": "within the noise"},
+                           "mirror": {"verdict": "within the noise"},
+                           "feet": {"verdict": "hurts"}},
+            "conditions": [{"key": "mounting", "verdict": "helps"},
+                           {"key": "mirror", "verdict": "within the noise"},
+                           {"key": "feet", "verdict": "hurts"}]}
+    assert fu.undecided(summ) == ["drift", "smoothing", "mirror", "feet"]
+    accuracy = {"particles": 5, "seed": 0, "rows": [
+        {"label": lab, "source": "built-in", "runs": {
+            "default": _fake_run(20.0), "default#1": _fake_run(21.0),
+            **({"default#2": _fake_run(19.0)} if lab == "a" else {})}} for lab in "ab"]}
+    assert fu.offsets(accuracy) == (1, 2) and fu.offsets(None) == ()
+    plan = SimpleNamespace(ablation=("drift", "smoothing"), seed=10, particles=5, jobs=1)
+    specs = [common.SimSpec(lab, motion="circling", seed=10) for lab in "ab"]
+    accuracy["seed"] = 10
+    known = ab.known_baselines(plan, specs, accuracy, None)
+    assert (specs[1], "default#2") not in known  # the accuracy section lacks it: tracked
+    tracked = []
+    worse = {"drift": 0.5, "smoothing": 3.0}
+
+    def run_tasks(jobs, first, on_done):
+        for tag, fn, args in first:
+            assert fn is ab.ablation_task
+            tracked.append((tag[1].label, tag[2], args[2], args[3]))
+            key, _, k = tag[2].partition("#")
+            base = {"1": 21.0, "2": 19.0}[k]
+            on_done(tag, _fake_run(base + worse.get(key, 0.0)))
+
+    real = common.SimSpec.path
+    try:
+        common.SimSpec.path = property(lambda self: SimpleNamespace(is_file=lambda: True))
+        seeds = fu.measure(plan, specs, ["drift", "smoothing"], (1, 2), run_tasks,
+                           log=lambda *a: None, known=known)
+    finally:
+        common.SimSpec.path = real
+    assert sorted(t for t in tracked if t[1].startswith("default")) == [
+        ("b", "default#2", 12, "default")]
+    assert sorted(t for t in tracked if t[0] == "a") == [
+        ("a", "drift#1", 11, "drift"), ("a", "drift#2", 12, "drift"),
+        ("a", "smoothing#1", 11, "smoothing"), ("a", "smoothing#2", 12, "smoothing")]
+    assert seeds["reused"] == 3 and seeds["track_s"] == len(tracked)
+    rows = [{"label": lab, "source": "built-in", "runs": {
+        "default": _fake_run(20.0), "drift": _fake_run(20.0 + worse["drift"]),
+        "smoothing": _fake_run(20.0 + worse["smoothing"])}} for lab in "ab"]
+    res = {"components": ["drift", "smoothing"], "rows": rows, "seed": 10, "particles": 5,
+           "jobs": 1, "seeds": seeds, "wall_s": 1.0, "track_s": 1.0, "frames": 3}
+    s = fu.summarize(res, 1.0)  # bar: 2 sqrt(2) / sqrt(3) = 1.63 mm
+    assert s["seeds"] == [0, 1, 2] and abs(s["bar_mm"] - 2 * np.sqrt(2 / 3)) < 1e-12
+    d, m = s["components"]["drift"], s["components"]["smoothing"]
+    assert d["deltas_mm"] == [0.5, 0.5, 0.5] and d["verdict"] == "within the noise"
+    assert m["delta_mm"] == 3.0 and m["higher_at"] == 3 and m["verdict"] == "helps"
+    assert m["default_mm"] == 20.0 and m["without_mm"] == 23.0 and m["motions"] == 2
+    res["seeds"]["summary"] = s
+    text = "\n".join(fu.render(res))
+    assert "further tracker seeds (11, 12;" in text and "beyond ±1.6 mm" in text
+    assert "| batch smoothing (sigma 2 frames) | 20.00 | 23.00 | +3.00 | +3.00 | +3.00 | " \
+        "+3.00 | 3 of 3 | **helps** |" in text
+    assert fu.in_short(res) == ("; over tracker seeds 10, 11, 12: drift within the noise "
+                                "(+0.50 mm), smoothing helps (+3.00 mm)")
+    assert fu.render({"seed": 0}) == [] and fu.in_short({"seed": 0}) == ""
+    res["summary"] = ab.summarize(res, 1.0)
+    assert "over tracker seeds 10, 11, 12: drift" in ab.render(res)
+    assert ab.plot(res, tmp_path / "ablation.png").stat().st_size > 0
