@@ -47,7 +47,7 @@ class Variant:
     replaces the base motions (None: the base motions); ``extra``: a level the issue does
     not ask for, measured to find where it breaks or what an option of ``track`` changes;
     ``track``: TrackSettings fields changed against the default method's, (field, value)
-    pairs."""
+    pairs; ``speed``: the motion performed this many times as fast (:func:`seconds_at`)."""
 
     key: str
     group: str
@@ -56,6 +56,7 @@ class Variant:
     motions: tuple | None = None
     extra: bool = False
     track: tuple = ()
+    speed: float = 1.0
 
     @property
     def label(self) -> str:
@@ -84,6 +85,9 @@ GROUPS = {
                 "reference pose at the start and throughout (CONVENTIONS.md: within about "
                 "30° at the start; the initialisation searches ±{init_yaw:g}° around facing "
                 "the camera)"),
+    "speed": ("speed", "the motion performed this many times as fast: the reference hold "
+              "kept, the rest time-scaled (`simulate --seconds`; default ×1, the tracker's "
+              "settings unchanged)"),
     "occlusion": ("self-occluding", "a motion in place of the base motions: `arms-folded`, "
                   "the built-in motion with the most arm on the torso's image when facing "
                   "the camera (the left forearm across the chest, the right one over it, "
@@ -116,6 +120,8 @@ VARIANTS = (
     Variant("yaw-20", "heading", "20°", (("yaw_deg", 20.0),)),
     Variant("yaw-30", "heading", "30°", (("yaw_deg", 30.0),)),
     Variant("yaw-40", "heading", "40°", (("yaw_deg", 40.0),)),
+    Variant("fast-x2", "speed", "×2", speed=2.0),
+    Variant("fast-x3", "speed", "×3", speed=3.0),
     Variant("occl-0", "occlusion", "arms-folded", motions=("arms-folded",)),
     Variant("occl-30", "occlusion", "arms-folded 30°", (("yaw_deg", 30.0),),
             motions=("arms-folded",)),
@@ -134,8 +140,23 @@ def _variant_motions(v: Variant, base) -> tuple[str, ...]:
     return tuple(base) if v.motions is None else v.motions
 
 
+def seconds_at(motion: str, speed: float) -> float | None:
+    """The length, s, of a session of the built-in ``motion`` performed ``speed`` times as
+    fast as its default timing (builtin_motion: the reference hold keeps its HOLD_S s), or
+    None at speed 1 (its own length)."""
+    if speed == 1.0:
+        return None
+    from taichitrack.body.model import BodyModel
+    from taichitrack.simulate.motions import HOLD_S, keyframes
+    from taichitrack.simulate.session import true_subject
+
+    end = float(keyframes(motion, BodyModel(true_subject(np.random.default_rng(0))))[0][-1])
+    return round(HOLD_S + (end - HOLD_S) / speed, 2)
+
+
 def spec_of(v: Variant, motion: str, seed: int) -> SimSpec:
-    return SimSpec(motion, motion=motion, seed=seed, options=v.options)
+    return SimSpec(motion, motion=motion, seed=seed, options=v.options,
+                   seconds=seconds_at(motion, v.speed))
 
 
 def spread_seeds(plan) -> tuple[int, ...]:

@@ -473,3 +473,22 @@ def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tm
     res["summary"] = ab.summarize(res, 1.0)
     assert "over tracker seeds 10, 11, 12: drift" in ab.render(res)
     assert ab.plot(res, tmp_path / "ablation.png").stat().st_size > 0
+
+
+def test_the_speed_rows_perform_the_motion_faster_with_the_hold_kept():
+    """fast-x2 and fast-x3: the built-in motion time-scaled (the reference hold kept) to
+    1/2 and 1/3 of its action's default length; other rows keep the motion's own length."""
+    from taichitrack.body.model import BodyModel
+    from taichitrack.simulate.motions import HOLD_S, builtin_motion
+    from taichitrack.simulate.session import true_subject
+
+    rb = _bench("robustness")
+    model = BodyModel(true_subject(np.random.default_rng(0)))
+    own = builtin_motion("tai-chi", model).duration
+    for key, speed in (("fast-x2", 2.0), ("fast-x3", 3.0)):
+        spec = rb.spec_of(rb.BY_KEY[key], "tai-chi", 0)
+        assert abs(spec.seconds - (HOLD_S + (own - HOLD_S) / speed)) < 0.01
+        assert spec.sim_options().seconds == spec.seconds
+    assert rb.spec_of(rb.BY_KEY["yaw-30"], "tai-chi", 0).seconds is None
+    assert rb.spec_of(rb.BY_KEY["fast-x2"], "circling", 0).stem != \
+        rb.spec_of(rb.BY_KEY["baseline"], "circling", 0).stem
