@@ -140,6 +140,7 @@ def _variant_motions(v: Variant, base) -> tuple[str, ...]:
     return tuple(base) if v.motions is None else v.motions
 
 
+@functools.cache
 def seconds_at(motion: str, speed: float) -> float | None:
     """The length, s, of a session of the built-in ``motion`` performed ``speed`` times as
     fast as its default timing (builtin_motion: the reference hold keeps its HOLD_S s), or
