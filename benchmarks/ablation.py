@@ -161,8 +161,10 @@ def known_baselines(plan, specs: list[SimSpec], accuracy: dict | None,
 def earlier_runs(plan, specs: list[SimSpec], earlier: dict | None) -> dict:
     """{(SimSpec, run key): run} of an earlier ablation result at these sources (or None)
     with the plan's particles and seed: its suite rows on ``specs``, its condition sessions
-    and its runs over further seeds (``seeds``), errors left out. The same sources track
-    the same numbers, bit for bit: ``--only ablation`` tracks only what is missing."""
+    and its runs over further seeds (``seeds``), errors left out, each on the same session
+    (``SimSpec.key``: its motion, options, length, seed and the simulator's source) and
+    component definition as now. The same sources track the same numbers, bit for bit:
+    ``--only ablation`` tracks only what is missing."""
     if not _same(plan, earlier):
         return {}
     defs = earlier.get("definitions", {})
@@ -172,19 +174,15 @@ def earlier_runs(plan, specs: list[SimSpec], earlier: dict | None) -> dict:
         return _ok(run) and (name == BASELINE or name in BY_KEY) and \
             defs.get(name) == definition(name)
 
-    by_label = {s.label: s for s in specs}
-    out = {}
-    for rows in (earlier.get("rows", []), (earlier.get("seeds") or {}).get("rows", [])):
-        for r in rows:
-            if r["label"] in by_label:
-                out.update({(by_label[r["label"]], k): v for k, v in r["runs"].items()
-                            if same(k, v)})
-    for c in earlier.get("conditions", []):
-        cspecs = {s.label: s for s in condition_specs(plan).get(c["variant"], [])}
-        for label, runs in c["runs"].items():
-            if label in cspecs:
-                out.update({(cspecs[label], k): v for k, v in runs.items() if same(k, v)})
-    return out
+    by_key = {s.key(): s for s in specs}
+    for cspecs in condition_specs(plan).values():
+        by_key.update({s.key(): s for s in cspecs})
+    found = [(r.get("session"), r["runs"]) for r in earlier.get("rows", []) +
+             (earlier.get("seeds") or {}).get("rows", [])]
+    found += [(c.get("sessions", {}).get(label), runs) for c in earlier.get("conditions", [])
+              for label, runs in c["runs"].items()]
+    return {(by_key[session], k): v for session, runs in found if session in by_key
+            for k, v in runs.items() if same(k, v)}
 
 
 def track(plan, tasks: dict, run_tasks, log=print, known=None, name="ablation") -> dict:
@@ -266,10 +264,11 @@ def measure(plan, specs: list[SimSpec], run_tasks, log=print, known=None) -> dic
     def outcome(s, k):
         return runs.get((s, k), {"error": "not run"})
 
-    rows = [{"label": s.label, "source": s.source, "runs": {k: outcome(s, k) for k in keys}}
-            for s in specs]
-    cond = [{"variant": v, "runs": {s.label: {k: outcome(s, k) for k in tasks[s]}
-                                    for s in cspecs}} for v, cspecs in conditions.items()]
+    rows = [{"label": s.label, "source": s.source, "session": s.key(),
+             "runs": {k: outcome(s, k) for k in keys}} for s in specs]
+    cond = [{"variant": v, "sessions": {s.label: s.key() for s in cspecs},
+             "runs": {s.label: {k: outcome(s, k) for k in tasks[s]} for s in cspecs}}
+            for v, cspecs in conditions.items()]
     return {"rows": rows, "conditions": cond, "components": list(plan.ablation),
             "definitions": {k: definition(k) for k in keys},
             "particles": plan.particles, "seed": plan.seed, "jobs": plan.jobs,

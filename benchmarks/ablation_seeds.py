@@ -47,7 +47,7 @@ def measure(plan, specs: list[SimSpec], keys, seeds, run_tasks, log=print,
     names = [run_key(k, o) for o in seeds for k in (BASELINE, *keys)]
     done = track(plan, {s: list(names) for s in specs}, run_tasks, log, known,
                  name="ablation seeds")
-    rows = [{"label": s.label, "source": s.source,
+    rows = [{"label": s.label, "source": s.source, "session": s.key(),
              "runs": {k: done["runs"].get((s, k), {"error": "not run"}) for k in names}}
             for s in specs]
     return {"components": list(keys), "offsets": list(seeds), "rows": rows,

@@ -352,28 +352,41 @@ def _fake_run(mm):
 
 
 def test_an_ablation_run_at_the_same_sources_is_not_tracked_again():
-    """``earlier_runs``: an earlier ablation's runs at the plan's particles and seed whose
-    component is defined as now; another particle count or a changed definition: none."""
+    """``earlier_runs``: an earlier ablation's runs at the plan's particles and seed, on the
+    same session and with the component defined as now; another session under the same
+    label, another particle count or a changed definition: none."""
     ab = _bench("ablation")
     common = _bench("common")
     plan = SimpleNamespace(ablation=("coverage", "mounting"), seed=0, particles=5, jobs=1)
     suite = common.SimSpec("hands-on-hips", motion="hands-on-hips", seed=0)
     mount = ab.condition_specs(plan)["mount-10"]
     defs = {k: ab.definition(k) for k in ("default", "coverage", "mounting")}
+    other = common.SimSpec("hands-on-hips", motion="hands-on-hips", seconds=8.0, seed=0)
     earlier = {"particles": 5, "seed": 0, "definitions": defs, "rows": [
-        {"label": "hands-on-hips", "runs": {"default": _fake_run(10.0),
-                                            "coverage": _fake_run(30.0),
-                                            "mounting": {"error": "x"}}},
-        {"label": "not-in-the-suite", "runs": {"default": _fake_run(1.0)}}],
-        "conditions": [{"variant": "mount-10", "runs": {
-            mount[0].label: {"default": _fake_run(12.0), "mounting": _fake_run(40.0)}}}],
-        "seeds": {"rows": [{"label": "hands-on-hips", "runs": {
+        {"label": "hands-on-hips", "session": suite.key(),
+         "runs": {"default": _fake_run(10.0), "coverage": _fake_run(30.0),
+                  "mounting": {"error": "x"}}},
+        {"label": "not-in-the-suite", "session": "0" * 12,
+         "runs": {"default": _fake_run(1.0)}}],
+        "conditions": [{"variant": "mount-10",
+                        "sessions": {mount[0].label: mount[0].key(),
+                                     mount[1].label: "1" * 12},  # another session now
+                        "runs": {mount[0].label: {"default": _fake_run(12.0),
+                                                  "mounting": _fake_run(40.0)},
+                                 mount[1].label: {"default": _fake_run(13.0)}}}],
+        "seeds": {"rows": [{"label": "hands-on-hips", "session": suite.key(), "runs": {
             "coverage#1": _fake_run(31.0), "default#1": _fake_run(11.0)}}]}}
     got = ab.earlier_runs(plan, [suite], earlier)
     assert got == {(suite, "default"): _fake_run(10.0), (suite, "coverage"): _fake_run(30.0),
                    (mount[0], "default"): _fake_run(12.0),
                    (mount[0], "mounting"): _fake_run(40.0),
                    (suite, "coverage#1"): _fake_run(31.0), (suite, "default#1"): _fake_run(11.0)}
+    # the same label on another session (here a shorter one): not the same run
+    short = {**earlier, "rows": [{**earlier["rows"][0], "session": other.key()}],
+             "conditions": [], "seeds": None}
+    assert ab.earlier_runs(plan, [suite], short) == {}
+    assert ab.earlier_runs(plan, [other], short) == {(other, "default"): _fake_run(10.0),
+                                                     (other, "coverage"): _fake_run(30.0)}
     assert ab.earlier_runs(plan, [suite], {**earlier, "particles": 6}) == {}
     assert ab.earlier_runs(plan, [suite], {**earlier, "definitions": {}}) == {}
     changed = {**earlier, "definitions": {**defs, "coverage": "(other)"}}
@@ -398,7 +411,8 @@ def test_an_ablation_run_at_the_same_sources_is_not_tracked_again():
                                                                     "mounting", "mounting"]
     assert res["reused"] == 4
     assert res["rows"][0]["runs"]["coverage"]["mpjpe_mm"] == 30.0
-    assert res["definitions"] == defs
+    assert res["definitions"] == defs and res["rows"][0]["session"] == suite.key()
+    assert res["conditions"][0]["sessions"] == {s.label: s.key() for s in mount}
 
 
 def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tmp_path):
