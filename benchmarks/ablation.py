@@ -139,22 +139,27 @@ def known_baselines(plan, specs: list[SimSpec], accuracy: dict | None,
     """{(SimSpec, run key): run} of the default method that the accuracy section (on
     ``specs``: at the plan's seed and at its further seeds, ``default#k``) and the
     robustness section (on the CONDITIONS' sessions) already tracked at the plan's
-    particles and seed: their results (at these sources, or None), so that the ablation
-    does not track them again. The same function tracked them (``track_task``)."""
+    particles and seed, on the same sessions (``SimSpec.key``): their results (at these
+    sources, or None), so that the ablation does not track them again. The same function
+    tracked them (``track_task``)."""
     from . import robustness
 
     out = {}
     if _same(plan, accuracy):
-        rows = {r["label"]: r["runs"] for r in accuracy["rows"]}
+        rows = {r["label"]: r for r in accuracy["rows"]}
         for s in specs:
-            out.update({(s, k): r for k, r in rows.get(s.label, {}).items()
-                        if _parse(k)[0] == BASELINE and _ok(r)})
+            row = rows.get(s.label, {})
+            if row.get("session") == s.key():
+                out.update({(s, k): r for k, r in row["runs"].items()
+                            if _parse(k)[0] == BASELINE and _ok(r)})
     if _same(plan, robust):
-        rows = {r["key"]: r["runs"] for r in robust["rows"]}
+        rows = {r["key"]: r for r in robust["rows"]}
         for v, cspecs in condition_specs(plan).items():
             if v in rows and not robustness.BY_KEY[v].track:
-                out.update({(s, BASELINE): rows[v][s.label] for s in cspecs
-                            if _ok(rows[v].get(s.label))})
+                row = rows[v]
+                out.update({(s, BASELINE): row["runs"][s.label] for s in cspecs
+                            if _ok(row["runs"].get(s.label))
+                            and row.get("sessions", {}).get(s.label) == s.key()})
     return out
 
 

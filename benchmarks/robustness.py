@@ -323,7 +323,9 @@ def measure(plan, sim_specs: list[SimSpec], run_tasks, log=print) -> dict:
                 runs.get((s, track), {"error": "not run"}))
 
     rows = [{"key": k, "runs": {m: outcome(spec_of(BY_KEY[k], m, plan.seed), BY_KEY[k].track)
-                                for m in _variant_motions(BY_KEY[k], plan.robust_motions)}}
+                                for m in _variant_motions(BY_KEY[k], plan.robust_motions)},
+             "sessions": {m: spec_of(BY_KEY[k], m, plan.seed).key()
+                          for m in _variant_motions(BY_KEY[k], plan.robust_motions)}}
             for k in plan.robust_variants]
     spread = {seed: {m: outcome(spec_of(BY_KEY["baseline"], m, seed))
                      for m in plan.robust_motions} for seed in spread_seeds(plan)}

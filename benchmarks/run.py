@@ -219,8 +219,8 @@ def accuracy_result(plan, acc_specs, outcome, wall_s) -> dict:
     rows = []
     for s in acc_specs:
         sim = outcome["sims"].get(s, {})
-        rows.append({"label": s.label, "source": s.source, "runs": outcome["tracks"][s],
-                     "sim_error": sim.get("error")})
+        rows.append({"label": s.label, "source": s.source, "session": s.key(),
+                     "runs": outcome["tracks"][s], "sim_error": sim.get("error")})
     runs = [r for row in rows for r in row["runs"].values() if "error" not in r]
     return {"rows": rows, "summary": summarize(rows), "seed": plan.seed,
             "particles": plan.particles, "seconds": plan.seconds, "jobs": plan.jobs,

@@ -317,12 +317,18 @@ def test_the_ablation_takes_the_defaults_runs_the_other_sections_made():
                 "angle_error_deg": 1.0}
 
     accuracy = {"particles": 5, "seed": 0, "rows": [
-        {"label": "hands-on-hips", "runs": {"default": run(11.0)}}]}
+        {"label": "hands-on-hips", "session": suite.key(), "runs": {"default": run(11.0)}}]}
     robust = {"particles": 5, "seed": 0, "rows": [
-        {"key": "mount-10", "runs": {m: run(12.0) for m in rb.BASE_MOTIONS}},
+        {"key": "mount-10", "runs": {m: run(12.0) for m in rb.BASE_MOTIONS},
+         "sessions": {s.label: s.key() for s in mount}},
         {"key": "baseline", "runs": {m: run(99.0) for m in rb.BASE_MOTIONS}}]}
     known = ab.known_baselines(plan, [suite], accuracy, robust)
     assert known == {(suite, "default"): run(11.0), **{(s, "default"): run(12.0) for s in mount}}
+    # the same labels on other sessions (another length; other options): none taken
+    moved = {**accuracy, "rows": [{**accuracy["rows"][0], "session": "0" * 12}]}
+    assert ab.known_baselines(plan, [suite], moved, None) == {}
+    other = {**robust, "rows": [{**robust["rows"][0], "sessions": {mount[0].label: "1" * 12}}]}
+    assert ab.known_baselines(plan, [suite], None, other) == {}
     assert ab.known_baselines(plan, [suite], {**accuracy, "particles": 6}, None) == {}
     assert ab.known_baselines(plan, [suite], None, {**robust, "seed": 1}) == {}
     tracked = []
@@ -431,13 +437,13 @@ def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tm
                            {"key": "mirror", "verdict": "within the noise"},
                            {"key": "feet", "verdict": "hurts"}]}
     assert fu.undecided(summ) == ["drift", "smoothing", "mirror", "feet"]
+    specs = [common.SimSpec(lab, motion="circling", seed=10) for lab in "ab"]
     accuracy = {"particles": 5, "seed": 0, "rows": [
-        {"label": lab, "source": "built-in", "runs": {
+        {"label": s.label, "source": "built-in", "session": s.key(), "runs": {
             "default": _fake_run(20.0), "default#1": _fake_run(21.0),
-            **({"default#2": _fake_run(19.0)} if lab == "a" else {})}} for lab in "ab"]}
+            **({"default#2": _fake_run(19.0)} if s.label == "a" else {})}} for s in specs]}
     assert fu.offsets(accuracy) == (1, 2) and fu.offsets(None) == ()
     plan = SimpleNamespace(ablation=("drift", "smoothing"), seed=10, particles=5, jobs=1)
-    specs = [common.SimSpec(lab, motion="circling", seed=10) for lab in "ab"]
     accuracy["seed"] = 10
     known = ab.known_baselines(plan, specs, accuracy, None)
     assert (specs[1], "default#2") not in known  # the accuracy section lacks it: tracked
