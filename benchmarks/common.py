@@ -305,7 +305,25 @@ def _git(*args) -> str:
 def code_version() -> dict:
     dirty = [ln[3:] for ln in _git("status", "--porcelain", "--", "taichitrack").splitlines()]
     return {"commit": _git("rev-parse", "--short", "HEAD") or "unknown",
-            "dirty_files": dirty, "source_hash": source_hash()}
+            "dirty_files": dirty, "source_hash": source_hash(), "runner_hash": runner_hash()}
+
+
+@functools.lru_cache(maxsize=1)
+def runner_hash() -> str:
+    """Of the benchmark's own code that tracks and evaluates a run (the package's is
+    :func:`source_hash`): the accuracy section's configurations and ``track_task``, the
+    ablation's and the robustness section's wrappers of it. With the package's sources it
+    says whether an earlier run's numbers are this code's (benchmarks/run.py reuses them
+    only then); the reports' and plots' code is not in it."""
+    import inspect
+
+    from . import ablation, accuracy, robustness
+
+    h = hashlib.sha1(repr(sorted(accuracy.CONFIGS.items())).encode())
+    for fn in (accuracy.track_task, ablation.ablation_task, robustness.track_variant,
+               robustness._keep_result):
+        h.update(inspect.getsource(fn).encode())
+    return h.hexdigest()[:12]
 
 
 def describe_code(v: dict) -> str:

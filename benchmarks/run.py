@@ -10,8 +10,8 @@ Simulated sessions are cached in out/bench/sessions/ (git-ignored), keyed by the
 parameters and the simulator's source; ``--fresh`` simulates them again. Accuracy (and
 the ablation and robustness, on its sessions and on worse conditions) runs in ``--jobs``
 worker processes; speed and memory always run alone, one measurement at a time. The
-numbers go to out/bench/results.json too, each section's from the run that measured it
-last.
+numbers go to out/bench/results.json too (a report written elsewhere with ``--out``: to
+its name with the suffix .json), each section's from the run that measured it last.
 """
 
 from __future__ import annotations
@@ -92,7 +92,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                          "runs an earlier results.json holds at the same sources")
     ap.add_argument("--out", type=Path, default=None,
                     help="report to write (default docs/benchmarks.md; --quick: "
-                         "out/bench/benchmarks-quick.md)")
+                         "out/bench/benchmarks-quick.md); elsewhere, its numbers go "
+                         "beside it (.json) instead of out/bench/results.json")
     args = ap.parse_args(argv)
     if args.only:
         args.only = tuple(s.strip() for s in args.only.split(",") if s.strip())
@@ -296,16 +297,33 @@ def ablation_result(plan, specs, accuracy, robust, report: Path, log, earlier=No
     return res
 
 
-def previous_results(path: Path, source_hash: str) -> dict:
-    """The sections of an earlier results.json measured at the same package sources (for a
-    section judged against another's numbers, and kept beside this run's); {} if none."""
+def previous_results(path: Path, code: dict) -> dict:
+    """The sections of an earlier results.json measured at the same sources as ``code``
+    (``common.code_version``: the package's and the benchmark's own tracking code, both;
+    for a section judged against another's numbers, and kept beside this run's); {} if
+    none."""
     try:
         old = json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
-    if old.get("meta", {}).get("code", {}).get("source_hash") != source_hash:
+    was = old.get("meta", {}).get("code", {})
+    if any(was.get(k) != code[k] for k in ("source_hash", "runner_hash")):
         return {}
     return {k: v for k, v in old.items() if k in SECTIONS}
+
+
+def results_path(report: Path, quick: bool) -> Path:
+    """Where the numbers of the report ``report`` go: out/bench/results.json for
+    docs/benchmarks.md, results-quick.json for --quick's default report, else beside the
+    report with the suffix .json (a report written elsewhere leaves those alone)."""
+    from benchmarks.common import BENCH_DIR
+
+    report = report.resolve()
+    if report == (ROOT / "docs" / "benchmarks.md").resolve():
+        return BENCH_DIR / "results.json"
+    if report == (BENCH_DIR / "benchmarks-quick.md").resolve():
+        return BENCH_DIR / "results-quick.json"
+    return report.with_suffix(".json")
 
 
 # -- the report ----------------------------------------------------------------------------------
@@ -441,8 +459,8 @@ def main(argv=None) -> int:
         timings["simulation + accuracy"] = pool_s
     elif others:
         timings["simulation"] = pool_s
-    results_path = BENCH_DIR / ("results-quick.json" if plan.quick else "results.json")
-    earlier = previous_results(results_path, meta["code"]["source_hash"])
+    numbers = results_path(out_path, plan.quick)
+    earlier = previous_results(numbers, meta["code"])
     if "robustness" in plan.sections:  # in the pool, before the sections that run alone
         res = robustness_result(plan, rob_specs, out_path, log)
         results["robustness"] = res
@@ -472,7 +490,9 @@ def main(argv=None) -> int:
     timings["total"] = time.perf_counter() - t_all
     meta["source_hash_end"] = current_source_hash()
     write_report(out_path, blocks, meta, timings)
-    results_path.write_text(json.dumps({**earlier, **results}, indent=1, default=str))
+    tmp = numbers.with_name(f".{numbers.name}.tmp")
+    tmp.write_text(json.dumps({**earlier, **results}, indent=1, default=str))
+    os.replace(tmp, numbers)
     for name in SECTIONS:
         if name in blocks:
             print(f"\n{blocks[name]}")

@@ -236,13 +236,40 @@ def test_the_results_of_earlier_runs_are_kept_only_at_the_same_sources(tmp_path)
 
     run = _bench("run")
     path = tmp_path / "results.json"
-    assert run.previous_results(path, "abc") == {}
-    path.write_text(json.dumps({"meta": {"code": {"source_hash": "abc"}},
+    code = {"source_hash": "abc", "runner_hash": "123", "commit": "x"}
+    assert run.previous_results(path, code) == {}
+    path.write_text(json.dumps({"meta": {"code": {"source_hash": "abc", "runner_hash": "123"}},
                                 "accuracy": {"rows": []}, "plan": "x"}))
-    assert run.previous_results(path, "abc") == {"accuracy": {"rows": []}}
-    assert run.previous_results(path, "def") == {}
+    assert run.previous_results(path, code) == {"accuracy": {"rows": []}}
+    assert run.previous_results(path, {**code, "source_hash": "def"}) == {}
+    # the benchmark's own tracking code changed (accuracy.track_task and its wrappers)
+    assert run.previous_results(path, {**code, "runner_hash": "456"}) == {}
+    path.write_text(json.dumps({"meta": {"code": {"source_hash": "abc"}}, "plan": "x"}))
+    assert run.previous_results(path, code) == {}  # from before the runner's hash
     path.write_text("{not json")
-    assert run.previous_results(path, "abc") == {}
+    assert run.previous_results(path, code) == {}
+
+
+def test_the_runner_hash_covers_the_benchmarks_tracking_code(monkeypatch):
+    common, accuracy = _bench("common"), _bench("accuracy")
+    before = common.runner_hash()
+    assert len(before) == 12 and common.code_version()["runner_hash"] == before
+    common.runner_hash.cache_clear()
+    monkeypatch.setitem(accuracy.CONFIGS, "default", {**accuracy.CONFIGS["default"],
+                                                      "particles": 1})
+    changed = common.runner_hash()
+    common.runner_hash.cache_clear()  # monkeypatch restores CONFIGS; the next call sees it
+    assert changed != before
+
+
+def test_a_report_written_elsewhere_keeps_its_numbers_beside_it(tmp_path):
+    run, common = _bench("run"), _bench("common")
+    assert run.results_path(run.ROOT / "docs" / "benchmarks.md", False) == \
+        common.BENCH_DIR / "results.json"
+    assert run.results_path(common.BENCH_DIR / "benchmarks-quick.md", True) == \
+        common.BENCH_DIR / "results-quick.json"
+    assert run.results_path(tmp_path / "speed.md", False) == (tmp_path / "speed.json").resolve()
+    assert run.results_path(tmp_path / "speed.md", True) == (tmp_path / "speed.json").resolve()
     plan = run.make_plan(run.parse_args([]))
     assert plan.ablation == tuple(_bench("ablation").BY_KEY)
     assert run.make_plan(run.parse_args(["--quick"])).ablation == \
