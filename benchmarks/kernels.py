@@ -33,6 +33,10 @@ WINDOW = (20, 40)
 LIKELIHOOD = ("_span_score", "_span_score_threads", "_accel_loglik_limbs")
 #: the tracker's methods that evaluate the likelihood terms (the kernels and their wrappers)
 LIKELIHOOD_METHODS = ("_silhouette", "_acc", "_accel_limbs")
+#: the filter's stages in the order of a pass (``Tracker.timing``'s names), and the time
+#: outside them (each pass's set-up, the forward kinematics of the estimates)
+STAGES = ("torso", "upper arms and thighs", "forearms and shanks")
+OUTSIDE = "outside the stages"
 #: ceiling target: the tracker within this factor of the bare likelihood kernels
 TARGET = 3.0
 #: seconds of oracle time per kernel (slow oracles run on a sample of the hypotheses)
@@ -205,6 +209,12 @@ class _Recorder:
         self.method_s = {}        # frame -> seconds in the likelihood methods
         self.frame_end = {}       # frame -> perf_counter at the end of its step
         self.inside = False       # a recorded call is running
+        #: the filter stage running (Tracker.timing's names; OUTSIDE between stages), the
+        #: stage of each recorded call (beside ``calls``), and each stage's seconds in the
+        #: window (``Tracker._tick``'s)
+        self.stage, self.next_stage = OUTSIDE, 0
+        self.stage_of = []
+        self.stage_s = {}
 
     def active(self) -> bool:
         return self.window[0] <= self.frame < self.window[1]
@@ -236,6 +246,7 @@ def _instrumented(rec: _Recorder):
             return out
 
         patch(Tracker, "step", timed_step)
+        _stages(rec, patch)
         if rec.record:
             # the frames' observations on the tracker's own thread: the recorder keeps one
             # call at a time and files it under the frame being tracked
@@ -250,6 +261,38 @@ def _instrumented(rec: _Recorder):
     finally:
         for owner, name, old in reversed(saved):
             setattr(owner, name, old)
+
+
+def _stages(rec, patch) -> None:
+    """Follow the filter's stages: each pass (``Tracker._pass``) runs them in the order of
+    STAGES, each starting with its transition (``propagate``) and ending with its timer
+    (``Tracker._tick``), whose seconds are summed over the window's frames."""
+    import taichitrack.filter.tracker as tr
+
+    one_pass, prop, tick = tr.Tracker._pass, tr.propagate, tr.Tracker._tick
+
+    def in_pass(self, *a, **kw):
+        rec.stage, rec.next_stage = OUTSIDE, 0
+        try:
+            return one_pass(self, *a, **kw)
+        finally:
+            rec.stage = OUTSIDE
+
+    def propagate(*a, **kw):
+        rec.stage = STAGES[rec.next_stage]
+        rec.next_stage += 1
+        return prop(*a, **kw)
+
+    def timed(self, stage, since):
+        now = tick(self, stage, since)
+        if rec.active():
+            rec.stage_s[stage] = rec.stage_s.get(stage, 0.0) + now - since
+        rec.stage = OUTSIDE
+        return now
+
+    patch(tr.Tracker, "_pass", in_pass)
+    patch(tr, "propagate", propagate)
+    patch(tr.Tracker, "_tick", timed)
 
 
 def _serial(items, fn):
@@ -276,6 +319,7 @@ def _recording(rec, name, fn):
             t0 = time.perf_counter()
             out = fn(*args)
             rec.calls.append((rec.frame, label, kept, time.perf_counter() - t0))
+            rec.stage_of.append(rec.stage)
         finally:
             rec.inside = False
         return out
@@ -458,8 +502,11 @@ def measure(path, particles: int, seed: int, window=WINDOW, log=print) -> dict:
         row.update(tracker_s=in_tracker[name]["s"] / frames,
                    tracker_calls=in_tracker[name]["calls"] / frames)
         rows.append(row)
+    from . import parts
+
+    by_part = parts.measure(rec.calls, rec.stage_of, plain.stage_s, frames)
     return {"particles": particles, "window": list(window), "frames": frames,
-            "mid_frame": mid, "step_s": step_s / frames, "likelihood_methods_s":
+            "parts": by_part, "mid_frame": mid, "step_s": step_s / frames, "likelihood_methods_s":
             method_s / frames, "end_to_end_s": e2e_s / frames, "bare_s": bare_s / frames,
             "bare_calls": len(like) / frames, "rows": rows,
             "wall_s": time.perf_counter() - t_start}
@@ -546,7 +593,11 @@ def render(res: dict) -> str:
         f"The tracker's filter takes {num(step / bare, 2)} times the bare likelihood "
         f"kernels' time: {verdict} the {TARGET:g}× target (end to end "
         f"{num(e2e / bare, 2)}×).", "",
-        f"Kernel measurements {res['wall_s']:.0f} s.",
     ]
+    if res.get("parts"):
+        from . import parts
+
+        lines += parts.render(res["parts"], p, w)
+    lines.append(f"Kernel measurements {res['wall_s']:.0f} s.")
     return "\n".join(lines)
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from clitools import ok
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,6 +29,68 @@ def test_kernel_section_replays_the_trackers_calls(tmp_path):
             assert rows[name]["oracle_s"] > 0 and rows[name]["ratio"] > 0, rows[name]
     assert any(n.startswith("_span_score") for n in rows)
     assert res["bare_s"] > 0 and res["step_s"] > 0
+    # each body part's filter: the nine, every stage shared out whole over its filters
+    stages = res["parts"]["stages"]
+    assert sum(len(st["parts"]) for st in stages.values()) == 9
+    for st in stages.values():
+        assert st["total_s"] > 0 and st["kernels_s"] > 0
+        assert sum(v["total_s"] for v in st["parts"].values()) == \
+            pytest.approx(st["total_s"])
+        assert all(0 < v["kernels_s"] <= v["total_s"] for v in st["parts"].values())
+    assert sum(st["total_s"] for st in stages.values()) <= res["step_s"]
+
+
+def test_a_limb_stage_is_shared_out_over_its_filters(monkeypatch):
+    parts, kernels = _bench("parts"), _bench("kernels")
+    up, low = kernels.STAGES[1], kernels.STAGES[2]
+    x = np.zeros((4, 3, 2))
+    calls, stage_of = [], []
+
+    def call(name, args, secs, stage):
+        calls.append((20, name, args, secs))
+        stage_of.append(stage)
+
+    call("_segments", (), 0.5, kernels.OUTSIDE)
+    call("_body_into", (), 2.0, "torso")
+    for k in range(4):  # the reflection into each limb's limits, in limb order
+        call("_reflect_into", (x[k],), 0.1 * (k + 1), up)
+    call("_limb_into", (np.int64(2),), 0.3, up)  # the left thigh's shapes
+    call("_systematic_resample_groups", (np.zeros((4, 3)), np.zeros(4), None, None), 1.0,
+         up)
+    call("_reflect_into", (x[0],), 0.2, low)  # a new stage counts from limb 0 again
+    monkeypatch.setattr(parts, "_shares", lambda name, args: np.array([0.1, 0.2, 0.3, 0.4]))
+    res = parts.measure(calls, stage_of, {"torso": 4.0, up: 4.0, low: 1.0}, frames=2)
+    assert res["outside_kernels_s"] == pytest.approx(0.25)
+    torso = res["stages"]["torso"]
+    assert torso["parts"]["torso"] == pytest.approx({"kernels_s": 1.0, "total_s": 2.0})
+    got = {p: v["kernels_s"] for p, v in res["stages"][up]["parts"].items()}
+    assert got == pytest.approx({"left upper arm": 0.1 / 2 + 0.05, "right upper arm": 0.2 / 2
+                                 + 0.1, "left thigh": (0.3 + 0.3) / 2 + 0.15,
+                                 "right thigh": 0.4 / 2 + 0.2})
+    rest = (4.0 - sum(got.values()) * 2) / 2 / 4  # the stage's other work, evenly, a frame
+    assert res["stages"][up]["parts"]["right thigh"]["total_s"] == \
+        pytest.approx(got["right thigh"] + rest)
+    assert res["stages"][low]["parts"]["left forearm"]["kernels_s"] == pytest.approx(0.1)
+    text = "\n".join(parts.render(res, 500, (20, 22)))
+    assert "| left thigh | upper arms and thighs | 450.000 |" in text
+    assert "| **all nine** |" in text
+
+
+def test_a_batched_call_is_cut_into_each_limbs_slice():
+    parts = _bench("parts")
+    n = 5
+    args = (np.eye(3), np.zeros(3), np.arange(4.0), np.zeros((3, 3, 3)), np.ones((4, 3)),
+            np.zeros((4, n, 6)), np.zeros((4, n, 3, 3)), np.zeros((4, n, 3)),
+            np.zeros((4, n, 3)), np.zeros((3, 3, 3)))
+    assert parts._batched("_upper_frames_limbs", args)
+    one = parts._limb_args("_upper_frames_limbs", args, 2)
+    assert one[2].tolist() == [2.0] and one[5].shape == (1, n, 6)
+    assert one[0] is args[0] and one[3] is args[3]  # shared by the limbs: whole
+    logw = np.random.default_rng(0).standard_normal((4, 50))
+    shares = parts._shares("_systematic_resample_groups",
+                           (logw, np.full(4, 0.5), np.zeros((4, 50), np.int64), np.zeros(50)))
+    assert shares.shape == (4,) and np.all(shares > 0) and shares.sum() == pytest.approx(1)
+    assert not parts._batched("_span_score", (None, None, np.zeros((2, 3))))
 
 
 def _bench(name):
