@@ -511,7 +511,8 @@ def test_an_ablation_run_at_the_same_sources_is_not_tracked_again():
     assert res["conditions"][0]["sessions"] == {s.label: s.key() for s in mount}
 
 
-def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tmp_path):
+def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tmp_path,
+                                                                             monkeypatch):
     """The follow-up tracks each undecided component (and the default where the accuracy
     section has no run) at the further seeds, and judges the mean of the per-seed
     differences against the bar of a difference between two means over that many seeds."""
@@ -583,6 +584,25 @@ def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tm
     res["summary"] = ab.summarize(res, 1.0)
     assert "over tracker seeds 10, 11, 12: drift" in ab.render(res)
     assert ab.plot(res, tmp_path / "ablation.png").stat().st_size > 0
+    # what the plot draws: the bars at seed 0, coloured by verdict; the follow-up's means
+    # over seeds as diamonds with their noise dashed; the one seed's noise as a band
+    plots, drawn = _bench("plots"), {}
+    monkeypatch.setattr(plots, "save", lambda fig, path: drawn.setdefault("ax", fig.axes[0]))
+    ax = ab.plot(res, tmp_path / "unused.png")
+    bars = {t.get_text(): b for t, b in zip(ax.get_xticklabels(), ax.patches)}
+    assert {k: b.get_height() for k, b in bars.items()} == pytest.approx(worse)
+    assert bars["smoothing"].get_facecolor()[:3] == pytest.approx((0.122, 0.467, 0.706),
+                                                                  abs=1e-3)  # blue: helps
+    assert bars["drift"].get_facecolor()[:3] == pytest.approx((0.498,) * 3, abs=1e-3)  # grey
+    marks = [ln for ln in ax.lines if ln.get_marker() == "D"]
+    assert len(marks) == 1 and list(marks[0].get_ydata()) == pytest.approx([0.5, 3.0])
+    dashed = sorted(ln.get_ydata()[0] for ln in ax.lines if ln.get_linestyle() == "--")
+    assert dashed == pytest.approx([-s["bar_mm"], s["bar_mm"]])
+    band = res["summary"]["bar_mm"]
+    assert band == pytest.approx(2 * np.sqrt(2))
+    spans = [p for p in ax.patches if p not in bars.values()]
+    assert len(spans) == 1
+    assert (spans[0].get_y(), spans[0].get_height()) == pytest.approx((-band, 2 * band))
 
 
 def test_the_speed_rows_perform_the_motion_faster_with_the_hold_kept():
