@@ -50,6 +50,22 @@ def current_source_hash() -> str:
     return _tree_hash([ROOT / "taichitrack"])[:12]
 
 
+#: the package's folders that the tracking of a session never imports (the command line,
+#: the exporters, the renderings): outside :func:`tracking_hash`
+NOT_TRACKING = ("cli", "visualise", "export")
+
+
+@functools.lru_cache(maxsize=1)
+def tracking_hash() -> str:
+    """Of the package's modules that can change a tracked session's numbers (all but
+    NOT_TRACKING's folders, none of which the rest imports): an earlier run is reused at
+    the same tracking hash (benchmarks/run.py), so a change to the command line's help or
+    an exporter does not track every session again."""
+    pkg = ROOT / "taichitrack"
+    return _tree_hash([p for p in sorted(pkg.iterdir())
+                       if p.name not in NOT_TRACKING and (p.is_dir() or p.suffix == ".py")])[:12]
+
+
 @functools.lru_cache(maxsize=1)
 def source_hash() -> str:
     """:func:`current_source_hash` when first asked (the start of the run)."""
@@ -305,7 +321,8 @@ def _git(*args) -> str:
 def code_version() -> dict:
     dirty = [ln[3:] for ln in _git("status", "--porcelain", "--", "taichitrack").splitlines()]
     return {"commit": _git("rev-parse", "--short", "HEAD") or "unknown",
-            "dirty_files": dirty, "source_hash": source_hash(), "runner_hash": runner_hash()}
+            "dirty_files": dirty, "source_hash": source_hash(), "tracking_hash": tracking_hash(),
+            "runner_hash": runner_hash()}
 
 
 @functools.lru_cache(maxsize=1)

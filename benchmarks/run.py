@@ -299,15 +299,15 @@ def ablation_result(plan, specs, accuracy, robust, report: Path, log, earlier=No
 
 def previous_results(path: Path, code: dict) -> dict:
     """The sections of an earlier results.json measured at the same sources as ``code``
-    (``common.code_version``: the package's and the benchmark's own tracking code, both;
-    for a section judged against another's numbers, and kept beside this run's); {} if
-    none."""
+    (``common.code_version``: the package's modules that tracking imports and the
+    benchmark's own tracking code, both; for a section judged against another's numbers,
+    and kept beside this run's); {} if none."""
     try:
         old = json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
     was = old.get("meta", {}).get("code", {})
-    if any(was.get(k) != code[k] for k in ("source_hash", "runner_hash")):
+    if any(was.get(k) != code[k] for k in ("tracking_hash", "runner_hash")):
         return {}
     return {k: v for k, v in old.items() if k in SECTIONS}
 

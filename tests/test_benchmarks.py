@@ -299,16 +299,18 @@ def test_the_results_of_earlier_runs_are_kept_only_at_the_same_sources(tmp_path)
 
     run = _bench("run")
     path = tmp_path / "results.json"
-    code = {"source_hash": "abc", "runner_hash": "123", "commit": "x"}
+    code = {"source_hash": "s", "tracking_hash": "abc", "runner_hash": "123", "commit": "x"}
     assert run.previous_results(path, code) == {}
-    path.write_text(json.dumps({"meta": {"code": {"source_hash": "abc", "runner_hash": "123"}},
+    path.write_text(json.dumps({"meta": {"code": {"tracking_hash": "abc", "runner_hash": "123",
+                                                  "source_hash": "other"}},
                                 "accuracy": {"rows": []}, "plan": "x"}))
+    # the command line or an exporter changed (the package's source hash): still the same
     assert run.previous_results(path, code) == {"accuracy": {"rows": []}}
-    assert run.previous_results(path, {**code, "source_hash": "def"}) == {}
+    assert run.previous_results(path, {**code, "tracking_hash": "def"}) == {}
     # the benchmark's own tracking code changed (accuracy.track_task and its wrappers)
     assert run.previous_results(path, {**code, "runner_hash": "456"}) == {}
     path.write_text(json.dumps({"meta": {"code": {"source_hash": "abc"}}, "plan": "x"}))
-    assert run.previous_results(path, code) == {}  # from before the runner's hash
+    assert run.previous_results(path, code) == {}  # from before these hashes
     path.write_text("{not json")
     assert run.previous_results(path, code) == {}
 
@@ -323,6 +325,42 @@ def test_the_runner_hash_covers_the_benchmarks_tracking_code(monkeypatch):
     changed = common.runner_hash()
     common.runner_hash.cache_clear()  # monkeypatch restores CONFIGS; the next call sees it
     assert changed != before
+
+
+def test_the_tracking_hash_leaves_out_what_tracking_never_imports(tmp_path, monkeypatch):
+    import re
+
+    common = _bench("common")
+    pkg = ROOT / "taichitrack"
+    names = "|".join(common.NOT_TRACKING)
+    imports = re.compile(rf"^\s*(from\s+(\.+|taichitrack\.)({names})\b|import\s+"
+                         rf"taichitrack\.({names})\b|from\s+(\.+|taichitrack)\s+import\s+"
+                         rf"[^\n]*\b({names})\b)", re.M)
+    for f in pkg.rglob("*.py"):
+        if f.relative_to(pkg).parts[0] not in common.NOT_TRACKING:
+            assert not imports.search(f.read_text()), f  # else its folder is tracking's
+    tree = tmp_path / "taichitrack"
+    for rel in ("filter/run.py", "cli/track.py", "errors.py"):
+        (tree / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tree / rel).write_text("x = 1\n")
+    monkeypatch.setattr(common, "ROOT", tmp_path)
+
+    def digest():
+        common.tracking_hash.cache_clear()
+        return common.tracking_hash()
+
+    try:
+        before = digest()
+        (tree / "cli" / "track.py").write_text("x = 2\n")
+        assert digest() == before
+        (tree / "filter" / "run.py").write_text("x = 2\n")
+        assert digest() != before
+        changed = digest()
+        (tree / "errors.py").write_text("x = 2\n")
+        assert digest() != changed
+    finally:
+        monkeypatch.undo()
+        common.tracking_hash.cache_clear()
 
 
 def test_a_report_written_elsewhere_keeps_its_numbers_beside_it(tmp_path):
