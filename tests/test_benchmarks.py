@@ -656,6 +656,10 @@ def test_the_speed_rows_perform_the_motion_faster_with_the_hold_kept():
     for key, speed in (("fast-x2", 2.0), ("fast-x3", 3.0)):
         spec = rb.spec_of(rb.BY_KEY[key], "tai-chi", 0)
         assert abs(spec.seconds - (HOLD_S + (own - HOLD_S) / speed)) < 0.01
+        # the same sessions again with every window refined (track --refine)
+        again = rb.BY_KEY[f"{key}-refine"]
+        assert rb.spec_of(again, "tai-chi", 0) == spec and again.extra
+        assert dict(again.track) == {"refine": "all"}
         assert spec.sim_options().seconds == spec.seconds
     assert rb.spec_of(rb.BY_KEY["yaw-30"], "tai-chi", 0).seconds is None
     assert rb.spec_of(rb.BY_KEY["fast-x2"], "circling", 0).stem != \
