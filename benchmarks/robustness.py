@@ -304,7 +304,8 @@ def measure(plan, sim_specs: list[SimSpec], run_tasks, log=print) -> dict:
                 f"{out['wall_s']:.1f} s")
             return [track_job(spec, t) for t in dict.fromkeys(tracks[spec])]
         runs[spec, track] = out
-        name += "".join(f" {k}={v:g}" for k, v in track)
+        name += "".join(f" {k}={v:g}" if isinstance(v, (int, float)) else f" {k}={v}"
+                        for k, v in track)
         log(f"[robustness] {name} MPJPE {out['mpjpe_mm']:6.1f} mm, root-rel "
             f"{out['root_relative_mpjpe_mm']:5.1f} mm, angle {out['angle_error_deg']:5.1f} "
             f"deg ({out['frames']} frames, {out['wall_s']:.1f} s)")

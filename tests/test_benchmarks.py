@@ -163,7 +163,9 @@ def test_robustness_tracks_a_session_once_per_tracker_setting(monkeypatch):
     rb = _bench("robustness")
     monkeypatch.setitem(rb.BY_KEY, "lamp", rb.Variant("lamp", "shadow", "×1, 0.5", extra=True,
                                                       track=(("shadow_threshold", 0.5),)))
-    plan = SimpleNamespace(robust_variants=("baseline", "lamp"),
+    monkeypatch.setitem(rb.BY_KEY, "all", rb.Variant("all", "shadow", "×1, --refine",
+                                                     extra=True, track=(("refine", "all"),)))
+    plan = SimpleNamespace(robust_variants=("baseline", "lamp", "all"),
                            robust_motions=("tai-chi",), seed=0, particles=5, jobs=1,
                            quick=True)
     tracked = []
@@ -182,10 +184,12 @@ def test_robustness_tracks_a_session_once_per_tracker_setting(monkeypatch):
                    fake_track(*args))
             queue += on_done(tag, out) or []
 
-    res = rb.measure(plan, rb.specs(plan), run_tasks, log=lambda *a: None)
-    assert sorted(tracked) == [(), (("shadow_threshold", 0.5),)]
+    lines = []
+    res = rb.measure(plan, rb.specs(plan), run_tasks, log=lines.append)
+    assert sorted(tracked) == [(), (("refine", "all"),), (("shadow_threshold", 0.5),)]
     by_key = {r["key"]: r["runs"]["tai-chi"]["mpjpe_mm"] for r in res["rows"]}
-    assert by_key == {"baseline": 10.0, "lamp": 20.0}
+    assert by_key == {"baseline": 10.0, "lamp": 20.0, "all": 20.0}
+    assert any(" refine=all MPJPE" in ln for ln in lines)  # a setting that is no number
 
 
 def test_robustness_tells_an_options_rows_apart_from_the_levels():
