@@ -328,10 +328,10 @@ def code_version() -> dict:
 @functools.lru_cache(maxsize=1)
 def runner_hash() -> str:
     """Of the benchmark's own code that tracks and evaluates a run (the package's is
-    :func:`source_hash`): the accuracy section's configurations and ``track_task``, the
-    ablation's and the robustness section's wrappers of it. With the package's sources it
-    says whether an earlier run's numbers are this code's (benchmarks/run.py reuses them
-    only then); the reports' and plots' code is not in it."""
+    :func:`tracking_hash`): the accuracy section's configurations and ``track_task``, the
+    ablation's and the robustness section's wrappers of it. With the tracking hash it says
+    whether an earlier run's numbers are this code's (benchmarks/run.py reuses them only
+    then); the reports' and plots' code is not in it."""
     import inspect
 
     from . import ablation, accuracy, robustness

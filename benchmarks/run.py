@@ -312,7 +312,7 @@ def previous_results(path: Path, code: dict) -> dict:
     return {k: v for k, v in old.items() if k in SECTIONS}
 
 
-def results_path(report: Path, quick: bool) -> Path:
+def results_path(report: Path) -> Path:
     """Where the numbers of the report ``report`` go: out/bench/results.json for
     docs/benchmarks.md, results-quick.json for --quick's default report, else beside the
     report with the suffix .json (a report written elsewhere leaves those alone)."""
@@ -459,7 +459,7 @@ def main(argv=None) -> int:
         timings["simulation + accuracy"] = pool_s
     elif others:
         timings["simulation"] = pool_s
-    numbers = results_path(out_path, plan.quick)
+    numbers = results_path(out_path)
     earlier = previous_results(numbers, meta["code"])
     if "robustness" in plan.sections:  # in the pool, before the sections that run alone
         res = robustness_result(plan, rob_specs, out_path, log)

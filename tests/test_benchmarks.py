@@ -369,12 +369,13 @@ def test_the_tracking_hash_leaves_out_what_tracking_never_imports(tmp_path, monk
 
 def test_a_report_written_elsewhere_keeps_its_numbers_beside_it(tmp_path):
     run, common = _bench("run"), _bench("common")
-    assert run.results_path(run.ROOT / "docs" / "benchmarks.md", False) == \
+    assert run.results_path(run.ROOT / "docs" / "benchmarks.md") == \
         common.BENCH_DIR / "results.json"
-    assert run.results_path(common.BENCH_DIR / "benchmarks-quick.md", True) == \
+    assert run.results_path(run.ROOT / "docs" / ".." / "docs" / "benchmarks.md") == \
+        common.BENCH_DIR / "results.json"
+    assert run.results_path(common.BENCH_DIR / "benchmarks-quick.md") == \
         common.BENCH_DIR / "results-quick.json"
-    assert run.results_path(tmp_path / "speed.md", False) == (tmp_path / "speed.json").resolve()
-    assert run.results_path(tmp_path / "speed.md", True) == (tmp_path / "speed.json").resolve()
+    assert run.results_path(tmp_path / "speed.md") == (tmp_path / "speed.json").resolve()
     plan = run.make_plan(run.parse_args([]))
     assert plan.ablation == tuple(_bench("ablation").BY_KEY)
     assert run.make_plan(run.parse_args(["--quick"])).ablation == \
