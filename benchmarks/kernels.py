@@ -179,6 +179,11 @@ BINDINGS = (
 )
 
 
+def kernel(name: str):
+    """The kernel ``name`` as the tracker calls it (its binding in BINDINGS' module)."""
+    return getattr(importlib.import_module(next(m for m, n in BINDINGS if n == name)), name)
+
+
 def _copy(x):
     """A copy of one kernel argument of the same Numba type (dtype, layout)."""
     if not isinstance(x, np.ndarray):
@@ -411,9 +416,7 @@ def _compare(name, calls, oracles, budget_s: float, log) -> dict:
     """Numba against the oracle on the recorded calls ``calls`` (one frame's) of a kernel."""
     import taichitrack.likelihoods.silhouette as sil
 
-    kernel = "_span_score" if name == SLOT_CELLS else name
-    mod = next(importlib.import_module(m) for m, n in BINDINGS if n == kernel)
-    fn = getattr(mod, kernel)
+    fn = kernel("_span_score" if name == SLOT_CELLS else name)
     numba_s = sum(_best(fn, args, 0.05, 200) for args in calls)
     row = {"kernel": name, "calls": len(calls), "numba_s": numba_s / len(calls),
            "hypotheses": sorted({_hypotheses(name, a) for a in calls} - {None})}

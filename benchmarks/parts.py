@@ -54,16 +54,9 @@ def _batched(name, args) -> bool:
 
 def _shares(name, args) -> np.ndarray:
     """(4,) each limb's share of a batched call: its slice's least time, serially."""
-    import taichitrack.likelihoods.silhouette as sil
+    from .kernels import _best, kernel
 
-    from .kernels import BINDINGS, _best
-
-    if name in SPAN:
-        fn = sil._span_score
-    else:
-        import importlib
-
-        fn = getattr(importlib.import_module(next(m for m, n in BINDINGS if n == name)), name)
+    fn = kernel("_span_score" if name in SPAN else name)  # the slices: the serial kernel
     t = np.array([_best(fn, _limb_args(name, args, k), 0.0, 3) for k in range(4)])
     return t / t.sum()
 

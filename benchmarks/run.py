@@ -3,7 +3,7 @@ numbers and writes docs/benchmarks.md (``make bench``).
 
     .venv/bin/python benchmarks/run.py                  # everything (about 140 min on 2 cores)
     .venv/bin/python benchmarks/run.py --no-full        # memory: 600 frames of the 10-min session
-    .venv/bin/python benchmarks/run.py --quick          # smoke test (about 2 min)
+    .venv/bin/python benchmarks/run.py --quick          # smoke test (3-7 min)
     .venv/bin/python benchmarks/run.py --only speed     # one section; the others are kept
 
 Simulated sessions are cached in out/bench/sessions/ (git-ignored), keyed by their
@@ -386,10 +386,11 @@ def write_report(path: Path, blocks: dict, meta: dict, timings: dict) -> None:
             lines.append(f"## {TITLES[name]}\n\nNot measured yet (run `benchmarks/run.py "
                          f"--only {name}`).\n")
         lines += [_marker(name, True), ""]
+    from taichitrack.atomic import atomic_text
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(lines).rstrip("\n") + "\n")
-    os.replace(tmp, path)
+    with atomic_text(path) as fh:
+        fh.write("\n".join(lines).rstrip("\n") + "\n")
 
 
 def command_line(argv) -> str:
@@ -490,9 +491,10 @@ def main(argv=None) -> int:
     timings["total"] = time.perf_counter() - t_all
     meta["source_hash_end"] = current_source_hash()
     write_report(out_path, blocks, meta, timings)
-    tmp = numbers.with_name(f".{numbers.name}.tmp")
-    tmp.write_text(json.dumps({**earlier, **results}, indent=1, default=str))
-    os.replace(tmp, numbers)
+    from taichitrack.atomic import atomic_text
+
+    with atomic_text(numbers) as fh:
+        json.dump({**earlier, **results}, fh, indent=1, default=str)
     for name in SECTIONS:
         if name in blocks:
             print(f"\n{blocks[name]}")
