@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .accuracy import SEED_SEP, seeds_summary, track_task
+from .cache import CACHED, kept
 from .common import SimSpec, md_table, num
 
 
@@ -220,7 +221,7 @@ def track(plan, tasks: dict, run_tasks, log=print, known=None, name="ablation") 
             return jobs(spec)
         runs[spec, key] = out
         log(f"[{name}] {spec.stem:<40s} {key:<14s} MPJPE {out['mpjpe_mm']:6.1f} mm "
-            f"({out['frames']} frames, {out['wall_s']:.1f} s)")
+            f"({out['frames']} frames, {out['wall_s']:.1f} s{kept(out)})")
         return []
 
     first = [(("sim", s, None), simulate_spec, (s, s.path)) for s in tasks
@@ -230,6 +231,7 @@ def track(plan, tasks: dict, run_tasks, log=print, known=None, name="ablation") 
         f"{plan.jobs} worker(s); {len(reused)} runs taken from earlier sections at these "
         "sources")
     run_tasks(plan.jobs, first, on_done)
+    reused |= {t for t, r in runs.items() if r.get(CACHED)}  # kept by benchmarks/cache.py
     ok = [r for tag, r in runs.items() if "error" not in r and tag not in reused]
     return {"runs": runs, "reused": len(reused), "track_s": sum(r["wall_s"] for r in ok),
             "frames": sum(r["frames"] for r in ok),

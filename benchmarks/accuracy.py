@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cache import time_note
 from .common import MOCAP, SimSpec, md_table, num
 
 #: The tracker configurations compared (TrackSettings keywords).
@@ -319,8 +320,9 @@ def render(res: dict) -> str:
            else "")
     lines += ["", f"Section time {res['wall_s']:.0f} s with {res['jobs']} worker process(es)"
               f"{thr} ({sim}, tracking {res['track_s']:.0f} s of worker time, "
-              f"{res['frames']} frames tracked in all). Tracking speed is not measured here "
-              "(workers run side by side; the sweep's frames/s compare the particle counts "
+              f"{res['frames']} frames tracked in all{time_note(res)}). Tracking speed is "
+              "not measured here (workers run side by side; the sweep's frames/s compare "
+              "the particle counts "
               "with each other); see Speed for the tracker alone."]
     return "\n".join(lines)
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .accuracy import GOAL_MM, track_task
+from .cache import kept, time_note, worker_time
 from .common import SimSpec, md_table, num
 
 #: Motions every variant is measured on (each at its own length): the Tai-Chi sequence
@@ -308,7 +309,7 @@ def measure(plan, sim_specs: list[SimSpec], run_tasks, log=print) -> dict:
                         for k, v in track)
         log(f"[robustness] {name} MPJPE {out['mpjpe_mm']:6.1f} mm, root-rel "
             f"{out['root_relative_mpjpe_mm']:5.1f} mm, angle {out['angle_error_deg']:5.1f} "
-            f"deg ({out['frames']} frames, {out['wall_s']:.1f} s)")
+            f"deg ({out['frames']} frames, {out['wall_s']:.1f} s{kept(out)})")
         return []
 
     todo = [s for s in sim_specs if not s.path.is_file()]
@@ -334,14 +335,12 @@ def measure(plan, sim_specs: list[SimSpec], run_tasks, log=print) -> dict:
             for k in plan.robust_variants]
     spread = {seed: {m: outcome(spec_of(BY_KEY["baseline"], m, seed))
                      for m in plan.robust_motions} for seed in spread_seeds(plan)}
-    ok = [r for r in runs.values() if "error" not in r]
     return {"rows": rows, "spread": {str(k): v for k, v in spread.items()},
             "summary": summarize(rows, spread), "motions": list(plan.robust_motions),
             "particles": plan.particles, "seed": plan.seed, "jobs": plan.jobs,
             "defaults": _defaults(), "wall_s": time.perf_counter() - t0,
             "sim_s": sum(s.get("wall_s", 0.0) for s in sims.values()),
-            "simulated": len(todo), "track_s": sum(r["wall_s"] for r in ok),
-            "frames": sum(r["frames"] for r in ok)}
+            "simulated": len(todo), **worker_time(runs.values())}
 
 
 @functools.cache
@@ -557,7 +556,7 @@ def render(res: dict) -> str:
         if res["simulated"] else "sessions cached"
     lines += ["", f"Section time {res['wall_s']:.0f} s with {res['jobs']} worker process(es) "
               f"({sim}, tracking {res['track_s']:.0f} s of worker time, {res['frames']} frames "
-              "tracked in all)."]
+              f"tracked in all{time_note(res)})."]
     return "\n".join(lines)
 
 

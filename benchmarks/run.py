@@ -12,6 +12,11 @@ the ablation and robustness, on its sessions and on worse conditions) runs in ``
 worker processes; speed and memory always run alone, one measurement at a time. The
 numbers go to out/bench/results.json too (a report written elsewhere with ``--out``: to
 its name with the suffix .json), each section's from the run that measured it last.
+
+Every tracking run that ends is kept in out/bench/runs/ (benchmarks/cache.py) at once: a
+benchmark stopped part-way goes on where it stopped, and at the same sources on the same
+machine no run is tracked twice (``--fresh`` tracks them again). Speed and memory are
+measured again every time.
 """
 
 from __future__ import annotations
@@ -88,8 +93,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                          "to leave the CPUs idle (default 60; 0: do not wait)")
     ap.add_argument("--seed", type=int, default=0, help="simulator and tracker seed (default 0)")
     ap.add_argument("--fresh", action="store_true",
-                    help="simulate the cached sessions again, and track again the ablation's "
-                         "runs an earlier results.json holds at the same sources")
+                    help="simulate the cached sessions again, and track again the runs "
+                         "kept from earlier benchmark runs at the same sources "
+                         "(out/bench/runs/) and the ablation's an earlier results.json holds")
     ap.add_argument("--out", type=Path, default=None,
                     help="report to write (default docs/benchmarks.md; --quick: "
                          "out/bench/benchmarks-quick.md); elsewhere, its numbers go "
@@ -133,34 +139,59 @@ def make_plan(args) -> Plan:
 
 
 # -- the worker pool ----------------------------------------------------------------------------
+#: the runs kept across benchmark runs (benchmarks/cache.py), set by ``main``; None: none
+RUNS = None
+
+
 def run_tasks(jobs: int, first: list, on_done) -> None:
     """Run tasks (tag, fn, args) in this process (jobs 1) or in ``jobs`` spawned workers,
-    in order. ``on_done(tag, result_or_exception)`` returns follow-up tasks."""
-    if jobs == 1:
-        queue = list(first)
+    in order. ``on_done(tag, result_or_exception)`` returns follow-up tasks. A task whose
+    result ``RUNS`` keeps is not run: its kept result is handed to ``on_done`` at once;
+    every other finished result is kept there as it comes in."""
+
+    def start(tasks) -> list:
+        """The tasks to run: those kept answered here (and their follow-ups in turn)."""
+        todo, queue = [], list(tasks)
         while queue:
             tag, fn, fargs = queue.pop(0)
+            kept = RUNS.get(fn, fargs) if RUNS is not None else None
+            if kept is None:
+                todo.append((tag, fn, fargs))
+            else:
+                queue.extend(on_done(tag, kept))
+        return todo
+
+    def done(task, out) -> list:
+        if RUNS is not None and not isinstance(out, BaseException):
+            RUNS.put(task[1], task[2], out)
+        return start(on_done(task[0], out))
+
+    if jobs == 1:
+        queue = start(first)
+        while queue:
+            task = queue.pop(0)
             try:
-                out = fn(*fargs)
+                out = task[1](*task[2])
             except Exception as exc:  # reported in its row; the other runs go on
                 out = exc
-            queue.extend(on_done(tag, out))
+            queue.extend(done(task, out))
         return
     with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as ex:
-        pending = {ex.submit(fn, *fargs): tag for tag, fn, fargs in first}
+        pending = {ex.submit(fn, *fargs): (tag, fn, fargs) for tag, fn, fargs in start(first)}
         while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                tag = pending.pop(fut)
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                task = pending.pop(fut)
                 exc = fut.exception()
-                for t, fn, fargs in on_done(tag, exc if exc is not None else fut.result()):
-                    pending[ex.submit(fn, *fargs)] = t
+                for t in done(task, exc if exc is not None else fut.result()):
+                    pending[ex.submit(t[1], *t[2])] = t
 
 
 def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> dict:
     """Simulate every session needed (cached ones are skipped) and track the accuracy
     sessions in all configurations, in the pool. Returns per-spec outcomes."""
     from benchmarks.accuracy import in_sweep, jobs
+    from benchmarks.cache import kept
     from benchmarks.common import simulate_spec
 
     specs = list(dict.fromkeys(acc_specs + other_specs))  # unique, in order
@@ -192,7 +223,7 @@ def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> d
             log(f"[accuracy] {spec.label:<28s} {config:<8s} MPJPE {out['mpjpe_mm']:6.1f} mm, "
                 f"root-rel {out['root_relative_mpjpe_mm']:5.1f} mm, angle "
                 f"{out['angle_error_deg']:5.1f} deg ({out['frames']} frames, "
-                f"{out['wall_s']:.1f} s)")
+                f"{out['wall_s']:.1f} s{kept(out)})")
         return []
 
     first = []
@@ -215,6 +246,7 @@ def simulate_and_track(plan: Plan, acc_specs: list, other_specs: list, log) -> d
 # -- sections ------------------------------------------------------------------------------------
 def accuracy_result(plan, acc_specs, outcome, wall_s) -> dict:
     from benchmarks.accuracy import summarize
+    from benchmarks.cache import worker_time
     from benchmarks.common import MOCAP
 
     rows = []
@@ -222,12 +254,11 @@ def accuracy_result(plan, acc_specs, outcome, wall_s) -> dict:
         sim = outcome["sims"].get(s, {})
         rows.append({"label": s.label, "source": s.source, "session": s.key(),
                      "runs": outcome["tracks"][s], "sim_error": sim.get("error")})
-    runs = [r for row in rows for r in row["runs"].values() if "error" not in r]
     return {"rows": rows, "summary": summarize(rows), "seed": plan.seed,
             "particles": plan.particles, "seconds": plan.seconds, "jobs": plan.jobs,
             "mocap_found": bool(plan.clips), "mocap_dir": str(MOCAP), "wall_s": wall_s,
             "sim_s": sum(outcome["sims"].get(s, {}).get("wall_s", 0.0) for s in acc_specs),
-            "track_s": sum(r["wall_s"] for r in runs), "frames": sum(r["frames"] for r in runs)}
+            **worker_time(r for row in rows for r in row["runs"].values())}
 
 
 def speed_result(plan, spec, log) -> dict:
@@ -403,6 +434,7 @@ def command_line(argv) -> str:
 
 def main(argv=None) -> int:
     from benchmarks import ablation, accuracy, memory, robustness, speed
+    from benchmarks.cache import RunCache
     from benchmarks.common import (
         BENCH_DIR,
         SimSpec,
@@ -427,6 +459,11 @@ def main(argv=None) -> int:
     def log(msg):
         print(f"{time.perf_counter() - t_all:7.1f}s {msg}", flush=True)
 
+    global RUNS
+    RUNS = RunCache(BENCH_DIR / "runs", meta["code"], meta["machine"], read=not args.fresh)
+    log(f"runs kept from earlier benchmark runs at these sources: {len(RUNS.runs)} "
+        f"({RUNS.path.relative_to(ROOT) if RUNS.path.is_relative_to(ROOT) else RUNS.path}"
+        f"{'; --fresh: not used' if args.fresh else ''})")
     log(f"sections: {', '.join(plan.sections)}; particles {plan.particles}; jobs {plan.jobs}; "
         f"report -> {out_path}")
     acc_specs = accuracy.specs(plan.motions, plan.clips, plan.seconds, plan.seed) \
