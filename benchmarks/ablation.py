@@ -70,9 +70,10 @@ BY_KEY = {c.key: c for c in COMPONENTS}
 #: the condition (a robustness Variant key) each of these changes was made for, where the
 #: suite's sessions do not show it: the change is also taken out there, on the robustness
 #: section's base motions (the suite's subject faces the camera, its sensors sit as the
-#: tracker assumes, and the default scene's shadow keeps the fixed threshold)
+#: tracker assumes, the default scene's shadow keeps the fixed threshold, and only the
+#: CMU walk leaves the image)
 CONDITIONS = {"mounting": "mount-10", "shadow": "shadow-x2", "feet": "yaw-30",
-              "mirror": "yaw-30", "mirror-cost": "yaw-30"}
+              "mirror": "yaw-30", "mirror-cost": "yaw-30", "censor": "edge-100"}
 QUICK_COMPONENTS = ("coverage", "passes")
 BASELINE = "default"
 #: "Clearly": a change in the suite's mean MPJPE beyond this many standard deviations of a
@@ -427,7 +428,8 @@ def _condition_lines(summ: dict) -> list[str]:
     motions = sorted({m for r in rows for m in r["motions"]})
     text = ("Some changes were made for conditions the suite does not have (its subject faces "
             "the camera, its sensors sit as the tracker assumes, the default scene's shadow "
-            "keeps the fixed threshold); they are also taken out under those, on the "
+            "keeps the fixed threshold, and only the CMU walk leaves the image); they are "
+            "also taken out under those, on the "
             f"robustness section's sessions of {', '.join(motions)} (MPJPE, mm, means over "
             "them)")
     if summ["condition_bar_mm"] is not None:

@@ -85,6 +85,13 @@ class SimSpec:
     seconds: float | None = None  # None: the motion's own length (a BVH clip: the whole clip)
     seed: int = 0
     options: tuple[tuple[str, float], ...] = ()
+    #: the session's images moved by (dx, dy) px, the camera with them (benchmarks/derived.py)
+    shift_px: tuple[int, int] = (0, 0)
+
+    @property
+    def base(self) -> SimSpec:
+        """The simulated session a moved one is made from (itself if not moved)."""
+        return dataclasses.replace(self, shift_px=(0, 0))
 
     @property
     def source(self) -> str:
@@ -100,12 +107,16 @@ class SimSpec:
              "options": dataclasses.asdict(self.sim_options())}
         if self.bvh is not None:
             d["bvh"] = hashlib.sha1(Path(self.bvh).read_bytes()).hexdigest()
+        if self.shift_px != (0, 0):
+            d["shift_px"] = list(self.shift_px)
         return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
     @property
     def stem(self) -> str:
         length = "" if self.seconds is None else f"-{self.seconds:g}s"
         opts = "".join(f"-{k}{v:g}" for k, v in self.options)
+        if self.shift_px != (0, 0):
+            opts += "-shift{}x{}".format(*self.shift_px)
         return f"{self.label}{opts}{length}-seed{self.seed}"
 
     @property
@@ -129,6 +140,15 @@ def simulate_spec(spec: SimSpec, path) -> dict:
         return {"path": str(path), "cached": True, "wall_s": 0.0}
     SESSIONS_DIR.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    if spec.shift_px != (0, 0):  # made from the simulated session (simulated if need be)
+        from .derived import shift_session
+
+        base = simulate_spec(spec.base, spec.base.path)
+        shift_session(base["path"], path, *spec.shift_px)
+        for old in spec.stale():
+            old.unlink(missing_ok=True)
+        return {**base, "path": str(path), "cached": False,
+                "wall_s": time.perf_counter() - t0}
     info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh, seed=spec.seed,
                             options=spec.sim_options(), progress=False)
     for old in spec.stale():

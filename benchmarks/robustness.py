@@ -48,7 +48,9 @@ class Variant:
     replaces the base motions (None: the base motions); ``extra``: a level the issue does
     not ask for, measured to find where it breaks or what an option of ``track`` changes;
     ``track``: TrackSettings fields changed against the default method's, (field, value)
-    pairs; ``speed``: the motion performed this many times as fast (:func:`seconds_at`)."""
+    pairs; ``speed``: the motion performed this many times as fast (:func:`seconds_at`);
+    ``shift_px``: the session's images moved by (dx, dy) px, the camera with them
+    (benchmarks/derived.py)."""
 
     key: str
     group: str
@@ -58,6 +60,7 @@ class Variant:
     extra: bool = False
     track: tuple = ()
     speed: float = 1.0
+    shift_px: tuple = (0, 0)
 
     @property
     def label(self) -> str:
@@ -89,6 +92,15 @@ GROUPS = {
     "speed": ("speed", "the motion performed this many times as fast: the reference hold "
               "kept, the rest time-scaled (`simulate --seconds`; default ×1, the tracker's "
               "settings unchanged)"),
+    "framing": ("framing", "the subject's image moved by this many pixels (of the "
+                "{width}×{height}), the camera's principal point with it, so that the "
+                "camera stays calibrated (`benchmarks/derived.py`): a student standing to one "
+                "side of the camera's view, or a camera that leaves the feet out of the "
+                "picture. The subject stands in the middle by default, the hands of the arms "
+                "held out sideways at 89-230 px, the ankles at 197 px and the soles a few "
+                "pixels lower: right 100 px takes the right hand out of the image in "
+                "circling and extension, down 25 px puts the soles at the border, down 40 "
+                "px the ankles past it"),
     "occlusion": ("self-occluding", "a motion in place of the base motions: `arms-folded`, "
                   "the built-in motion with the most arm on the torso's image when facing "
                   "the camera (the left forearm across the chest, the right one over it, "
@@ -127,6 +139,10 @@ VARIANTS = (
             track=(("refine", "all"),)),
     Variant("fast-x3-refine", "speed", "×3, `--refine`", speed=3.0, extra=True,
             track=(("refine", "all"),)),
+    Variant("edge-60", "framing", "right 60 px", shift_px=(60, 0), extra=True),
+    Variant("edge-100", "framing", "right 100 px", shift_px=(100, 0), extra=True),
+    Variant("feet-25", "framing", "down 25 px", shift_px=(0, 25), extra=True),
+    Variant("feet-40", "framing", "down 40 px", shift_px=(0, 40), extra=True),
     Variant("occl-0", "occlusion", "arms-folded", motions=("arms-folded",)),
     Variant("occl-30", "occlusion", "arms-folded 30°", (("yaw_deg", 30.0),),
             motions=("arms-folded",)),
@@ -162,7 +178,7 @@ def seconds_at(motion: str, speed: float) -> float | None:
 
 def spec_of(v: Variant, motion: str, seed: int) -> SimSpec:
     return SimSpec(motion, motion=motion, seed=seed, options=v.options,
-                   seconds=seconds_at(motion, v.speed))
+                   seconds=seconds_at(motion, v.speed), shift_px=tuple(v.shift_px))
 
 
 def spread_seeds(plan) -> tuple[int, ...]:
