@@ -148,6 +148,7 @@ def simulate_spec(spec: SimSpec, path) -> dict:
         for old in spec.stale():
             old.unlink(missing_ok=True)
         return {**base, "path": str(path), "cached": False,
+                "video_frames": session_facts(path)["frames"],
                 "wall_s": time.perf_counter() - t0}
     info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh, seed=spec.seed,
                             options=spec.sim_options(), progress=False)

@@ -80,6 +80,7 @@ def test_a_moved_sessions_spec_is_its_own_and_made_from_the_simulated_one(tmp_pa
                            shift_px=(-30, 0))
     out = common.simulate_spec(short, short.path)
     assert not out["cached"] and short.path.is_file() and short.base.path.is_file()
+    assert out["video_frames"] == common.session_facts(short.base.path)["frames"] == 31
     with h5py.File(short.path) as f, h5py.File(short.base.path) as g:
         assert f["camera/camera_matrix"][0, 2] == g["camera/camera_matrix"][0, 2] - 30
     assert common.simulate_spec(short, short.path)["cached"]
