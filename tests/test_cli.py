@@ -383,7 +383,10 @@ def test_track_shadow_threshold_makes_the_silhouettes_and_is_stored(session, cop
     ok("track", path, "--particles", "20", "--max-frames", "5", "--quiet")
     ok("track", path, "--particles", "20", "--max-frames", "5", "--shadow-threshold", "0.5",
        "--quiet")
-    assert seen == [BackgroundSettings(), BackgroundSettings(dark_threshold=0.5)]
+    # each track fits the tracker's model, then the framing check's (cli/_framing.py) with
+    # the threshold the tracker used: chosen (the default scene keeps 0.55), or given
+    assert seen == [BackgroundSettings(), BackgroundSettings(dark_threshold=0.55),
+                    BackgroundSettings(dark_threshold=0.5), BackgroundSettings(dark_threshold=0.5)]
     settings = json.loads(ok("evaluate", path, "--json").stdout)["settings"]
     assert settings["shadow_threshold"] == 0.5
     ok("render", path, "-o", path.with_suffix(".avi"), "--layout", "fig6", "--scale", "1",

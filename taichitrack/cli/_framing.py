@@ -1,0 +1,57 @@
+"""Is the subject framed whole at the start? ``track`` warns when not.
+
+One camera sees the distance to the subject mostly through where the feet stand on the
+floor; with the feet out of the picture it is tracked poorly (docs/method.md, "Framing":
+the benchmark's subject moved 40 px down, the ankles at the image's bottom edge, is 66 mm
+off against 22). Judged from the first frame's silhouette (the background model fitted
+again, as the tracker fits it: about 0.1 s), not from the tracked start: the start itself
+is what goes wrong then.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_ADVICE = "frame the whole body, feet included (docs/method.md, \"Framing\")"
+#: a silhouette with at least this many pixels in an edge's outer two rows or columns
+#: reaches that edge
+_EDGE_PIXELS = 3
+
+
+def framing_problems(mask: np.ndarray) -> list[str]:
+    """What of the subject the image leaves out, one sentence each.
+
+    Args:
+        mask: (H, W) uint8 the first frame's silhouette (nonzero = subject), ideal image.
+    """
+    ys, xs = np.nonzero(mask)
+    h, w = mask.shape
+
+    def reaches(hits) -> bool:
+        return int(np.count_nonzero(hits)) >= _EDGE_PIXELS
+
+    out = []
+    if reaches(ys >= h - 2):
+        out.append("the subject's silhouette reaches the image's bottom edge at the start: "
+                   "the feet are out of the picture, and the distance from the camera is "
+                   f"tracked poorly without them; {_ADVICE}")
+    if reaches(ys <= 1):
+        out.append("the subject's silhouette reaches the image's top edge at the start: "
+                   f"the head is out of the picture; {_ADVICE}")
+    if reaches((xs <= 1) | (xs >= w - 2)):
+        out.append("the subject's silhouette reaches the image's side at the start: part "
+                   f"of the body is out of the picture; {_ADVICE}")
+    return out
+
+
+def first_silhouette(session, settings) -> np.ndarray | None:
+    """(H, W) uint8 the first video frame's silhouette as ``track`` made it with
+    ``settings`` (the TrackSettings it returned: the shadow threshold chosen filled in);
+    None without video or background frames."""
+    from ..likelihoods.background import BackgroundModel
+    from ..likelihoods.observation import SilhouetteObserver
+
+    if session.n_video_frames < 1 or session.n_background_frames < 2:
+        return None
+    background = BackgroundModel.fit(session.background_frames(), settings.background())
+    return SilhouetteObserver(session.camera, background).mask(session.video_frame(0))

@@ -1,0 +1,65 @@
+"""``track`` warns when the subject is not framed whole at the start (taichitrack/cli/
+_framing.py): with the feet out of the picture the distance from the camera is tracked
+poorly (docs/method.md, "Framing")."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from clitools import ok
+
+from taichitrack.cli._framing import framing_problems
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _mask(rows, cols) -> np.ndarray:
+    m = np.zeros((240, 320), np.uint8)
+    m[rows, cols] = 1
+    return m
+
+
+def test_each_edge_the_silhouette_reaches_is_one_problem():
+    assert framing_problems(_mask(slice(40, 210), slice(130, 190))) == []
+    bottom = framing_problems(_mask(slice(80, 240), slice(130, 190)))
+    assert len(bottom) == 1 and "feet are out of the picture" in bottom[0]
+    top = framing_problems(_mask(slice(0, 200), slice(130, 190)))
+    assert len(top) == 1 and "head is out of the picture" in top[0]
+    side = framing_problems(_mask(slice(40, 210), slice(280, 320)))
+    assert len(side) == 1 and "image's side" in side[0]
+    assert len(framing_problems(_mask(slice(0, 240), slice(0, 320)))) == 3
+    # a speck of noise at the edge is not the subject
+    speck = _mask(slice(40, 210), slice(130, 190))
+    speck[239, 10:12] = 1
+    assert framing_problems(speck) == []
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory):
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from benchmarks.derived import shift_session
+
+    d = tmp_path_factory.mktemp("framing")
+    whole = d / "whole.h5"
+    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", whole,
+       "--quiet")
+    cut = d / "feet-cut.h5"
+    shift_session(whole, cut, 0, 45)
+    return whole, cut
+
+
+def test_track_warns_when_the_feet_are_out_of_the_picture(sessions):
+    whole, cut = sessions
+    res = ok("track", cut, "--particles", 40, "--quiet", stdout_empty=True)
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith(f"taichitrack: warning: {cut}: ")
+    assert "feet are out of the picture" in lines[0]
+    res = ok("track", whole, "--particles", 40, "--quiet", stdout_empty=True)
+    assert res.stderr == ""
+    # without the camera there is no silhouette to judge
+    assert ok("track", cut, "--particles", 40, "--quiet", "--no-video").stderr == ""
