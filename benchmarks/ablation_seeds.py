@@ -16,7 +16,18 @@ import time
 
 import numpy as np
 
-from .ablation import BASELINE, BY_KEY, CLEAR_SD, _ok, _verdict, run_key, time_line, track
+from .ablation import (
+    BASELINE,
+    BY_KEY,
+    CLEAR_SD,
+    CONDITIONS,
+    _ok,
+    _verdict,
+    condition_specs,
+    run_key,
+    time_line,
+    track,
+)
 from .common import SimSpec, md_table, num
 
 
@@ -45,42 +56,72 @@ def measure(plan, specs: list[SimSpec], keys, seeds, run_tasks, log=print,
     sources: ``ablation.known_baselines``, ``ablation.earlier_runs``)."""
     t0 = time.perf_counter()
     names = [run_key(k, o) for o in seeds for k in (BASELINE, *keys)]
-    done = track(plan, {s: list(names) for s in specs}, run_tasks, log, known,
-                 name="ablation seeds")
+    tasks = {s: list(names) for s in specs}
+    # and the components with a condition of their own on its sessions (CONDITIONS)
+    cspecs = condition_specs(plan)
+    conds = {k: CONDITIONS[k] for k in keys if CONDITIONS.get(k) in cspecs}
+    cnames = {k: [run_key(n, o) for o in seeds for n in (BASELINE, k)] for k in conds}
+    for k, v in conds.items():
+        for s in cspecs[v]:
+            tasks.setdefault(s, [])
+            tasks[s] += [n for n in cnames[k] if n not in tasks[s]]
+    done = track(plan, tasks, run_tasks, log, known, name="ablation seeds")
+
+    def outcome(s, k):
+        return done["runs"].get((s, k), {"error": "not run"})
+
     rows = [{"label": s.label, "source": s.source, "session": s.key(),
-             "runs": {k: done["runs"].get((s, k), {"error": "not run"}) for k in names}}
-            for s in specs]
+             "runs": {k: outcome(s, k) for k in names}} for s in specs]
+    cond = [{"key": k, "variant": v, "sessions": {s.label: s.key() for s in cspecs[v]},
+             "runs": {s.label: {n: outcome(s, n) for n in cnames[k]} for s in cspecs[v]}}
+            for k, v in conds.items()]
     return {"components": list(keys), "offsets": list(seeds), "rows": rows,
-            "reused": done["reused"], "reused_s": done["reused_s"],
+            "conditions": cond, "reused": done["reused"], "reused_s": done["reused_s"],
             "wall_s": time.perf_counter() - t0, "track_s": done["track_s"],
             "frames": done["frames"]}
 
 
-def summarize(res: dict, sd: float | None) -> dict:
+def _over_seeds(rows: dict, k: str, seeds, bar) -> dict:
+    """Component ``k`` over ``rows`` {motion: {run key: run}} at the seed offsets ``seeds``:
+    over the motions with every run at every seed, the mean change without it at each
+    seed, their mean, the seeds at which it is higher, and the verdict against ``bar``."""
+    names = [(run_key(BASELINE, o), run_key(k, o)) for o in seeds]
+    full = [m for m, runs in rows.items() if all(_ok(runs.get(n)) for p in names for n in p)]
+    deltas = [float(np.mean([rows[m][w]["mpjpe_mm"] - rows[m][b]["mpjpe_mm"]
+                             for m in full])) if full else None for b, w in names]
+    mean = float(np.mean(deltas)) if full else None
+    default = float(np.mean([rows[m][b]["mpjpe_mm"] for m in full for b, _ in names])) \
+        if full else None
+    return {"deltas_mm": deltas, "delta_mm": mean, "default_mm": default,
+            "without_mm": None if mean is None else default + mean,
+            "higher_at": sum(d > 0 for d in deltas) if full else 0,
+            "motions": len(full), "verdict": _verdict(mean, bar)}
+
+
+def summarize(res: dict, sd: float | None, condition_sd: float | None = None) -> dict:
     """Per component of the follow-up ``res["seeds"]`` (beside the ablation's rows at the
-    plan's seed, offset 0): over the motions with every run at every seed, the suite's
-    mean change without it at each seed, their mean, the seeds at which it is higher, and
-    the verdict against the bar of a difference between two means over that many seeds."""
+    plan's seed, offset 0), on the suite (``_over_seeds``, judged against the bar of a
+    difference between two means over that many seeds, from ``sd``) and, for those with
+    a condition of their own, on its sessions (against the bar from ``condition_sd``, the
+    robustness section's spread)."""
     fu = res["seeds"]
     seeds = [0, *fu["offsets"]]
     rows = {r["label"]: dict(r["runs"]) for r in res["rows"]}
     for r in fu["rows"]:
         rows.setdefault(r["label"], {}).update(r["runs"])
-    bar = CLEAR_SD * np.sqrt(2.0) * sd / np.sqrt(len(seeds)) if sd else None
-    out = {}
-    for k in fu["components"]:
-        names = [(run_key(BASELINE, o), run_key(k, o)) for o in seeds]
-        full = [m for m, runs in rows.items() if all(_ok(runs.get(n)) for p in names for n in p)]
-        deltas = [float(np.mean([rows[m][w]["mpjpe_mm"] - rows[m][b]["mpjpe_mm"]
-                                 for m in full])) if full else None for b, w in names]
-        mean = float(np.mean(deltas)) if full else None
-        default = float(np.mean([rows[m][b]["mpjpe_mm"] for m in full for b, _ in names])) \
-            if full else None
-        out[k] = {"deltas_mm": deltas, "delta_mm": mean, "default_mm": default,
-                  "without_mm": None if mean is None else default + mean,
-                  "higher_at": sum(d > 0 for d in deltas) if full else 0,
-                  "motions": len(full), "verdict": _verdict(mean, bar)}
-    return {"seeds": seeds, "components": out, "bar_mm": bar, "sd_mm": sd}
+    root_n = np.sqrt(len(seeds))
+    bar = CLEAR_SD * np.sqrt(2.0) * sd / root_n if sd else None
+    out = {k: _over_seeds(rows, k, seeds, bar) for k in fu["components"]}
+    cbar = CLEAR_SD * np.sqrt(2.0) * condition_sd / root_n if condition_sd else None
+    first = {c["variant"]: c["runs"] for c in res.get("conditions", [])}
+    cond = {}
+    for c in fu.get("conditions", []):
+        crows = {m: {**first.get(c["variant"], {}).get(m, {}), **runs}
+                 for m, runs in c["runs"].items()}
+        cond[c["key"]] = {"variant": c["variant"],
+                          **_over_seeds(crows, c["key"], seeds, cbar)}
+    return {"seeds": seeds, "components": out, "bar_mm": bar, "sd_mm": sd,
+            "conditions": cond, "condition_bar_mm": cbar, "condition_sd_mm": condition_sd}
 
 
 def render(res: dict) -> list[str]:
@@ -113,8 +154,38 @@ def render(res: dict) -> list[str]:
             *(f"Δ seed {base + o}" for o in seeds), "Δ over seeds", "higher at", "verdict"]
     lines = [text + " (MPJPE, mm, means over motions):", "",
              md_table(head, table, right=range(1, len(head) - 1)), ""]
+    lines += _condition_lines(summ, base)
     lines.append(time_line("Follow-up time", {**fu, "jobs": res["jobs"]}))
     return lines + [""]
+
+
+def _condition_lines(summ: dict, base: int) -> list[str]:
+    """The follow-up's table under the components' own conditions (lines), or none."""
+    from . import robustness
+
+    cond = summ.get("conditions") or {}
+    if not cond:
+        return []
+    seeds = summ["seeds"]
+    text = ("Those with a condition of their own are taken out under it at the same seeds "
+            "too (the robustness section's sessions of it; the default's runs at those "
+            "seeds tracked here)")
+    if summ.get("condition_bar_mm") is not None:
+        text += (f"; from the baseline's spread over seeds there "
+                 f"({num(summ['condition_sd_mm'], 2)} mm), a change *helps* or *hurts* "
+                 f"beyond ±{num(summ['condition_bar_mm'], 1)} mm")
+    table = []
+    for k, c in cond.items():
+        cells = ["–" if d is None else f"{d:+.2f}" for d in c["deltas_mm"]]
+        verdict = c["verdict"] if c["verdict"] == "within the noise" else f"**{c['verdict']}**"
+        table.append([BY_KEY[k].name, robustness.BY_KEY[c["variant"]].label,
+                      num(c["default_mm"], 2), num(c["without_mm"], 2), *cells,
+                      "–" if c["delta_mm"] is None else f"{c['delta_mm']:+.2f}",
+                      f"{c['higher_at']} of {len(seeds)}", verdict])
+    head = ["change taken out", "condition", "default (mean over seeds)", "without it",
+            *(f"Δ seed {base + o}" for o in seeds), "Δ over seeds", "higher at", "verdict"]
+    return [text + " (MPJPE, mm, means over the condition's motions):", "",
+            md_table(head, table, right=range(2, len(head) - 1)), ""]
 
 
 def in_short(res: dict) -> str:
@@ -129,5 +200,14 @@ def in_short(res: dict) -> str:
         d = summ["components"][k]["delta_mm"]
         return "–" if d is None else f"{d:+.2f}"
 
-    return f"; over tracker seeds {seeds}: " + ", ".join(
+    text = f"; over tracker seeds {seeds}: " + ", ".join(
         f"{k} {summ['components'][k]['verdict']} ({delta(k)} mm)" for k in fu["components"])
+    cond = summ.get("conditions") or {}
+
+    def cdelta(c):
+        return "–" if c["delta_mm"] is None else f"{c['delta_mm']:+.2f}"
+
+    if cond:
+        text += "; under their conditions over those seeds: " + ", ".join(
+            f"{k} {c['verdict']} ({cdelta(c)} mm)" for k, c in cond.items())
+    return text

@@ -648,6 +648,54 @@ def test_the_changes_one_seed_leaves_undecided_are_taken_out_at_further_seeds(tm
     assert (spans[0].get_y(), spans[0].get_height()) == pytest.approx((-band, 2 * band))
 
 
+def test_an_undecided_change_with_a_condition_is_taken_out_there_at_further_seeds_too():
+    """The follow-up also takes such a change out on its condition's sessions at the
+    further seeds (the default tracked there too: no other section has those runs), and
+    judges it against the robustness spread's bar for that many seeds."""
+    ab, fu = _bench("ablation"), _bench("ablation_seeds")
+    common = _bench("common")
+    plan = SimpleNamespace(ablation=("censor",), seed=0, particles=5, jobs=1)
+    cspecs = ab.condition_specs(plan)[ab.CONDITIONS["censor"]]
+    suite = [common.SimSpec("a", motion="circling", seed=0)]
+    tracked = []
+
+    def run_tasks(jobs, first, on_done):
+        for tag, _, args in first:
+            tracked.append((tag[1].label, tag[2], args[2]))
+            on_done(tag, _fake_run(21.0 if tag[2].startswith("censor") else 20.0))
+
+    real = common.SimSpec.path
+    try:
+        common.SimSpec.path = property(lambda self: SimpleNamespace(is_file=lambda: True))
+        seeds = fu.measure(plan, suite, ["censor"], (1, 2), run_tasks, log=lambda *a: None)
+    finally:
+        common.SimSpec.path = real
+    on_cond = sorted(t for t in tracked if t[0] != "a")
+    assert on_cond == sorted((s.label, k, seed) for s in cspecs
+                             for k, seed in (("default#1", 1), ("censor#1", 1),
+                                             ("default#2", 2), ("censor#2", 2)))
+    assert [c["key"] for c in seeds["conditions"]] == ["censor"]
+    first = [{"variant": ab.CONDITIONS["censor"], "runs": {
+        s.label: {"default": _fake_run(20.0), "censor": _fake_run(22.0)} for s in cspecs}}]
+    res = {"components": ["censor"], "seed": 0, "jobs": 1, "conditions": first,
+           "rows": [{"label": "a", "source": "built-in",
+                     "runs": {"default": _fake_run(20.0), "censor": _fake_run(20.0)}}],
+           "seeds": seeds}
+    summ = fu.summarize(res, 1.0, 1.0)
+    c = summ["conditions"]["censor"]
+    assert c["deltas_mm"] == [2.0, 1.0, 1.0] and c["motions"] == len(cspecs)
+    assert abs(summ["condition_bar_mm"] - 2 * np.sqrt(2 / 3)) < 1e-12
+    assert c["verdict"] == "within the noise" and c["higher_at"] == 3
+    res["seeds"]["summary"] = summ
+    text = "\n".join(fu.render(res))
+    assert "| the image's border censors the silhouette | framing right 100 px | 20.00 | " \
+        "21.33 | +2.00 | +1.00 | +1.00 | +1.33 | 3 of 3 | within the noise |" in text
+    assert fu.in_short(res).endswith("; under their conditions over those seeds: censor "
+                                     "within the noise (+1.33 mm)")
+    summ = fu.summarize(res, 1.0)  # no robustness spread: judged by the sign alone
+    assert summ["conditions"]["censor"]["verdict"] == _bench("ablation")._verdict(4 / 3, None)
+
+
 def test_the_speed_rows_perform_the_motion_faster_with_the_hold_kept():
     """fast-x2 and fast-x3: the built-in motion time-scaled (the reference hold kept) to
     1/2 and 1/3 of its action's default length; other rows keep the motion's own length."""
