@@ -63,3 +63,32 @@ def test_track_warns_when_the_feet_are_out_of_the_picture(sessions):
     assert res.stderr == ""
     # without the camera there is no silhouette to judge
     assert ok("track", cut, "--particles", 40, "--quiet", "--no-video").stderr == ""
+
+
+def test_a_session_just_written_is_checked_too(sessions, capsys):
+    """``record`` and ``import`` call ``check_recorded`` on the session they wrote, while it
+    can still be recorded again."""
+    from taichitrack.cli._framing import check_recorded
+
+    whole, cut = sessions
+    check_recorded(cut)
+    err = capsys.readouterr().err
+    assert err.startswith(f"taichitrack: warning: {cut}: ") and "feet are out" in err
+    check_recorded(whole)
+    assert capsys.readouterr().err == ""
+
+
+def test_import_checks_the_session_it_wrote(tmp_path, monkeypatch):
+    import taichitrack.cli.sessions as cli_sessions
+
+    checked = []
+    monkeypatch.setattr(cli_sessions, "check_recorded", checked.append)
+    loose = tmp_path / "loose"
+    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 1, "--loose", loose,
+       "--quiet")
+    out = tmp_path / "imported.h5"
+    ok("import", "--video", loose / "video.avi", "--serial-log", loose / "serial.log",
+       "--camera-calib", loose / "camera.yaml", "--subject", loose / "subject.toml",
+       "--background", loose / "background.avi", "-o", out, "--quiet")
+    assert checked == [str(out)]
+

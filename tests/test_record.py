@@ -69,6 +69,22 @@ def _sent_between(box, seqs):
     return box.sent[i0:i1 + 1]
 
 
+def test_record_checks_the_framing_of_what_it_wrote(setup, monkeypatch):
+    """The session written is checked for the subject's framing (cli/_framing.py) while it
+    can still be recorded again."""
+    import taichitrack.cli.capture as cli_capture
+
+    checked = []
+    monkeypatch.setattr(cli_capture, "check_recorded", checked.append)
+    tmp, cam = setup
+    video = _video(tmp / "cam.avi", 30)
+    out = tmp / "s.h5"
+    with FakeBox() as box:
+        r = CliRunner().invoke(main, _args(out, video, box.port, cam))
+    assert r.exit_code == 0, r.output
+    assert checked == [str(out)] and out.is_file()
+
+
 def test_record_keeps_every_intact_frame_in_order(setup):
     tmp, cam = setup
     video = _video(tmp / "cam.avi", 50)

@@ -1,4 +1,5 @@
-"""Is the subject framed whole at the start? ``track`` warns when not.
+"""Is the subject framed whole at the start? ``record``, ``import`` and ``track`` warn
+when not.
 
 One camera sees the distance to the subject mostly through where the feet stand on the
 floor; with the feet out of the picture it is tracked poorly (docs/method.md, "Framing":
@@ -44,14 +45,34 @@ def framing_problems(mask: np.ndarray) -> list[str]:
     return out
 
 
-def first_silhouette(session, settings) -> np.ndarray | None:
-    """(H, W) uint8 the first video frame's silhouette as ``track`` made it with
-    ``settings`` (the TrackSettings it returned: the shadow threshold chosen filled in);
-    None without video or background frames."""
-    from ..likelihoods.background import BackgroundModel
+def first_silhouette(session, settings=None) -> np.ndarray | None:
+    """(H, W) uint8 the first video frame's silhouette of an open Session as ``track``
+    makes it with ``settings`` (the TrackSettings it returned: the shadow threshold chosen
+    filled in; None: the background model's defaults); None without video or background
+    frames."""
+    from ..likelihoods.background import BackgroundModel, BackgroundSettings
     from ..likelihoods.observation import SilhouetteObserver
 
     if session.n_video_frames < 1 or session.n_background_frames < 2:
         return None
-    background = BackgroundModel.fit(session.background_frames(), settings.background())
+    bs = BackgroundSettings() if settings is None else settings.background()
+    background = BackgroundModel.fit(session.background_frames(), bs)
     return SilhouetteObserver(session.camera, background).mask(session.video_frame(0))
+
+
+def warn(path, problems) -> None:
+    """Each of ``problems`` as one ``taichitrack: warning: PATH: ...`` line on stderr."""
+    import click
+
+    for problem in problems:
+        click.echo(f"taichitrack: warning: {path}: {problem}", err=True)
+
+
+def check_recorded(path) -> None:
+    """After ``record`` or ``import``: warn of the framing problems of the session written
+    to ``path``, while it can still be recorded again."""
+    from ..session import Session
+
+    with Session.open(path) as s:
+        mask = first_silhouette(s)
+    warn(path, framing_problems(mask) if mask is not None else ())

@@ -8,6 +8,7 @@ import sys
 import click
 
 from ._common import _friendly
+from ._framing import check_recorded
 
 
 @click.command()
@@ -84,6 +85,7 @@ def record(output, camera_spec, serial_url, camera_calib, subject_path, accel_ca
                f"{s.background_frames} background frames, {s.accel_frames} accelerometer "
                f"frames ({s.crc_failures} CRC failures, {s.lost_frames} lost)"
                + _notes(s), err=True)
+    check_recorded(output)
 
 
 def _notes(s) -> str:

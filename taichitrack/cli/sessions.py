@@ -7,6 +7,7 @@ import os
 import click
 
 from ._common import _friendly
+from ._framing import check_recorded
 
 
 @click.command()
@@ -139,6 +140,7 @@ def import_(video, serial_log, camera_calib, subject_path, background, accel_off
                           progress=not quiet)
     for warning in info["warnings"]:
         click.echo(f"taichitrack: warning: {warning}", err=True)
+    check_recorded(output)
     if not quiet:
         click.echo(f"wrote {output}: {info['video_frames']} video frames at "
                    f"{info['fps']:g} fps, {info['background_frames']} background frames, "

@@ -51,7 +51,7 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
     from ..filter import warmup
     from ..filter.settings import TrackSettings
     from ..session import Session, write_tracking
-    from ._framing import first_silhouette, framing_problems
+    from ._framing import first_silhouette, framing_problems, warn
 
     if no_accel and no_video:
         raise click.UsageError("--no-accel and --no-video together leave nothing to track "
@@ -83,8 +83,7 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         mask = first_silhouette(s, res.settings) if settings.use_video else None
     write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),
                    res.elapsed_s)
-    for problem in framing_problems(mask) if mask is not None else ():
-        click.echo(f"taichitrack: warning: {session}: {problem}", err=True)
+    warn(session, framing_problems(mask) if mask is not None else ())
     if not quiet:
         n = res.states.shape[0]
         again = int((res.passes > 1).sum())
