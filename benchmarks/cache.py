@@ -24,8 +24,17 @@ import json
 import os
 from pathlib import Path
 
-#: the machine's facts (common.machine) a run's numbers may depend on
+#: the machine's facts (common.machine) a run's numbers may depend on; with them the CPU
+#: that Numba compiles for (``host_cpu``)
 MACHINE_KEYS = ("cpu_model", "python", "numpy", "numba", "opencv")
+
+
+def host_cpu() -> str:
+    """The CPU name and features LLVM compiles the kernels for on this machine: two
+    virtual machines that show the same model name may offer other instructions."""
+    from llvmlite import binding
+
+    return f"{binding.get_host_cpu_name()} {binding.get_host_cpu_features().flatten()}"
 #: marks a run taken from the cache in the results (not tracked by this run)
 CACHED = "cached"
 
@@ -58,7 +67,8 @@ class RunCache:
 
     def __init__(self, folder: Path, code: dict, machine: dict, read: bool = True):
         ident = {"tracking_hash": code["tracking_hash"], "runner_hash": code["runner_hash"],
-                 **{k: machine.get(k) for k in MACHINE_KEYS}}
+                 **{k: machine.get(k) for k in MACHINE_KEYS},
+                 "host_cpu": machine.get("host_cpu") or host_cpu()}
         tag = hashlib.sha1(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:12]
         self.path = Path(folder) / f"runs-{code['tracking_hash']}-{tag}.jsonl"
         self.ident = ident
@@ -112,10 +122,17 @@ class RunCache:
         self.runs[k] = clean
         self.path.parent.mkdir(parents=True, exist_ok=True)
         line = json.dumps({"key": k, "fn": _name(fn), "result": clean}, default=str)
-        with open(self.path, "a") as fh:
-            fh.write(line + "\n")
+        with open(self.path, "ab") as fh:
+            if fh.tell() > 0 and not self._ends_with_newline():  # a line cut off by a crash
+                line = "\n" + line
+            fh.write((line + "\n").encode())
             fh.flush()
             os.fsync(fh.fileno())
+
+    def _ends_with_newline(self) -> bool:
+        with open(self.path, "rb") as fh:
+            fh.seek(-1, os.SEEK_END)
+            return fh.read(1) == b"\n"
 
 
 def worker_time(runs) -> dict:

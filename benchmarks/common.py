@@ -107,8 +107,9 @@ class SimSpec:
              "options": dataclasses.asdict(self.sim_options())}
         if self.bvh is not None:
             d["bvh"] = hashlib.sha1(Path(self.bvh).read_bytes()).hexdigest()
-        if self.shift_px != (0, 0):
+        if self.shift_px != (0, 0):  # and the code that moves it
             d["shift_px"] = list(self.shift_px)
+            d["derived"] = _tree_hash([ROOT / "benchmarks" / "derived.py"])
         return hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
 
     @property
@@ -136,25 +137,42 @@ def simulate_spec(spec: SimSpec, path) -> dict:
     from taichitrack.simulate.session import simulate_session
 
     path = Path(path)
+    cached = {"path": str(path), "cached": True, "wall_s": 0.0}
     if path.is_file():
-        return {"path": str(path), "cached": True, "wall_s": 0.0}
-    SESSIONS_DIR.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    if spec.shift_px != (0, 0):  # made from the simulated session (simulated if need be)
-        from .derived import shift_session
+        return cached
+    with _made_once(path):
+        if path.is_file():  # another worker made it meanwhile
+            return cached
+        t0 = time.perf_counter()
+        if spec.shift_px != (0, 0):  # made from the simulated session (simulated if need be)
+            from .derived import shift_session
 
-        base = simulate_spec(spec.base, spec.base.path)
-        shift_session(base["path"], path, *spec.shift_px)
+            base = simulate_spec(spec.base, spec.base.path)
+            shift_session(base["path"], path, *spec.shift_px)
+            info = {**base, "video_frames": session_facts(path)["frames"]}
+        else:
+            info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh,
+                                    seed=spec.seed, options=spec.sim_options(), progress=False)
         for old in spec.stale():
             old.unlink(missing_ok=True)
-        return {**base, "path": str(path), "cached": False,
-                "video_frames": session_facts(path)["frames"],
-                "wall_s": time.perf_counter() - t0}
-    info = simulate_session(path, motion_name=spec.motion, bvh_path=spec.bvh, seed=spec.seed,
-                            options=spec.sim_options(), progress=False)
-    for old in spec.stale():
-        old.unlink(missing_ok=True)
-    return {"path": str(path), "cached": False, "wall_s": time.perf_counter() - t0, **info}
+    return {**info, "path": str(path), "cached": False, "wall_s": time.perf_counter() - t0}
+
+
+@contextlib.contextmanager
+def _made_once(path: Path):
+    """While held, no other process makes the session ``path`` (an exclusive lock on a file
+    beside it): two workers that need the same session (a moved session's base, which the
+    pool may be simulating too) make it once, and the other then finds it (the session
+    writer refuses to replace a file that appeared while it wrote)."""
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.parent / f".{path.name}.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def session_facts(path) -> dict:

@@ -99,8 +99,8 @@ GROUPS = {
                 "picture. The subject stands in the middle by default, the hands of the arms "
                 "held out sideways at 89-230 px, the ankles at 197 px and the soles a few "
                 "pixels lower: right 100 px takes the right hand out of the image in "
-                "circling and extension, down 25 px puts the soles at the border, down 40 "
-                "px the ankles past it"),
+                "circling and extension, down 25 px brings the silhouette's lowest row to "
+                "5 px from the border, and down 40 px the ankles to it, the soles past it"),
     "occlusion": ("self-occluding", "a motion in place of the base motions: `arms-folded`, "
                   "the built-in motion with the most arm on the torso's image when facing "
                   "the camera (the left forearm across the chest, the right one over it, "

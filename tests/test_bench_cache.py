@@ -18,7 +18,7 @@ from benchmarks import ablation, cache, run  # noqa: E402
 
 CODE = {"tracking_hash": "aaaaaaaaaaaa", "runner_hash": "bbbbbbbbbbbb"}
 MACHINE = {"cpu_model": "CPU", "python": "3", "numpy": "2", "numba": "0", "opencv": "5",
-           "nproc": 2}
+           "nproc": 2, "host_cpu": "znver4 +avx2"}
 CALLS: list = []
 
 
@@ -106,8 +106,9 @@ def test_runs_are_kept_per_code_machine_and_session(tmp_path, kept):
     _run([("a", ("/x/s-1.h5", 2))], tmp_path, code={**CODE, "tracking_hash": "c" * 12})
     _run([("a", ("/x/s-1.h5", 2))], tmp_path, code={**CODE, "runner_hash": "c" * 12})
     _run([("a", ("/x/s-1.h5", 2))], tmp_path, machine={**MACHINE, "cpu_model": "other"})
+    _run([("a", ("/x/s-1.h5", 2))], tmp_path, machine={**MACHINE, "host_cpu": "znver3"})
     _run([("a", ("/x/s-2.h5", 2))], tmp_path)  # another session file
-    assert len(CALLS) == 4
+    assert len(CALLS) == 5
     CALLS.clear()
     _run([("a", ("/x/s-1.h5", 2))], tmp_path, machine={**MACHINE, "nproc": 16})
     assert CALLS == []  # the number of CPUs does not change a run's numbers
@@ -122,10 +123,13 @@ def test_a_line_cut_off_by_a_crash_is_skipped_and_the_last_of_a_key_wins(tmp_pat
     CALLS.clear()
     got = _run([("a", ("/x/s.h5", 2))], tmp_path, read=False)  # --fresh: tracked again
     assert CALLS == [("/x/s.h5", 2)] and "cached" not in got["a"]
-    lines = [ln for ln in path.read_text().splitlines() if ln.endswith("}")]
-    key = json.loads(lines[0])["key"]
+    # the run after the cut-off line is kept on a line of its own, and read back
+    assert len(cache.RunCache(tmp_path, CODE, MACHINE).runs) == 1  # the same key again
+    _run([("b", ("/x/s.h5", 3))], tmp_path)
+    assert len(cache.RunCache(tmp_path, CODE, MACHINE).runs) == 2
+    key = json.loads(path.read_text().splitlines()[0])["key"]
     with open(path, "a") as fh:
-        fh.write("\n" + json.dumps({"key": key, "result": {"frames": 9, "wall_s": 1.0}}) + "\n")
+        fh.write(json.dumps({"key": key, "result": {"frames": 9, "wall_s": 1.0}}) + "\n")
     assert cache.RunCache(tmp_path, CODE, MACHINE).runs[key]["frames"] == 9
 
 
@@ -175,3 +179,27 @@ def test_the_ablation_counts_kept_runs_as_taken_from_earlier_runs():
         common.SimSpec.path = real
     assert res["reused"] == 2 and res["reused_s"] == 14.0
     assert res["track_s"] == 0 and res["frames"] == 0
+
+
+def test_a_kept_runs_follow_ups_are_answered_too_and_errors_reach_on_done(tmp_path, kept):
+    """on_done's follow-up tasks of a kept run go through the cache in turn, in worker
+    processes as in this one; a worker's exception reaches on_done and is not kept."""
+
+    def go(jobs):
+        run.RUNS = cache.RunCache(tmp_path, CODE, MACHINE)
+        got = {}
+
+        def on_done(tag, out):
+            got[tag] = out
+            return [("next", fake_track, ("/x/s.h5", 5))] if tag == "first" else []
+
+        run.run_tasks(jobs, [("first", fake_track, ("/x/s.h5", 4)),
+                             ("bad", fake_track, ("/x/s.h5", -1))], on_done)
+        return got
+
+    got = go(2)
+    assert got["next"]["frames"] == 5 and isinstance(got["bad"], ValueError)
+    again = go(2)
+    assert again["first"]["cached"] and again["next"]["cached"]
+    assert isinstance(again["bad"], ValueError)
+    assert go(1)["next"]["cached"] and CALLS == [("/x/s.h5", -1)]

@@ -84,3 +84,24 @@ def test_a_moved_sessions_spec_is_its_own_and_made_from_the_simulated_one(tmp_pa
     with h5py.File(short.path) as f, h5py.File(short.base.path) as g:
         assert f["camera/camera_matrix"][0, 2] == g["camera/camera_matrix"][0, 2] - 30
     assert common.simulate_spec(short, short.path)["cached"]
+
+
+def _make(spec):
+    return common.simulate_spec(spec, spec.path)["path"]
+
+
+def test_workers_that_need_the_same_session_make_it_once(tmp_path, monkeypatch):
+    """A moved session and its base simulated side by side (the pool schedules both): the
+    base is simulated once, both calls succeed, nothing else is left in the folder."""
+    import multiprocessing
+
+    monkeypatch.setattr(common, "SESSIONS_DIR", tmp_path)
+    base = common.SimSpec("circling", motion="circling", seconds=3.0, seed=5)
+    moved = [common.SimSpec("circling", motion="circling", seconds=3.0, seed=5,
+                            shift_px=(0, d)) for d in (10, 20)]
+    with multiprocessing.get_context("fork").Pool(3) as pool:
+        paths = pool.map(_make, [base, *moved])
+    assert paths == [str(s.path) for s in (base, *moved)]
+    assert sorted(p.name for p in tmp_path.glob("*.h5")) == sorted(
+        s.path.name for s in (base, *moved))
+    assert not [p for p in tmp_path.iterdir() if p.suffix == ".h5" and p.name.startswith(".")]

@@ -4,9 +4,10 @@ when not.
 One camera sees the distance to the subject mostly through where the feet stand on the
 floor; with the feet out of the picture it is tracked poorly (docs/method.md, "Framing":
 the benchmark's subject moved 40 px down, the ankles at the image's bottom edge, is 66 mm
-off against 22). Judged from the first frame's silhouette (the background model fitted
-again, as the tracker fits it: about 0.1 s), not from the tracked start: the start itself
-is what goes wrong then.
+off against 22). Judged from the first frame's silhouette in the camera's own image (the
+background model fitted again, as the tracker fits it: about 0.1 s; before the
+undistortion, whose image has no edge of the real one's), not from the tracked start: the
+start itself is what goes wrong then.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ def framing_problems(mask: np.ndarray) -> list[str]:
     """What of the subject the image leaves out, one sentence each.
 
     Args:
-        mask: (H, W) uint8 the first frame's silhouette (nonzero = subject), ideal image.
+        mask: (H, W) uint8 the first frame's silhouette (nonzero = subject) in the camera's
+            image (``first_silhouette``).
     """
     ys, xs = np.nonzero(mask)
     h, w = mask.shape
@@ -46,18 +48,16 @@ def framing_problems(mask: np.ndarray) -> list[str]:
 
 
 def first_silhouette(session, settings=None) -> np.ndarray | None:
-    """(H, W) uint8 the first video frame's silhouette of an open Session as ``track``
-    makes it with ``settings`` (the TrackSettings it returned: the shadow threshold chosen
-    filled in; None: the background model's defaults); None without video or background
-    frames."""
+    """(H, W) uint8 the first video frame's silhouette of an open Session in the camera's
+    image (not undistorted), segmented as ``track`` segments it with ``settings`` (the
+    TrackSettings it returned: the shadow threshold chosen filled in; None: the background
+    model's defaults); None without video or background frames."""
     from ..likelihoods.background import BackgroundModel, BackgroundSettings
-    from ..likelihoods.observation import SilhouetteObserver
 
     if session.n_video_frames < 1 or session.n_background_frames < 2:
         return None
     bs = BackgroundSettings() if settings is None else settings.background()
-    background = BackgroundModel.fit(session.background_frames(), bs)
-    return SilhouetteObserver(session.camera, background).mask(session.video_frame(0))
+    return BackgroundModel.fit(session.background_frames(), bs).segment(session.video_frame(0))
 
 
 def warn(path, problems) -> None:
@@ -71,8 +71,13 @@ def warn(path, problems) -> None:
 def check_recorded(path) -> None:
     """After ``record`` or ``import``: warn of the framing problems of the session written
     to ``path``, while it can still be recorded again."""
+    from ..errors import TaichitrackError
     from ..session import Session
 
-    with Session.open(path) as s:
-        mask = first_silhouette(s)
+    try:
+        with Session.open(path) as s:
+            mask = first_silhouette(s)
+    except (TaichitrackError, ValueError, OSError) as exc:  # the session is written: warn
+        warn(path, [f"the subject's framing could not be checked ({exc})"])
+        return
     warn(path, framing_problems(mask) if mask is not None else ())
