@@ -362,6 +362,19 @@ def test_the_tracking_hash_leaves_out_what_tracking_never_imports(tmp_path, monk
         changed = digest()
         (tree / "errors.py").write_text("x = 2\n")
         assert digest() != changed
+        # what Python runs counts, not how it is written: comments, docstrings, layout
+        changed = digest()
+        (tree / "filter" / "run.py").write_text(
+            '"""The module."""\n\n\n# a comment\nx = (\n    2)\n\n\ndef f(a):\n'
+            '    """Doc."""\n    return a\n')
+        with_f = digest()
+        assert with_f != changed  # a function more
+        (tree / "filter" / "run.py").write_text("x = 2\ndef f(a):\n    return a  # same\n")
+        assert digest() == with_f
+        (tree / "filter" / "run.py").write_text("x = 2\ndef f(a):\n    return a + 0\n")
+        assert digest() != with_f
+        (tree / "filter" / "run.py").write_text("x = 2\ndef f(a):\n    'a'\n    return a\n")
+        assert digest() == with_f  # a docstring in single quotes is a docstring
     finally:
         monkeypatch.undo()
         common.tracking_hash.cache_clear()
