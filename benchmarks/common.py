@@ -30,13 +30,15 @@ TMP_DIR = BENCH_DIR / "tmp"
 SIM_SOURCES = ("simulate", "body", "session", "capture", "errors.py", "atomic.py", "jit.py")
 
 
-def _tree_hash(paths) -> str:
+def _tree_hash(paths, content=Path.read_bytes) -> str:
+    """Of the .py files of ``paths`` (folders and files): each one's name and
+    ``content(path)`` (bytes; default: the file's bytes)."""
     h = hashlib.sha1()
     for p in paths:
         files = sorted(p.rglob("*.py")) if p.is_dir() else [p]
         for f in files:
             h.update(str(f.relative_to(ROOT)).encode())
-            h.update(f.read_bytes())
+            h.update(content(f))
     return h.hexdigest()
 
 
@@ -59,36 +61,30 @@ NOT_TRACKING = ("cli", "visualise", "export")
 def tracking_hash() -> str:
     """Of the code of the package's modules that can change a tracked session's numbers
     (all but NOT_TRACKING's folders, none of which the rest imports; their comments,
-    docstrings and layout left out: ``_code_hash``): an earlier run is reused at the same
+    docstrings and layout left out: ``_code``): an earlier run is reused at the same
     tracking hash (benchmarks/run.py, benchmarks/cache.py), so a change to the command
     line, an exporter or a tracker's docstring does not track every session again."""
     pkg = ROOT / "taichitrack"
-    return _code_hash([p for p in sorted(pkg.iterdir())
-                       if p.name not in NOT_TRACKING and (p.is_dir() or p.suffix == ".py")])[:12]
+    return _tree_hash([p for p in sorted(pkg.iterdir())
+                       if p.name not in NOT_TRACKING and (p.is_dir() or p.suffix == ".py")],
+                      _code)[:12]
 
 
-def _code_hash(paths) -> str:
-    """Like ``_tree_hash``, of each module's syntax tree without its docstrings (of the
-    module, its classes and functions) and without line numbers: what Python runs, not how
-    it is written or commented. (The tracking code never reads a docstring.)"""
+def _code(f: Path) -> bytes:
+    """The module ``f``'s syntax tree without its docstrings (of the module, its classes and
+    functions) and without line numbers: what Python runs, not how it is written or
+    commented. (The tracking code never reads a docstring.)"""
     import ast
 
-    h = hashlib.sha1()
-    for p in paths:
-        files = sorted(p.rglob("*.py")) if p.is_dir() else [p]
-        for f in files:
-            tree = ast.parse(f.read_bytes(), filename=str(f))
-            for node in ast.walk(tree):
-                body = getattr(node, "body", None)
-                if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef,
-                                     ast.AsyncFunctionDef)) and body and \
-                        isinstance(body[0], ast.Expr) and \
-                        isinstance(body[0].value, ast.Constant) and \
-                        isinstance(body[0].value.value, str):
-                    node.body = body[1:] or [ast.Pass()]
-            h.update(str(f.relative_to(ROOT)).encode())
-            h.update(ast.dump(tree).encode())
-    return h.hexdigest()
+    tree = ast.parse(f.read_bytes(), filename=str(f))
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef,
+                             ast.AsyncFunctionDef)) and body and \
+                isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) and \
+                isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree).encode()
 
 
 @functools.lru_cache(maxsize=1)
