@@ -102,12 +102,21 @@ def measure(calls, stage_of, stage_s: dict, frames: int) -> dict:
         parts = LIMB_PARTS.get(stage, ("torso",))
         mine = {p: kernel_s[p] / frames for p in parts} if stage in LIMB_PARTS else \
             {"torso": kern}
-        rest = max(0.0, total - sum(mine.values()))
         out["stages"][stage] = {"total_s": total, "kernels_s": kern,
-                                "parts": {p: {"kernels_s": mine[p],
-                                              "total_s": mine[p] + rest / len(parts)}
-                                          for p in parts}}
+                                "parts": {p: {"kernels_s": mine[p], "total_s": t}
+                                          for p, t in _shared_out(total, mine).items()}}
     return out
+
+
+def _shared_out(total: float, mine: dict) -> dict:
+    """A stage's time ``total`` shared out whole over its filters: to each its kernels'
+    time ``mine[p]`` and an even share of the rest; where the kernels' time (of the
+    recorded run) is more than the stage's (of the unrecorded one: the two runs' timing
+    noise), in proportion to its kernels'."""
+    got = sum(mine.values())
+    if got > total and got > 0:
+        return {p: total * v / got for p, v in mine.items()}
+    return {p: v + (total - got) / len(mine) for p, v in mine.items()}
 
 
 def render(res: dict, particles: int, window) -> list[str]:

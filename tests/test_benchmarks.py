@@ -71,6 +71,16 @@ def test_a_limb_stage_is_shared_out_over_its_filters(monkeypatch):
     assert res["stages"][up]["parts"]["right thigh"]["total_s"] == \
         pytest.approx(got["right thigh"] + rest)
     assert res["stages"][low]["parts"]["left forearm"]["kernels_s"] == pytest.approx(0.1)
+    # the unrecorded run's stage shorter than the recorded run's kernels (timing noise):
+    # still shared out whole, in proportion to each filter's kernels
+    short = parts.measure(calls, stage_of, {"torso": 1.0, up: 0.5, low: 1.0}, frames=2)
+    for stage in ("torso", up):
+        st = short["stages"][stage]
+        assert sum(v["total_s"] for v in st["parts"].values()) == pytest.approx(st["total_s"])
+    sp = short["stages"][up]["parts"]
+    assert sp["right thigh"]["total_s"] / sp["left upper arm"]["total_s"] == \
+        pytest.approx(got["right thigh"] / got["left upper arm"])
+    assert short["stages"]["torso"]["parts"]["torso"]["total_s"] == pytest.approx(0.5)
     text = "\n".join(parts.render(res, 500, (20, 22)))
     assert "| left thigh | upper arms and thighs | 450.000 |" in text
     assert "| **all nine** |" in text
