@@ -105,3 +105,15 @@ def test_workers_that_need_the_same_session_make_it_once(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.glob("*.h5")) == sorted(
         s.path.name for s in (base, *moved))
     assert not [p for p in tmp_path.iterdir() if p.suffix == ".h5" and p.name.startswith(".")]
+
+
+def test_a_moved_sessions_key_changes_with_the_code_that_moves_it(tmp_path, monkeypatch):
+    spec = robustness.spec_of(robustness.BY_KEY["feet-40"], "circling", 0)
+    base_key = spec.base.key()
+    (tmp_path / "benchmarks").mkdir()
+    moved = tmp_path / "benchmarks" / "derived.py"
+    moved.write_text("x = 1\n")
+    monkeypatch.setattr(common, "ROOT", tmp_path)
+    before = spec.key()
+    moved.write_text("x = 2\n")
+    assert spec.key() != before and spec.base.key() == base_key

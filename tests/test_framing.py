@@ -92,3 +92,18 @@ def test_import_checks_the_session_it_wrote(tmp_path, monkeypatch):
        "--background", loose / "background.avi", "-o", out, "--quiet")
     assert checked == [str(out)]
 
+
+
+def test_the_framing_is_judged_in_the_cameras_own_image(sessions):
+    """Before the undistortion: its image has no edge of the real one's (with a pincushion
+    lens the undistorted image's outer rows map outside the real image and stay empty)."""
+    from taichitrack.cli._framing import first_silhouette
+    from taichitrack.likelihoods.background import BackgroundModel, BackgroundSettings
+    from taichitrack.session import Session
+
+    _, cut = sessions
+    with Session.open(cut) as s:
+        mask = first_silhouette(s)
+        real = BackgroundModel.fit(s.background_frames(), BackgroundSettings()).segment(
+            s.video_frame(0))
+    assert np.array_equal(mask, real)
