@@ -107,3 +107,14 @@ def test_the_framing_is_judged_in_the_cameras_own_image(sessions):
         real = BackgroundModel.fit(s.background_frames(), BackgroundSettings()).segment(
             s.video_frame(0))
     assert np.array_equal(mask, real)
+
+
+def test_a_check_that_cannot_be_made_only_warns(tmp_path, capsys):
+    from taichitrack.cli._framing import check_recorded
+
+    bad = tmp_path / "written.h5"
+    bad.write_bytes(b"not a session")
+    check_recorded(bad)  # no exception: the session was written, the check only warns
+    err = capsys.readouterr().err
+    assert err.startswith(f"taichitrack: warning: {bad}: the subject's framing could not be "
+                          "checked (")
