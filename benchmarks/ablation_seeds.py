@@ -142,21 +142,30 @@ def render(res: dict) -> list[str]:
         text += (f"; a difference between two means over {len(seeds)} seeds has a standard "
                  f"deviation of √2 × {num(summ['sd_mm'], 2)} / √{len(seeds)} mm, so a "
                  f"change *helps* or *hurts* beyond ±{num(summ['bar_mm'], 1)} mm")
-    table = []
-    for k in fu["components"]:
-        s = summ["components"][k]
-        cells = ["–" if d is None else f"{d:+.2f}" for d in s["deltas_mm"]]
-        verdict = s["verdict"] if s["verdict"] == "within the noise" else f"**{s['verdict']}**"
-        table.append([BY_KEY[k].name, num(s["default_mm"], 2), num(s["without_mm"], 2),
-                      *cells, "–" if s["delta_mm"] is None else f"{s['delta_mm']:+.2f}",
-                      f"{s['higher_at']} of {len(seeds)}", verdict])
-    head = ["change taken out", "default (mean over seeds)", "without it",
-            *(f"Δ seed {base + o}" for o in seeds), "Δ over seeds", "higher at", "verdict"]
+    table = [[BY_KEY[k].name, *_cells(summ["components"][k], len(seeds))]
+             for k in fu["components"]]
+    head = ["change taken out", *_heads(base, seeds)]
     lines = [text + " (MPJPE, mm, means over motions):", "",
              md_table(head, table, right=range(1, len(head) - 1)), ""]
     lines += _condition_lines(summ, base)
     lines.append(time_line("Follow-up time", {**fu, "jobs": res["jobs"]}))
     return lines + [""]
+
+
+def _signed(d) -> str:
+    return "–" if d is None else f"{d:+.2f}"
+
+
+def _cells(c: dict, n_seeds: int) -> list[str]:
+    """A table row's cells of one ``_over_seeds`` result, after the row's labels."""
+    verdict = c["verdict"] if c["verdict"] == "within the noise" else f"**{c['verdict']}**"
+    return [num(c["default_mm"], 2), num(c["without_mm"], 2), *map(_signed, c["deltas_mm"]),
+            _signed(c["delta_mm"]), f"{c['higher_at']} of {n_seeds}", verdict]
+
+
+def _heads(base: int, seeds) -> list[str]:
+    return ["default (mean over seeds)", "without it", *(f"Δ seed {base + o}" for o in seeds),
+            "Δ over seeds", "higher at", "verdict"]
 
 
 def _condition_lines(summ: dict, base: int) -> list[str]:
@@ -174,16 +183,9 @@ def _condition_lines(summ: dict, base: int) -> list[str]:
         text += (f"; from the baseline's spread over seeds there "
                  f"({num(summ['condition_sd_mm'], 2)} mm), a change *helps* or *hurts* "
                  f"beyond ±{num(summ['condition_bar_mm'], 1)} mm")
-    table = []
-    for k, c in cond.items():
-        cells = ["–" if d is None else f"{d:+.2f}" for d in c["deltas_mm"]]
-        verdict = c["verdict"] if c["verdict"] == "within the noise" else f"**{c['verdict']}**"
-        table.append([BY_KEY[k].name, robustness.BY_KEY[c["variant"]].label,
-                      num(c["default_mm"], 2), num(c["without_mm"], 2), *cells,
-                      "–" if c["delta_mm"] is None else f"{c['delta_mm']:+.2f}",
-                      f"{c['higher_at']} of {len(seeds)}", verdict])
-    head = ["change taken out", "condition", "default (mean over seeds)", "without it",
-            *(f"Δ seed {base + o}" for o in seeds), "Δ over seeds", "higher at", "verdict"]
+    table = [[BY_KEY[k].name, robustness.BY_KEY[c["variant"]].label, *_cells(c, len(seeds))]
+             for k, c in cond.items()]
+    head = ["change taken out", "condition", *_heads(base, seeds)]
     return [text + " (MPJPE, mm, means over the condition's motions):", "",
             md_table(head, table, right=range(2, len(head) - 1)), ""]
 
@@ -196,18 +198,12 @@ def in_short(res: dict) -> str:
     summ = fu["summary"]
     seeds = ", ".join(str(res["seed"] + o) for o in summ["seeds"])
 
-    def delta(k):
-        d = summ["components"][k]["delta_mm"]
-        return "–" if d is None else f"{d:+.2f}"
+    def said(found: dict) -> str:
+        return ", ".join(f"{k} {c['verdict']} ({_signed(c['delta_mm'])} mm)"
+                         for k, c in found.items())
 
-    text = f"; over tracker seeds {seeds}: " + ", ".join(
-        f"{k} {summ['components'][k]['verdict']} ({delta(k)} mm)" for k in fu["components"])
-    cond = summ.get("conditions") or {}
-
-    def cdelta(c):
-        return "–" if c["delta_mm"] is None else f"{c['delta_mm']:+.2f}"
-
-    if cond:
-        text += "; under their conditions over those seeds: " + ", ".join(
-            f"{k} {c['verdict']} ({cdelta(c)} mm)" for k, c in cond.items())
+    text = f"; over tracker seeds {seeds}: " + said(
+        {k: summ["components"][k] for k in fu["components"]})
+    if summ.get("conditions"):
+        text += "; under their conditions over those seeds: " + said(summ["conditions"])
     return text

@@ -11,7 +11,8 @@ session by its file name (``SimSpec.path`` names the session's parameters and th
 simulator's source), and what the function does with them that its arguments do not say
 (an ablation component's settings: ``ablation.definition``). It is found only on the code
 and machine it ran on: one file per tracking hash and runner hash (common.tracking_hash,
-common.runner_hash), CPU model and versions of Python, NumPy, Numba and OpenCV. The same
+common.runner_hash), CPU model, the CPU LLVM compiles for and versions of Python,
+NumPy, Numba and OpenCV. The same
 sources track the same numbers bit for bit there (every kernel's result is its serial
 loop's, whatever the thread count: taichitrack.threads). A run that failed is not kept:
 it is tried again.
@@ -27,6 +28,8 @@ from pathlib import Path
 #: the machine's facts (common.machine) a run's numbers may depend on; with them the CPU
 #: that Numba compiles for (``host_cpu``)
 MACHINE_KEYS = ("cpu_model", "python", "numpy", "numba", "opencv")
+#: marks a run taken from the cache in the results (not tracked by this run)
+CACHED = "cached"
 
 
 def host_cpu() -> str:
@@ -35,8 +38,6 @@ def host_cpu() -> str:
     from llvmlite import binding
 
     return f"{binding.get_host_cpu_name()} {binding.get_host_cpu_features().flatten()}"
-#: marks a run taken from the cache in the results (not tracked by this run)
-CACHED = "cached"
 
 
 def _ablation_definition(args) -> str:

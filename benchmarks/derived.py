@@ -14,10 +14,7 @@ writes them): one more round of compression on both the background and the video
 
 from __future__ import annotations
 
-import os
 import shutil
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
@@ -39,12 +36,10 @@ def shift_session(src, dst, dx: int, dy: int, quality: int = 90) -> None:
     """
     import h5py
 
+    from taichitrack.atomic import atomic_path
     from taichitrack.session import format as fmt
 
-    dst = Path(dst)
-    fd, tmp = tempfile.mkstemp(dir=dst.parent, prefix=f".{dst.stem}-", suffix=".h5")
-    os.close(fd)
-    try:
+    with atomic_path(dst) as tmp:
         shutil.copyfile(src, tmp)
         with h5py.File(tmp, "r+") as f:
             k = f["camera/camera_matrix"][...]
@@ -65,7 +60,3 @@ def shift_session(src, dst, dx: int, dy: int, quality: int = 90) -> None:
                     row[:buf.size] = buf
                     data[i] = row
                     nbytes[i] = buf.size
-        os.replace(tmp, dst)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -88,7 +88,7 @@ def test_a_benchmark_in_worker_processes_keeps_its_runs_too(tmp_path, kept):
     assert {k: v["frames"] for k, v in got.items()} == {1: 1, 2: 2, 3: 3}
     assert len(cache.RunCache(tmp_path, CODE, MACHINE).runs) == 3
     again = _run(tasks, tmp_path, jobs=2)
-    assert all(v["cached"] for v in again.values()) and CALLS == []
+    assert all(v["cached"] for v in again.values())  # (the calls were the workers')
 
 
 def test_a_failed_run_is_tried_again(tmp_path, kept):

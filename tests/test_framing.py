@@ -24,6 +24,7 @@ def _mask(rows, cols) -> np.ndarray:
 
 def test_each_edge_the_silhouette_reaches_is_one_problem():
     assert framing_problems(_mask(slice(40, 210), slice(130, 190))) == []
+    assert framing_problems(None) == []  # no silhouette to judge
     bottom = framing_problems(_mask(slice(80, 240), slice(130, 190)))
     assert len(bottom) == 1 and "feet are out of the picture" in bottom[0]
     top = framing_problems(_mask(slice(0, 200), slice(130, 190)))

@@ -20,13 +20,15 @@ _ADVICE = "frame the whole body, feet included (docs/method.md, \"Framing\")"
 _EDGE_PIXELS = 3
 
 
-def framing_problems(mask: np.ndarray) -> list[str]:
+def framing_problems(mask: np.ndarray | None) -> list[str]:
     """What of the subject the image leaves out, one sentence each.
 
     Args:
         mask: (H, W) uint8 the first frame's silhouette (nonzero = subject) in the camera's
-            image (``first_silhouette``).
+            image (``first_silhouette``); None (no video or background frames): none.
     """
+    if mask is None:
+        return []
     ys, xs = np.nonzero(mask)
     h, w = mask.shape
 
@@ -80,4 +82,4 @@ def check_recorded(path) -> None:
     except (TaichitrackError, ValueError, OSError) as exc:  # the session is written: warn
         warn(path, [f"the subject's framing could not be checked ({exc})"])
         return
-    warn(path, framing_problems(mask) if mask is not None else ())
+    warn(path, framing_problems(mask))

@@ -83,7 +83,7 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         mask = first_silhouette(s, res.settings) if settings.use_video else None
     write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),
                    res.elapsed_s)
-    warn(session, framing_problems(mask) if mask is not None else ())
+    warn(session, framing_problems(mask))
     if not quiet:
         n = res.states.shape[0]
         again = int((res.passes > 1).sum())
