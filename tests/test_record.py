@@ -329,10 +329,16 @@ def test_any_pyserial_url_works_socket(setup):
 
 class _LiveCamera:
     """A stand-in for cv2.VideoCapture of a live 30 fps camera that is unplugged after
-    ``frames`` frames: from then on read() fails."""
+    ``frames`` frames: from then on read() fails. Frame k is due 1/30 s after frame k - 1
+    was (on a loaded machine it may come late, not sooner); ``delivered`` holds the host
+    time each frame was handed out."""
+
+    #: the last instance made (the test reads its delivery times)
+    last = None
 
     def __init__(self, index, frames=45):
-        self.k, self.frames = 0, frames
+        self.k, self.frames, self.delivered = 0, frames, []
+        _LiveCamera.last = self
 
     def isOpened(self):
         return True
@@ -347,7 +353,11 @@ class _LiveCamera:
         if self.k >= self.frames:
             time.sleep(0.01)
             return False, None
-        time.sleep(1 / 30)
+        if self.delivered:
+            wait = self.delivered[-1] + 1 / 30 - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+        self.delivered.append(time.monotonic())
         self.k += 1
         return True, _frame(self.k - 1)
 
@@ -372,14 +382,29 @@ def test_a_live_camera_is_kept_at_fps_and_its_loss_ends_the_stream(monkeypatch):
     cam.join()
     frames = [(t, _index(cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR)))
               for kind, t, b in items if kind == "frame"]
-    # 45 frames at 30 fps: 1.5 s, kept at 10 fps -> every third frame
-    assert 14 <= len(frames) <= 16
-    steps = np.diff([k for _, k in frames])
-    assert np.all(steps >= 2) and np.all(steps <= 4)
-    # the camera went silent: the stream ends after CAMERA_TIMEOUT_S, not never
+    delivered = np.array(_LiveCamera.last.delivered)
+    assert delivered.size == 45
+    # kept at 10 fps of the camera's 30 (period P = 0.1 s): the k-th kept frame after the
+    # first comes (k - 1/4) P after it or later (the cap's schedule; a late frame moves it
+    # on by P/2), never two within P/4, and about one a period of the time the camera
+    # delivered (45 frames: 1.5 s on an idle machine, longer when its reads come late)
+    P = 0.1
+    times = np.array([t for t, _ in frames])
+    k = np.arange(times.size)
+    assert np.all(times - times[0] >= (k - 0.25) * P - 1e-6)
+    assert np.all(np.diff(times) >= 0.25 * P - 1e-6)
+    span = delivered[-1] - delivered[0]
+    assert min(45, int(span / P) - 1) <= len(frames) <= int(span / P + 1.25)
+    assert frames[0][1] == 0
+    # each kept frame is the one delivered just before it was stamped, in order
+    ks = [k for _, k in frames]
+    assert ks == sorted(ks) and len(set(ks)) == len(ks)
+    assert np.all(delivered[ks] <= times)
+    # the camera went silent: the stream ends CAMERA_TIMEOUT_S after its last frame, not never
     kind, t_end, reason = items[-1]
     assert "no frame for 2 s" in reason
-    assert sources.CAMERA_TIMEOUT_S <= t_end - t0 - 1.4 < sources.CAMERA_TIMEOUT_S + 1.0
+    assert sources.CAMERA_TIMEOUT_S <= t_end - delivered[-1] < sources.CAMERA_TIMEOUT_S + 1.0
+    assert t_end - t0 < 30  # the loop never hung
 
 
 @pytest.mark.parametrize("case", ["port", "camera", "camera_file", "subject", "exists"])
