@@ -388,19 +388,31 @@ def code_version() -> dict:
 @functools.lru_cache(maxsize=1)
 def runner_hash() -> str:
     """Of the benchmark's own code that tracks and evaluates a run (the package's is
-    :func:`tracking_hash`): the accuracy section's configurations and ``track_task``, the
-    ablation's and the robustness section's wrappers of it. With the tracking hash it says
-    whether an earlier run's numbers are this code's (benchmarks/run.py reuses them only
-    then); the reports' and plots' code is not in it."""
-    import inspect
-
-    from . import ablation, accuracy, robustness
-
-    h = hashlib.sha1(repr(sorted(accuracy.CONFIGS.items())).encode())
-    for fn in (accuracy.track_task, ablation.ablation_task, robustness.track_variant,
-               robustness._keep_result):
-        h.update(inspect.getsource(fn).encode())
+    :func:`tracking_hash`): the worker tasks whose runs are kept and reused (the accuracy
+    section's ``track_task``, the ablation's and the robustness section's wrappers of it)
+    with every function, class and plain constant of the benchmarks package they reach
+    (benchmarks/reach.py: the accuracy section's configurations and metrics, the
+    robustness section's measures of a run). With the tracking hash it says whether an
+    earlier run's numbers are this code's (benchmarks/run.py and benchmarks/cache.py reuse
+    them only then); the reports' and plots' code is not in it."""
+    h = hashlib.sha1()
+    for name, text in runner_code().items():
+        h.update(f"{name}\n{text}\n".encode())
     return h.hexdigest()[:12]
+
+
+def runner_code() -> dict[str, str]:
+    """{qualified name: source or repr}: what :func:`runner_hash` hashes."""
+    from . import ablation, accuracy, reach, robustness
+
+    return reach.reached((accuracy.track_task, ablation.ablation_task,
+                          robustness.track_variant, robustness._keep_result),
+                         named_by_key=NAMED_BY_KEY)
+
+
+#: constants the tasks read that their cache keys say instead (reach.reached): the
+#: ablation's components, each run keyed by its component's settings (ablation.definition)
+NAMED_BY_KEY = ("benchmarks.ablation.BY_KEY",)
 
 
 def describe_code(v: dict) -> str:

@@ -1,0 +1,147 @@
+"""The runner hash covers what a kept benchmark task runs of the benchmark's own code
+(benchmarks/reach.py): a helper it calls, however it reaches it, changes the hash, and the
+reports' code does not."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks import common, reach  # noqa: E402
+
+PKG = "fakebench"
+
+MODULES = {
+    "__init__": "",
+    "metrics": """
+        from dataclasses import dataclass
+
+        METRICS = ("mpjpe_mm", "angle_deg")
+        LABELS = {"mpjpe_mm": "MPJPE"}  # the report's, not read by a task
+
+
+        @dataclass
+        class Row:
+            name: str
+
+            def scaled(self, k):
+                return k * SCALE
+
+
+        SCALE = 1000.0
+        COMPONENTS = {"a": Row("a")}
+
+
+        def report(rows):
+            return [LABELS[m] for m in METRICS]
+        """,
+    "helpers": """
+        def measure(x):
+            return _inner(x) + 1
+
+
+        def _inner(x):
+            return x * 2
+        """,
+    "tasks": """
+        import numpy as np
+
+        from . import helpers
+        from .metrics import METRICS
+
+
+        def task(path):
+            from .metrics import Row
+
+            out = {m: float(np.mean(helpers.measure(1))) for m in METRICS}
+            out["row"] = Row(path).scaled(2)
+            return out
+
+
+        def uses_components(key):
+            from .metrics import COMPONENTS
+
+            return COMPONENTS[key]
+        """,
+}
+
+
+@pytest.fixture()
+def fake(tmp_path, monkeypatch):
+    """A package ``fakebench`` in tmp_path; returns (write(module, text), load(module))."""
+    (tmp_path / PKG).mkdir()
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    def write(name, text):
+        (tmp_path / PKG / f"{name}.py").write_text(textwrap.dedent(text))
+
+    def load(name):
+        for m in [m for m in sys.modules if m == PKG or m.startswith(PKG + ".")]:
+            del sys.modules[m]
+        importlib.invalidate_caches()
+        return importlib.import_module(f"{PKG}.{name}")
+
+    for name, text in MODULES.items():
+        write(name, text)
+    yield write, load
+    for m in [m for m in sys.modules if m == PKG or m.startswith(PKG + ".")]:
+        del sys.modules[m]
+
+
+def _reached(load):
+    return reach.reached([load("tasks").task], package=PKG)
+
+
+def test_a_task_reaches_its_helpers_however_it_names_them(fake):
+    _, load = fake
+    got = _reached(load)
+    # a module's attribute (helpers.measure), that helper's own helper, a constant imported
+    # at the top (METRICS), a class imported inside the task and a constant its method reads
+    assert set(got) == {f"{PKG}.tasks.task", f"{PKG}.helpers.measure", f"{PKG}.helpers._inner",
+                        f"{PKG}.tasks.METRICS", f"{PKG}.metrics.Row", f"{PKG}.metrics.SCALE"}
+    assert got[f"{PKG}.tasks.METRICS"] == repr(("mpjpe_mm", "angle_deg"))
+    assert "return x * 2" in got[f"{PKG}.helpers._inner"]
+
+
+@pytest.mark.parametrize("module, old, new, changes", [
+    ("helpers", "return x * 2", "return x * 3", True),     # a helper's helper
+    ("metrics", "SCALE = 1000.0", "SCALE = 1.0", True),    # a constant a method reads
+    ("metrics", '("mpjpe_mm", "angle_deg")', '("mpjpe_mm",)', True),
+    ("metrics", "return [LABELS[m]", "return [LABELS.get(m)", False),  # the report's code
+    ("metrics", '"MPJPE"', '"mean error"', False),          # the report's constant
+])
+def test_what_the_task_runs_changes_what_is_reached_and_nothing_else_does(
+        fake, module, old, new, changes):
+    write, load = fake
+    before = _reached(load)
+    write(module, textwrap.dedent(MODULES[module]).replace(old, new))
+    after = _reached(load)
+    assert (after != before) is changes
+
+
+def test_a_constant_neither_plain_nor_in_the_key_is_refused(fake):
+    _, load = fake
+    fn = load("tasks").uses_components
+    with pytest.raises(reach.UnhashedConstant, match="COMPONENTS"):
+        reach.reached([fn], package=PKG)
+    got = reach.reached([fn], named_by_key=(f"{PKG}.tasks.COMPONENTS",), package=PKG)
+    assert set(got) == {f"{PKG}.tasks.uses_components"}
+
+
+def test_the_runner_hash_covers_the_helpers_the_benchmarks_tasks_call():
+    code = common.runner_code()
+    for name in ("benchmarks.accuracy.track_task", "benchmarks.ablation.ablation_task",
+                 "benchmarks.robustness.track_variant", "benchmarks.robustness.arm_on_torso",
+                 "benchmarks.accuracy.one_thread_in_workers", "benchmarks.accuracy.METRICS",
+                 "benchmarks.accuracy.CONFIGS"):
+        assert name in code, name
+    # the reports' code is not in it
+    assert not any(n.split(".")[-1] in ("render", "summarize", "section") for n in code)
