@@ -107,6 +107,10 @@ GROUPS = {
                   "wrists past the midline, held 2.7 s), facing the camera and turned"),
 }
 
+#: ``track --subject-sd`` for rough measurements (docs/subject-file.md): the subject
+#: parameters' prior (TrackSettings.param_prior; default 0.05)
+WIDE_PRIOR = 0.2
+
 VARIANTS = (
     Variant("baseline", "baseline", ""),
     Variant("noise-x2", "noise", "×2", (("accel_noise", 2.0),)),
@@ -117,6 +121,9 @@ VARIANTS = (
     Variant("mount-10", "mounting", "10°", (("mounting_error_deg", 10.0),)),
     Variant("meas-10", "subject", "10 %", (("measurement_error", 0.10),)),
     Variant("meas-20", "subject", "20 %", (("measurement_error", 0.20),)),
+    *(Variant(f"meas-{k}-sd", "subject", f"{k} %, `--subject-sd {WIDE_PRIOR:g}`",
+              (("measurement_error", k / 100),), extra=True,
+              track=(("param_prior", WIDE_PRIOR),)) for k in (5, 10, 20)),
     Variant("vga", "video", "640×480", (("width", 640), ("height", 480))),
     Variant("fps-30", "video", "30 fps", (("fps", 30.0),)),
     Variant("vga-30", "video", "640×480 at 30 fps", (("width", 640), ("height", 480),

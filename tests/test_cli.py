@@ -356,6 +356,9 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--foot-radius", "0.6"], ["--foot-radius"]),
     (["--foot-radius", "thick"], ["--foot-radius"]),
     (["--foot-radius", "0.05", "--no-video"], ["--foot-radius", "--no-video"]),
+    (["--subject-sd", "0"], ["--subject-sd"]),
+    (["--subject-sd", "1.5"], ["--subject-sd"]),
+    (["--subject-sd", "wide"], ["--subject-sd"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):
     path = copy_of(session)
@@ -459,6 +462,37 @@ def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
     assert radii == []
     with Session.open(path) as s:
         assert tracked_run(s).subject.shape.foot_radius == base
+
+
+def test_track_subject_sd_is_the_subject_parameters_prior(session, copy_of, monkeypatch):
+    """--subject-sd is the spread the tracker's prior lets the 12 subject parameters have
+    (TrackSettings.param_prior, 0.05 by default): it reaches the filter, is stored with the
+    result and changes the tracked parameters."""
+    from taichitrack.filter import tracker as T
+    from taichitrack.session import Session
+
+    priors = []
+    init = T.Tracker.__init__
+
+    def spy(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        priors.append(self.s.param_prior)
+
+    monkeypatch.setattr(T.Tracker, "__init__", spy)
+    path = copy_of(session)
+
+    def tracked_with(*args):
+        priors.clear()
+        ok("track", path, "--particles", "20", "--max-frames", "5", "--quiet", *args)
+        with Session.open(path) as s:
+            t = s.tracking
+        return t["settings"]["param_prior"], t["state"][:, 26:38]
+
+    default, p_default = tracked_with()
+    assert default == 0.05 and priors and set(priors) == {0.05}
+    wide, p_wide = tracked_with("--subject-sd", "0.2")
+    assert wide == 0.2 and set(priors) == {0.2}
+    assert not np.array_equal(p_default, p_wide)
 
 
 def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path):

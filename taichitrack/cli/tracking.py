@@ -43,10 +43,16 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               help="the feet's radius in the silhouette model [default: fitted to the first "
               "frame at the start, 0.75 to 1.5 times the subject file's foot_radius; "
               "--method paper: the subject file's]")
+@click.option("--subject-sd", type=click.FloatRange(0, 1, min_open=True), metavar="SHARE",
+              help="how far the 12 subject parameters (shoulder and hip positions, upper-arm "
+              "and thigh lengths) may stray while tracking from where the start put them "
+              "by the subject file: a standard deviation, as a share of each [default: "
+              "0.05, for measurements off by up to 10 %; 0.2 for rough ones: better when "
+              "they are 20 % off, 1.4 mm worse when they are good; docs/subject-file.md]")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
-          max_frames, shadow_threshold, foot_radius, quiet):
+          max_frames, shadow_threshold, foot_radius, subject_sd, quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
     from ..filter import warmup
     from ..filter.settings import TrackSettings
@@ -70,7 +76,8 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video, starts=starts,
                              shadow_threshold=shadow_threshold, foot_radius_m=foot_radius,
-                             refine={True: "all", False: "off", None: None}[refine])
+                             refine={True: "all", False: "off", None: None}[refine],
+                             **({} if subject_sd is None else {"param_prior": subject_sd}))
     with Session.open(session) as s:
         helper = warmup.start()  # on a cold Numba cache only
         try:
