@@ -110,6 +110,12 @@ GROUPS = {
 #: ``track --subject-sd`` for rough measurements (docs/subject-file.md): the subject
 #: parameters' prior (TrackSettings.param_prior; default 0.05)
 WIDE_PRIOR = 0.2
+#: ``track --shadow-threshold`` below the lowest the tracker chooses (0.4) for a lamp's
+#: black shadow (docs/method.md)
+LOW_SHADOW = 0.3
+#: the simulator's measurement error, percent (SimOptions.measurement_error): that row uses
+#: the baseline's sessions (an option given at its default would name a copy of them)
+DEFAULT_MEAS_PCT = 5
 
 VARIANTS = (
     Variant("baseline", "baseline", ""),
@@ -122,7 +128,7 @@ VARIANTS = (
     Variant("meas-10", "subject", "10 %", (("measurement_error", 0.10),)),
     Variant("meas-20", "subject", "20 %", (("measurement_error", 0.20),)),
     *(Variant(f"meas-{k}-sd", "subject", f"{k} %, `--subject-sd {WIDE_PRIOR:g}`",
-              (("measurement_error", k / 100),), extra=True,
+              (("measurement_error", k / 100),) if k != DEFAULT_MEAS_PCT else (), extra=True,
               track=(("param_prior", WIDE_PRIOR),)) for k in (5, 10, 20)),
     Variant("vga", "video", "640×480", (("width", 640), ("height", 480))),
     Variant("fps-30", "video", "30 fps", (("fps", 30.0),)),
@@ -134,6 +140,9 @@ VARIANTS = (
             extra=True, track=(("shadow_threshold", 0.55),)),
     Variant("shadow-x4-fixed", "shadow", "×4, `--shadow-threshold 0.55`", (("shadow", 4.0),),
             extra=True, track=(("shadow_threshold", 0.55),)),
+    *(Variant(f"shadow-x{k}-low", "shadow", f"×{k}, `--shadow-threshold {LOW_SHADOW:g}`",
+              (("shadow", float(k)),), extra=True, track=(("shadow_threshold", LOW_SHADOW),))
+      for k in (2, 4)),
     Variant("flicker-x2", "flicker", "×2", (("flicker", 2.0),)),
     Variant("flicker-x4", "flicker", "×4", (("flicker", 4.0),)),
     Variant("yaw-10", "heading", "10°", (("yaw_deg", 10.0),), extra=True),

@@ -202,6 +202,19 @@ def test_robustness_tracks_a_session_once_per_tracker_setting(monkeypatch):
     assert any(" refine=all MPJPE" in ln for ln in lines)  # a setting that is no number
 
 
+def test_robustness_rows_at_the_simulators_default_use_the_baselines_sessions():
+    """A row of an option of ``track`` at the simulator's default level tracks the
+    baseline's sessions (an option given at its default would name a copy of them)."""
+    from taichitrack.simulate.session import SimOptions
+
+    rb = _bench("robustness")
+    assert SimOptions().measurement_error == rb.DEFAULT_MEAS_PCT / 100
+    base = rb.BY_KEY["baseline"]
+    at_default = rb.BY_KEY[f"meas-{rb.DEFAULT_MEAS_PCT}-sd"]
+    assert at_default.options == base.options == () and at_default.track
+    assert rb.BY_KEY["meas-20-sd"].options == rb.BY_KEY["meas-20"].options
+
+
 def test_robustness_tells_an_options_rows_apart_from_the_levels():
     """The sentence on a group judges its levels with the default method alone; the rows
     of an option of ``track`` follow, each with its own verdict."""
