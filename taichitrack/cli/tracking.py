@@ -38,7 +38,8 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               metavar="ALPHA", help="a pixel at most this share of the background's "
               "brightness (its colour kept) is the subject, not its shadow [default: chosen "
               "from the session's frames: 0.55, lowered by 0.05 at a time, to 0.4 at the "
-              "lowest, while the subject's shadow is about as dark; docs/method.md]")
+              "lowest, while the subject's shadow is about as dark; 0.3 for a black shadow: "
+              "docs/recording.md]")
 @click.option("--foot-radius", type=click.FloatRange(0, 0.5, min_open=True), metavar="METRES",
               help="the feet's radius in the silhouette model [default: fitted to the first "
               "frame at the start, 0.75 to 1.5 times the subject file's foot_radius; "
