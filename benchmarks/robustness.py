@@ -149,6 +149,8 @@ VARIANTS = (
     Variant("yaw-20", "heading", "20°", (("yaw_deg", 20.0),)),
     Variant("yaw-30", "heading", "30°", (("yaw_deg", 30.0),)),
     Variant("yaw-40", "heading", "40°", (("yaw_deg", 40.0),)),
+    *(Variant(f"yaw-{k}-refine", "heading", f"{k}°, `--refine`", (("yaw_deg", float(k)),),
+              extra=True, track=(("refine", "all"),)) for k in (30, 40)),
     Variant("fast-x2", "speed", "×2", speed=2.0, extra=True),
     Variant("fast-x3", "speed", "×3", speed=3.0, extra=True),
     Variant("fast-x2-refine", "speed", "×2, `--refine`", speed=2.0, extra=True,
