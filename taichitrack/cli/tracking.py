@@ -27,7 +27,8 @@ from ._common import _friendly, _jsonable, _refuse_inputs
 @click.option("--refine/--no-refine", default=None,
               help="refine the whole trajectory against the recording afterwards (slower, "
                    "more accurate; use it for fast movements, which the default's check "
-                   "of the silhouette's fit can miss) / the filter alone; by default only "
+                   "of the silhouette's fit can miss, and for a subject who stands turned "
+                   "from the camera) / the filter alone; by default only "
                    "the stretches the filter fits poorly are refined (docs/method.md)")
 @click.option("--starts", default=1, show_default=True, type=click.IntRange(min=1),
               help="with --refine: track N times (seeds SEED, SEED+1, ...) and keep, window "
