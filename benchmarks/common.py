@@ -135,8 +135,14 @@ class SimSpec:
 
     @property
     def stem(self) -> str:
+        """The file name's readable part: the label, the options that differ from the
+        simulator's defaults (one given at its default names the same session as none),
+        the length and the seed."""
+        from taichitrack.simulate.session import SimOptions
+
         length = "" if self.seconds is None else f"-{self.seconds:g}s"
-        opts = "".join(f"-{k}{v:g}" for k, v in self.options)
+        default = SimOptions()
+        opts = "".join(f"-{k}{v:g}" for k, v in self.options if getattr(default, k) != v)
         if self.shift_px != (0, 0):
             opts += "-shift{}x{}".format(*self.shift_px)
         return f"{self.label}{opts}{length}-seed{self.seed}"

@@ -113,9 +113,6 @@ WIDE_PRIOR = 0.2
 #: ``track --shadow-threshold`` below the lowest the tracker chooses (0.4) for a lamp's
 #: black shadow (docs/method.md)
 LOW_SHADOW = 0.3
-#: the simulator's measurement error, percent (SimOptions.measurement_error): that row uses
-#: the baseline's sessions (an option given at its default would name a copy of them)
-DEFAULT_MEAS_PCT = 5
 
 VARIANTS = (
     Variant("baseline", "baseline", ""),
@@ -127,8 +124,9 @@ VARIANTS = (
     Variant("mount-10", "mounting", "10°", (("mounting_error_deg", 10.0),)),
     Variant("meas-10", "subject", "10 %", (("measurement_error", 0.10),)),
     Variant("meas-20", "subject", "20 %", (("measurement_error", 0.20),)),
+    # 5 %: the simulator's default, the baseline's sessions (SimSpec.stem)
     *(Variant(f"meas-{k}-sd", "subject", f"{k} %, `--subject-sd {WIDE_PRIOR:g}`",
-              (("measurement_error", k / 100),) if k != DEFAULT_MEAS_PCT else (), extra=True,
+              (("measurement_error", k / 100),), extra=True,
               track=(("param_prior", WIDE_PRIOR),)) for k in (5, 10, 20)),
     Variant("vga", "video", "640×480", (("width", 640), ("height", 480))),
     Variant("fps-30", "video", "30 fps", (("fps", 30.0),)),

@@ -202,17 +202,22 @@ def test_robustness_tracks_a_session_once_per_tracker_setting(monkeypatch):
     assert any(" refine=all MPJPE" in ln for ln in lines)  # a setting that is no number
 
 
-def test_robustness_rows_at_the_simulators_default_use_the_baselines_sessions():
-    """A row of an option of ``track`` at the simulator's default level tracks the
-    baseline's sessions (an option given at its default would name a copy of them)."""
+def test_an_option_at_the_simulators_default_names_the_baselines_session():
+    """A robustness row that gives a simulator option at its default value tracks the
+    baseline's sessions, not a copy of them under another name (SimSpec.stem)."""
     from taichitrack.simulate.session import SimOptions
 
-    rb = _bench("robustness")
-    assert SimOptions().measurement_error == rb.DEFAULT_MEAS_PCT / 100
-    base = rb.BY_KEY["baseline"]
-    at_default = rb.BY_KEY[f"meas-{rb.DEFAULT_MEAS_PCT}-sd"]
-    assert at_default.options == base.options == () and at_default.track
-    assert rb.BY_KEY["meas-20-sd"].options == rb.BY_KEY["meas-20"].options
+    common, rb = _bench("common"), _bench("robustness")
+    default = SimOptions().measurement_error
+    base = common.SimSpec("tai-chi", motion="tai-chi")
+    same = common.SimSpec("tai-chi", motion="tai-chi",
+                          options=(("measurement_error", default),))
+    other = common.SimSpec("tai-chi", motion="tai-chi", options=(("measurement_error", 0.2),))
+    assert same.path == base.path and other.path != base.path
+    assert "measurement_error0.2" in other.path.name
+    spec = {v.key: v for v in rb.VARIANTS}
+    assert dict(spec["meas-5-sd"].options) == {"measurement_error": default}
+    assert spec["meas-5-sd"].track and not spec["baseline"].track
 
 
 def test_robustness_tells_an_options_rows_apart_from_the_levels():
