@@ -357,7 +357,7 @@ def test_track_reports_on_stderr(session, copy_of):
     (["--foot-radius", "thick"], ["--foot-radius"]),
     (["--foot-radius", "0.05", "--no-video"], ["--foot-radius", "--no-video"]),
     (["--subject-sd", "0"], ["--subject-sd"]),
-    (["--subject-sd", "1.5"], ["--subject-sd"]),
+    (["--subject-sd", "0.6"], ["--subject-sd"]),
     (["--subject-sd", "wide"], ["--subject-sd"]),
 ])
 def test_track_bad_options_change_nothing(args, words, session, copy_of):

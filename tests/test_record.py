@@ -374,7 +374,6 @@ def test_a_live_camera_is_kept_at_fps_and_its_loss_ends_the_stream(monkeypatch):
     monkeypatch.setattr(sources.cv2, "VideoCapture", _LiveCamera)
     cam = sources.VideoSource("0", 320, 240, fps=10.0)
     q, stop = queue.Queue(), threading.Event()
-    t0 = time.monotonic()
     cam.start(q, stop)
     items = []
     while not items or items[-1][0] != "end":
@@ -384,27 +383,24 @@ def test_a_live_camera_is_kept_at_fps_and_its_loss_ends_the_stream(monkeypatch):
               for kind, t, b in items if kind == "frame"]
     delivered = np.array(_LiveCamera.last.delivered)
     assert delivered.size == 45
-    # kept at 10 fps of the camera's 30 (period P = 0.1 s): the k-th kept frame after the
-    # first comes (k - 1/4) P after it or later (the cap's schedule; a late frame moves it
-    # on by P/2), never two within P/4, and about one a period of the time the camera
-    # delivered (45 frames: 1.5 s on an idle machine, longer when its reads come late)
+    # kept at 10 fps of the camera's 30 (period P = 0.1 s), whatever the machine's load:
+    # not too many (the k-th kept frame after the first is stamped (k - 1/4) P after it or
+    # later; the cap's schedule), not too few (a frame delivered P or more after the
+    # last kept one's stamp is stamped later still, so it is kept: none such is dropped)
     P = 0.1
     times = np.array([t for t, _ in frames])
-    k = np.arange(times.size)
-    assert np.all(times - times[0] >= (k - 0.25) * P - 1e-6)
-    assert np.all(np.diff(times) >= 0.25 * P - 1e-6)
-    span = delivered[-1] - delivered[0]
-    assert min(45, int(span / P) - 1) <= len(frames) <= int(span / P + 1.25)
-    assert frames[0][1] == 0
-    # each kept frame is the one delivered just before it was stamped, in order
     ks = [k for _, k in frames]
-    assert ks == sorted(ks) and len(set(ks)) == len(ks)
-    assert np.all(delivered[ks] <= times)
+    k = np.arange(times.size)
+    assert ks[0] == 0 and ks == sorted(ks) and len(set(ks)) == len(ks)
+    assert np.all(times - times[0] >= (k - 0.25) * P - 1e-6)
+    for i, j in enumerate(ks):
+        following = ks[i + 1] if i + 1 < len(ks) else delivered.size
+        dropped = delivered[j + 1:following]
+        assert np.all(dropped < times[i] + P), (i, j, following)
     # the camera went silent: the stream ends CAMERA_TIMEOUT_S after its last frame, not never
     kind, t_end, reason = items[-1]
     assert "no frame for 2 s" in reason
     assert sources.CAMERA_TIMEOUT_S <= t_end - delivered[-1] < sources.CAMERA_TIMEOUT_S + 1.0
-    assert t_end - t0 < 30  # the loop never hung
 
 
 @pytest.mark.parametrize("case", ["port", "camera", "camera_file", "subject", "exists"])

@@ -45,12 +45,13 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               help="the feet's radius in the silhouette model [default: fitted to the first "
               "frame at the start, 0.75 to 1.5 times the subject file's foot_radius; "
               "--method paper: the subject file's]")
-@click.option("--subject-sd", type=click.FloatRange(0, 1, min_open=True), metavar="SHARE",
-              help="how far the 12 subject parameters (shoulder and hip positions, upper-arm "
-              "and thigh lengths) may stray while tracking from where the start put them "
-              "by the subject file: a standard deviation, as a share of each [default: "
-              "0.05, for measurements off by up to 10 %; 0.2 for rough ones: better when "
-              "they are 20 % off, 1.4 mm worse when they are good; docs/subject-file.md]")
+@click.option("--subject-sd", type=click.FloatRange(0, 0.5, min_open=True), metavar="SHARE",
+              help="how far the 12 subject parameters may stray while tracking from where "
+              "the start put them by the subject file: a standard deviation, SHARE of each "
+              "upper-arm and thigh length and shoulder and hip half-width, SHARE x 0.5 m of "
+              "each shoulder and hip height (within +-25 % and +-6 cm of the file's, "
+              "whatever SHARE) [default: 0.05; 0.2 for rough measurements, 20 % off: "
+              "better there, worse on good ones; docs/subject-file.md]")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
