@@ -76,15 +76,9 @@ def _code(f: Path) -> bytes:
     commented. (The tracking code never reads a docstring.)"""
     import ast
 
-    tree = ast.parse(f.read_bytes(), filename=str(f))
-    for node in ast.walk(tree):
-        body = getattr(node, "body", None)
-        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef,
-                             ast.AsyncFunctionDef)) and body and \
-                isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) and \
-                isinstance(body[0].value.value, str):
-            node.body = body[1:] or [ast.Pass()]
-    return ast.dump(tree).encode()
+    from .reach import without_docstrings
+
+    return ast.dump(without_docstrings(ast.parse(f.read_bytes(), filename=str(f)))).encode()
 
 
 @functools.lru_cache(maxsize=1)

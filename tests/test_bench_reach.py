@@ -51,6 +51,45 @@ MODULES = {
         def _inner(x):
             return x * 2
         """,
+    "extra": """
+        import functools
+
+
+        def deco(fn):
+            @functools.wraps(fn)
+            def wrapper(*args):
+                return fn(*args) + OFFSET
+            return wrapper
+
+
+        OFFSET = 1
+        TAGS = frozenset({"a", "b", "c", "d"})
+
+
+        def scale(x, by):
+            return x * by
+
+
+        DOUBLE = functools.partial(scale, by=2)
+
+
+        class Tool:
+            @staticmethod
+            def run(x):
+                return helper(x)
+
+
+        def helper(x):
+            return x - 3
+
+
+        @deco
+        def decorated(x, k=OFFSET):
+            '''A decorated task.'''
+            import fakebench.helpers as h
+
+            return DOUBLE(h.measure(x)) + Tool.run(k) + len(TAGS)
+        """,
     "tasks": """
         import numpy as np
 
@@ -108,7 +147,7 @@ def test_a_task_reaches_its_helpers_however_it_names_them(fake):
     assert set(got) == {f"{PKG}.tasks.task", f"{PKG}.helpers.measure", f"{PKG}.helpers._inner",
                         f"{PKG}.tasks.METRICS", f"{PKG}.metrics.Row", f"{PKG}.metrics.SCALE"}
     assert got[f"{PKG}.tasks.METRICS"] == repr(("mpjpe_mm", "angle_deg"))
-    assert "return x * 2" in got[f"{PKG}.helpers._inner"]
+    assert "Constant(value=2)" in got[f"{PKG}.helpers._inner"]
 
 
 @pytest.mark.parametrize("module, old, new, changes", [
@@ -125,6 +164,30 @@ def test_what_the_task_runs_changes_what_is_reached_and_nothing_else_does(
     write(module, textwrap.dedent(MODULES[module]).replace(old, new))
     after = _reached(load)
     assert (after != before) is changes
+
+
+@pytest.mark.parametrize("old, new, changes", [
+    ("+ OFFSET", "- OFFSET", True),                 # the decorator's wrapper
+    ("OFFSET = 1", "OFFSET = 2", True),             # a default argument's value
+    ("return x * by", "return x ** by", True),      # a partial's function
+    ("by=2)", "by=3)", True),                       # a partial's argument
+    ("return x - 3", "return x - 4", True),         # what a static method calls
+    ("'''A decorated task.'''", "'''Another text.'''", False),  # a docstring
+    ("def helper(x):", "def helper(x):  # a comment", False),
+])
+def test_decorators_defaults_partials_and_methods_are_followed(fake, old, new, changes):
+    write, load = fake
+    before = reach.reached([load("extra").decorated], package=PKG)
+    assert f"{PKG}.helpers._inner" in before  # imported inside as a dotted name
+    write("extra", textwrap.dedent(MODULES["extra"]).replace(old, new))
+    after = reach.reached([load("extra").decorated], package=PKG)
+    assert (after != before) is changes
+
+
+def test_a_set_counts_by_its_members_not_their_order(fake):
+    _, load = fake
+    got = reach.reached([load("extra").decorated], package=PKG)
+    assert got[f"{PKG}.extra.TAGS"] == "frozenset('a', 'b', 'c', 'd')"
 
 
 def test_a_constant_neither_plain_nor_in_the_key_is_refused(fake):
