@@ -155,6 +155,8 @@ VARIANTS = (
             track=(("refine", "all"),)),
     Variant("fast-x3-refine", "speed", "×3, `--refine`", speed=3.0, extra=True,
             track=(("refine", "all"),)),
+    Variant("fast-x3-starts", "speed", "×3, `--refine --starts 3`", speed=3.0, extra=True,
+            track=(("refine", "all"), ("starts", 3))),
     Variant("edge-60", "framing", "right 60 px", shift_px=(60, 0), extra=True),
     Variant("edge-100", "framing", "right 100 px", shift_px=(100, 0), extra=True),
     Variant("feet-25", "framing", "down 25 px", shift_px=(0, 25), extra=True),

@@ -37,6 +37,7 @@ MODULES = {
 
 
         SCALE = 1000.0
+        DEFAULT_NONE = None
         COMPONENTS = {"a": Row("a")}
 
 
@@ -89,6 +90,37 @@ MODULES = {
             import fakebench.helpers as h
 
             return DOUBLE(h.measure(x)) + Tool.run(k) + len(TAGS)
+        """,
+    "more": """
+        import contextlib
+        import functools
+
+        DEFAULT = None
+        OPS = {
+            "sq": lambda x: x * x,
+        }
+
+
+        @functools.lru_cache(maxsize=None)
+        def cached(x):
+            return x + 10
+
+
+        class Box:
+            @contextlib.contextmanager
+            def opened(self):
+                yield cached(1)
+
+
+        def task(x):
+            import fakebench.helpers
+            from .metrics import DEFAULT_NONE  # noqa
+            try:
+                from .missing import nothing
+            except ImportError:
+                nothing = None
+            with Box().opened() as v:
+                return OPS["sq"](x) + v + fakebench.helpers.measure(x)
         """,
     "tasks": """
         import numpy as np
@@ -143,10 +175,12 @@ def test_a_task_reaches_its_helpers_however_it_names_them(fake):
     _, load = fake
     got = _reached(load)
     # a module's attribute (helpers.measure), that helper's own helper, a constant imported
-    # at the top (METRICS), a class imported inside the task and a constant its method reads
+    # at the top (METRICS), a class imported inside the task, its method and a constant
+    # the method reads (each constant named where it is read)
     assert set(got) == {f"{PKG}.tasks.task", f"{PKG}.helpers.measure", f"{PKG}.helpers._inner",
-                        f"{PKG}.tasks.METRICS", f"{PKG}.metrics.Row", f"{PKG}.metrics.SCALE"}
-    assert got[f"{PKG}.tasks.METRICS"] == repr(("mpjpe_mm", "angle_deg"))
+                        f"{PKG}.tasks.task:METRICS", f"{PKG}.metrics.Row",
+                        f"{PKG}.metrics.Row.scaled", f"{PKG}.metrics.Row.scaled:SCALE"}
+    assert got[f"{PKG}.tasks.task:METRICS"] == repr(("mpjpe_mm", "angle_deg"))
     assert "Constant(value=2)" in got[f"{PKG}.helpers._inner"]
 
 
@@ -184,10 +218,23 @@ def test_decorators_defaults_partials_and_methods_are_followed(fake, old, new, c
     assert (after != before) is changes
 
 
+@pytest.mark.parametrize("old, new", [
+    ("return x + 10", "return x + 11"),     # an lru_cache helper a method's wrapper calls
+    ("x * x", "x * x * x"),                 # a lambda in a dict literal
+    ("return x * 2", "return x * 4"),       # reached through a dotted import, no alias
+])
+def test_caches_context_managers_lambdas_and_plain_imports_are_followed(fake, old, new):
+    write, load = fake
+    before = reach.reached([load("more").task], package=PKG)
+    module = "helpers" if "x * 2" in old else "more"
+    write(module, textwrap.dedent(MODULES[module]).replace(old, new))
+    assert reach.reached([load("more").task], package=PKG) != before
+
+
 def test_a_set_counts_by_its_members_not_their_order(fake):
     _, load = fake
     got = reach.reached([load("extra").decorated], package=PKG)
-    assert got[f"{PKG}.extra.TAGS"] == "frozenset('a', 'b', 'c', 'd')"
+    assert got[f"{PKG}.extra.decorated:TAGS"] == "frozenset('a', 'b', 'c', 'd')"
 
 
 def test_a_constant_neither_plain_nor_in_the_key_is_refused(fake):
@@ -203,8 +250,9 @@ def test_the_runner_hash_covers_the_helpers_the_benchmarks_tasks_call():
     code = common.runner_code()
     for name in ("benchmarks.accuracy.track_task", "benchmarks.ablation.ablation_task",
                  "benchmarks.robustness.track_variant", "benchmarks.robustness.arm_on_torso",
-                 "benchmarks.accuracy.one_thread_in_workers", "benchmarks.accuracy.METRICS",
-                 "benchmarks.accuracy.CONFIGS"):
+                 "benchmarks.accuracy.one_thread_in_workers",
+                 "benchmarks.accuracy.track_task:METRICS",
+                 "benchmarks.accuracy.track_task:CONFIGS"):
         assert name in code, name
     # the reports' code is not in it
     assert not any(n.split(".")[-1] in ("render", "summarize", "section") for n in code)
