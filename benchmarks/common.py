@@ -402,7 +402,7 @@ def runner_hash() -> str:
 
 
 def runner_code() -> dict[str, str]:
-    """{qualified name: source or repr}: what :func:`runner_hash` hashes."""
+    """{qualified name: code or value}: what :func:`runner_hash` hashes (reach.reached)."""
     from . import ablation, accuracy, reach, robustness
 
     return reach.reached((accuracy.track_task, ablation.ablation_task,
