@@ -57,19 +57,6 @@ def without_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
-def _plain(v) -> bool:
-    """Plain data whose repr is stable: numbers, strings, None and tuples, lists and
-    dicts of them, exactly (not subclasses, not sets: a set's order changes with the
-    string hash's seed)."""
-    if type(v) in _PLAIN:
-        return True
-    if type(v) in (tuple, list):
-        return all(_plain(x) for x in v)
-    if type(v) is dict:
-        return all(_plain(k) and _plain(x) for k, x in v.items())
-    return False
-
-
 def _within(name, package: str) -> bool:
     return isinstance(name, str) and (name == package or name.startswith(package + "."))
 
@@ -132,11 +119,9 @@ def _first_line(node) -> int:
 
 
 def _class_def(tree, name):
-    """The first ClassDef of that name in ``tree``."""
-    for node in ast.walk(tree):
-        if isinstance(node, ast.ClassDef) and node.name == name:
-            return node  # the first of that name, as inspect.getsource finds it
-    return None
+    """The first ClassDef of that name in ``tree`` (as inspect.getsource finds it)."""
+    return next((n for n in ast.walk(tree) if isinstance(n, ast.ClassDef) and n.name == name),
+                None)
 
 
 def _codes(code: types.CodeType):
@@ -322,8 +307,8 @@ class _Walk:
             self.follow(qual + ".<args>", (value.args, value.keywords))
             return
         if isinstance(value, (types.FunctionType, type)):
-            if _ours(value, self.package) or (isinstance(value, types.FunctionType) and
-                                              _within(value.__module__, self.package)):
+            # written here, or a wrapper that names a module of ours (``read`` tells them)
+            if _ours(value, self.package) or _within(value.__module__, self.package):
                 self.todo.append(value)
             return
         if callable(value):
@@ -344,9 +329,11 @@ class _Walk:
                                    f"data nor named by the task's cache key: {type(value)}")
 
     def data(self, value, visited) -> str | None:
-        """A stable text of plain data (sets sorted; functions of ours queued and named),
-        or None for anything else."""
-        if _plain(value):
+        """A stable text of plain data: numbers, strings, None and tuples, lists, sets
+        and dicts of them, exactly those types (a subclass's repr may hold an address; a
+        set is sorted: its order changes with the string hash's seed); functions and
+        classes of ours in them queued and named. None for anything else."""
+        if type(value) in _PLAIN:
             return repr(value)
         if isinstance(value, (types.FunctionType, type)) and _ours(value, self.package):
             self.todo.append(value)

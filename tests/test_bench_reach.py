@@ -180,7 +180,7 @@ def test_a_task_reaches_its_helpers_however_it_names_them(fake):
     assert set(got) == {f"{PKG}.tasks.task", f"{PKG}.helpers.measure", f"{PKG}.helpers._inner",
                         f"{PKG}.tasks.task:METRICS", f"{PKG}.metrics.Row",
                         f"{PKG}.metrics.Row.scaled", f"{PKG}.metrics.Row.scaled:SCALE"}
-    assert got[f"{PKG}.tasks.task:METRICS"] == repr(("mpjpe_mm", "angle_deg"))
+    assert got[f"{PKG}.tasks.task:METRICS"] == "tuple('mpjpe_mm', 'angle_deg')"
     assert "Constant(value=2)" in got[f"{PKG}.helpers._inner"]
 
 
