@@ -147,8 +147,10 @@ VARIANTS = (
     Variant("yaw-20", "heading", "20°", (("yaw_deg", 20.0),)),
     Variant("yaw-30", "heading", "30°", (("yaw_deg", 30.0),)),
     Variant("yaw-40", "heading", "40°", (("yaw_deg", 40.0),)),
-    *(Variant(f"yaw-{k}-refine", "heading", f"{k}°, `--refine`", (("yaw_deg", float(k)),),
-              extra=True, track=(("refine", "all"),)) for k in (30, 40)),
+    *(Variant(f"yaw-{k}-poor", "heading",
+              f"{k}°, refining the poorly fit windows alone (the turned start's rule off)",
+              (("yaw_deg", float(k)),), extra=True, track=(("refine", "poor"),))
+      for k in (30, 40)),
     Variant("fast-x2", "speed", "×2", speed=2.0, extra=True),
     Variant("fast-x3", "speed", "×3", speed=3.0, extra=True),
     Variant("fast-x2-refine", "speed", "×2, `--refine`", speed=2.0, extra=True,
@@ -628,7 +630,7 @@ def where_it_breaks(res: dict) -> list[str]:
             return f"{num(s['means']['mpjpe_mm'])} mm, {s['ratio']:.2f}× the baseline"
 
         options = [r for r in measured if BY_KEY[r["key"]].track]
-        with_options = ("" if not options else " With an option of `taichitrack track`: "
+        with_options = ("" if not options else " Tracked otherwise: "
                         + "; ".join(f"{BY_KEY[r['key']].level} {desc(r)} ("
                                     + ("holds" if srow[r["key"]]["verdict"] in ("no", "–")
                                        else "breaks") + ")" for r in options) + ".")

@@ -234,7 +234,7 @@ def test_robustness_tells_an_options_rows_apart_from_the_levels():
             {"key": "shadow-x4-fixed", "runs": run(70.0)}]
     text = " ".join(rb.where_it_breaks({"rows": rows, "summary": rb.summarize(rows)}))
     assert "breaks at ×2 (on average: 33.0 mm" in text and "holds again" not in text
-    assert ("With an option of `taichitrack track`: ×2, `--shadow-threshold 0.55` 23.0 mm, "
+    assert ("Tracked otherwise: ×2, `--shadow-threshold 0.55` 23.0 mm, "
             "1.15× the baseline (holds); ×4, `--shadow-threshold 0.55` 70.0 mm, 3.50× the "
             "baseline (breaks).") in text
 

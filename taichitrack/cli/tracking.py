@@ -27,9 +27,10 @@ from ._common import _friendly, _jsonable, _refuse_inputs
 @click.option("--refine/--no-refine", default=None,
               help="refine the whole trajectory against the recording afterwards (slower, "
                    "more accurate; use it for fast movements, which the default's check "
-                   "of the silhouette's fit can miss, and for a subject who stands turned "
-                   "from the camera) / the filter alone; by default only "
-                   "the stretches the filter fits poorly are refined (docs/method.md)")
+                   "of the silhouette's fit can miss) / the filter alone; by default only "
+                   "the stretches the filter fits poorly are refined, and every stretch "
+                   "when the subject starts turned 25° or more from the camera "
+                   "(docs/method.md)")
 @click.option("--starts", default=1, show_default=True, type=click.IntRange(min=1),
               help="with --refine: track N times (seeds SEED, SEED+1, ...) and keep, window "
                    "by window, the refined trajectory that fits the recording best")
@@ -99,6 +100,9 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         again = int((res.passes > 1).sum())
         deep = (f"; shadow threshold {res.settings.shadow_threshold:g} for a deep shadow"
                 if res.shadow is not None and res.shadow.lowered else "")
+        if settings.refine is None and res.settings.refine == "all":
+            deep += (f"; every window refined: the subject stood turned "
+                     f"{abs(res.start_turn_deg):.0f}° from the camera at the start")
         click.echo(f"tracked {n} frames in {res.elapsed_s:.2f} s "
                    f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again, "
                    f"{res.refined_frames} refined{deep}) -> {session}", err=True)

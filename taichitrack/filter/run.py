@@ -44,6 +44,9 @@ class TrackResult:
     #: how the shadow threshold was chosen (None: given, or no video); the threshold used is
     #: settings.shadow_threshold
     shadow: ShadowCheck | None = None
+    #: how far the subject stood turned from facing the camera at the start, deg
+    #: (``turn_from_camera`` of the first frame's estimate)
+    start_turn_deg: float = 0.0
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -95,6 +98,11 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     states, conf, passes, tracker = runs[0]
     if settings.fit_foot:  # the radius every run's start found (the same first frame)
         settings = replace(settings, foot_radius_m=geom.foot_radius)
+    turn = turn_from_camera(states[0], geom.cam.center_world)
+    if settings.refine is None and mode == "poor" and abs(turn) >= settings.refine_turned_deg:
+        # the filter alone loses a subject who starts turned; refining every window mends it
+        mode = "all"
+        settings = replace(settings, refine="all")
     states = smooth_states(session_wide_params(states), settings.smoothing, model.limits)
     refined_frames = 0
     if mode != "off":
@@ -112,7 +120,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     joints = model.joints(states)
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
-                       timings, refined_frames, shadow)
+                       timings, refined_frames, shadow, turn)
 
 
 def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc,
@@ -214,6 +222,15 @@ def _start_state(model, geom, sil, settings):
     p = c + max(s, 1.0) * axis if s > 0 else c + 3.0 * axis
     face = np.arctan2(c[1] - p[1], c[0] - p[0])
     return model.reference_state(p[0], p[1], face)
+
+
+def turn_from_camera(state: np.ndarray, cam_centre: np.ndarray) -> float:
+    """How far, deg in [-180, 180), the torso of the (38,) ``state`` is turned from
+    facing the camera whose centre is ``cam_centre`` (3,) m, world: its heading less the
+    one that faces the camera from its pelvis (positive: turned anticlockwise, seen from
+    above)."""
+    face = np.arctan2(cam_centre[1] - state[1], cam_centre[0] - state[0])
+    return float(np.degrees((state[3] - face + np.pi) % (2 * np.pi) - np.pi))
 
 
 def session_wide_params(states: np.ndarray) -> np.ndarray:

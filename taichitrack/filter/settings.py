@@ -23,7 +23,9 @@ class TrackSettings:
 
     refine: "all" refines the whole trajectory against the recording afterwards
     (``--refine``), "poor" only the windows the filter fits poorly, "off" none; None =
-    the method's own ("poor" for taichitrack's with the camera, else "off").
+    the method's own ("poor" for taichitrack's with the camera, else "off"; "all" instead
+    of "poor" for a subject who starts turned by refine_turned_deg or more:
+    filter.run.track_session).
     """
 
     particles: int = 500
@@ -72,6 +74,10 @@ class TrackSettings:
     param_prior: float = 0.05       # sd of the subject parameters around the subject file
     refine: str | None = None       # "all" | "poor" | "off" windows refined; None = own
     starts: int = 1                 # with refine "all": filter runs (seeds seed, seed + 1..)
+    #: refine None with taichitrack's method: every window is refined, as refine "all",
+    #: when the first frame's estimate stands turned at least this far from facing the
+    #: camera, deg (the filter alone breaks there: docs/method.md); 180: never
+    refine_turned_deg: float = 25.0
 
     def __post_init__(self):
         if self.method not in METHODS:
