@@ -108,3 +108,14 @@ def test_the_turned_start_is_reported(sessions, refinements, tmp_path):
 def test_settings_refuse_a_negative_threshold():
     with pytest.raises(ValueError, match="refine_turned_deg"):
         replace(TrackSettings(), refine_turned_deg=-1.0)
+
+
+def test_the_windows_after_the_start_follow_the_settings():
+    """The rule itself, without tracking: only the method's own "poor" turns to "all"."""
+    s = TrackSettings()
+    assert s.refine_windows_after_start(24.9) == "poor"
+    assert s.refine_windows_after_start(-25.0) == "all"
+    assert TrackSettings(refine="poor").refine_windows_after_start(40.0) == "poor"
+    assert TrackSettings(refine="off").refine_windows_after_start(40.0) == "off"
+    assert TrackSettings(method="paper").refine_windows_after_start(40.0) == "off"
+    assert TrackSettings(use_video=False).refine_windows_after_start(40.0) == "off"

@@ -99,10 +99,9 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     if settings.fit_foot:  # the radius every run's start found (the same first frame)
         settings = replace(settings, foot_radius_m=geom.foot_radius)
     turn = turn_from_camera(states[0], geom.cam.center_world)
-    if settings.refine is None and mode == "poor" and abs(turn) >= settings.refine_turned_deg:
-        # the filter alone loses a subject who starts turned; refining every window mends it
-        mode = "all"
-        settings = replace(settings, refine="all")
+    after = settings.refine_windows_after_start(turn)
+    if after != mode:  # a turned start: every window refined, and stored so
+        mode, settings = after, replace(settings, refine=after)
     states = smooth_states(session_wide_params(states), settings.smoothing, model.limits)
     refined_frames = 0
     if mode != "off":
@@ -220,8 +219,13 @@ def _start_state(model, geom, sil, settings):
     axis = cam.R[2]
     s = (model.m.pelvis_height - c[2]) / axis[2] if abs(axis[2]) > 1e-3 else 3.0
     p = c + max(s, 1.0) * axis if s > 0 else c + 3.0 * axis
-    face = np.arctan2(c[1] - p[1], c[0] - p[0])
-    return model.reference_state(p[0], p[1], face)
+    return model.reference_state(p[0], p[1], facing_camera(p, c))
+
+
+def facing_camera(xy: np.ndarray, cam_centre: np.ndarray) -> float:
+    """The heading, rad (world, about +z), that faces the camera whose centre is
+    ``cam_centre`` (3,) m, world, from the floor point ``xy`` (2+,) m, world."""
+    return float(np.arctan2(cam_centre[1] - xy[1], cam_centre[0] - xy[0]))
 
 
 def turn_from_camera(state: np.ndarray, cam_centre: np.ndarray) -> float:
@@ -229,7 +233,7 @@ def turn_from_camera(state: np.ndarray, cam_centre: np.ndarray) -> float:
     facing the camera whose centre is ``cam_centre`` (3,) m, world: its heading less the
     one that faces the camera from its pelvis (positive: turned anticlockwise, seen from
     above)."""
-    face = np.arctan2(cam_centre[1] - state[1], cam_centre[0] - state[0])
+    face = facing_camera(state[:2], cam_centre)
     return float(np.degrees((state[3] - face + np.pi) % (2 * np.pi) - np.pi))
 
 

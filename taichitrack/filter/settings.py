@@ -135,6 +135,16 @@ class TrackSettings:
         return self.refine or ("poor" if self.method == "default" and self.use_video
                                else "off")
 
+    def refine_windows_after_start(self, start_turn_deg: float) -> str:
+        """``refine_windows`` once the first frame is tracked: "all" instead of the
+        method's own "poor" when the subject stood turned ``start_turn_deg`` (deg) by
+        refine_turned_deg or more from facing the camera (filter.run.turn_from_camera)."""
+        mode = self.refine_windows
+        if self.refine is None and mode == "poor" and \
+                abs(start_turn_deg) >= self.refine_turned_deg:
+            return "all"
+        return mode
+
     @property
     def estimator(self) -> str:
         return self.estimate or ("map" if self.method == "paper" else "mean")
