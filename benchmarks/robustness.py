@@ -50,7 +50,8 @@ class Variant:
     ``track``: TrackSettings fields changed against the default method's, (field, value)
     pairs; ``speed``: the motion performed this many times as fast (:func:`seconds_at`);
     ``shift_px``: the session's images moved by (dx, dy) px, the camera with them
-    (benchmarks/derived.py)."""
+    (benchmarks/derived.py); ``sim_seed``: added to the simulator's seed (another draw of
+    the noise and of the subject file's errors; the tracker's seed stays)."""
 
     key: str
     group: str
@@ -61,6 +62,7 @@ class Variant:
     track: tuple = ()
     speed: float = 1.0
     shift_px: tuple = (0, 0)
+    sim_seed: int = 0
 
     @property
     def label(self) -> str:
@@ -128,6 +130,14 @@ VARIANTS = (
     *(Variant(f"meas-{k}-sd", "subject", f"{k} %, `--subject-sd {WIDE_PRIOR:g}`",
               (("measurement_error", k / 100),), extra=True,
               track=(("param_prior", WIDE_PRIOR),)) for k in (5, 10, 20)),
+    *(Variant(f"meas-{k}-nofit", "subject", f"{k} %, `--no-fit-subject`",
+              (("measurement_error", k / 100),), extra=True, track=(("subject_fit", False),))
+      for k in (10, 20)),
+    # the three sessions of a row share one draw of the subject file's errors: two more
+    *(Variant(f"meas-20-draw{d}{tag}", "subject", f"20 %, simulator seed +{d}{level}",
+              (("measurement_error", 0.20),), extra=True, track=track, sim_seed=d)
+      for d in (1, 2) for tag, level, track in (
+          ("", "", ()), ("-nofit", ", `--no-fit-subject`", (("subject_fit", False),)))),
     Variant("vga", "video", "640×480", (("width", 640), ("height", 480))),
     Variant("fps-30", "video", "30 fps", (("fps", 30.0),)),
     Variant("vga-30", "video", "640×480 at 30 fps", (("width", 640), ("height", 480),
@@ -197,7 +207,7 @@ def seconds_at(motion: str, speed: float) -> float | None:
 
 
 def spec_of(v: Variant, motion: str, seed: int) -> SimSpec:
-    return SimSpec(motion, motion=motion, seed=seed, options=v.options,
+    return SimSpec(motion, motion=motion, seed=seed + v.sim_seed, options=v.options,
                    seconds=seconds_at(motion, v.speed), shift_px=tuple(v.shift_px))
 
 

@@ -424,7 +424,7 @@ def test_track_chooses_the_shadow_threshold_and_stores_it(session, tmp_path):
 
 
 def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
-    """By default the feet's radius is fitted at the start (from the subject file's, the
+    """By default the feet's radius is fitted at each start (from the subject file's, the
     run's geometry left with it) and stored with the result, and the overlay draws the
     feet with it; --foot-radius is used as given; the paper's method keeps the subject
     file's."""
@@ -450,13 +450,21 @@ def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
         return json.loads(ok("evaluate", path, "--json").stdout)["settings"]["foot_radius_m"]
 
     base = Subject().shape.foot_radius
-    fitted = tracked_with()
+    one_fit = 1 + len(FOOT_FACTORS) + 1  # the file's radius, each searched, the best
+    fitted = tracked_with("--no-fit-subject")
     assert np.isclose(fitted / base, FOOT_FACTORS).any()
-    assert radii[0] == base and len(radii) == 1 + len(FOOT_FACTORS) + 1
+    assert radii[0] == base and len(radii) == one_fit
     assert radii[-1] == fitted
     with Session.open(path) as s:
         assert tracked_run(s).subject.shape.foot_radius == fitted
+    # fitting the subject first: at its pass's start, then at the tracking's, for the
+    # fitted subject's body, each from the file's radius
+    fitted = tracked_with()
+    assert len(radii) == 2 * one_fit and radii[0] == radii[one_fit] == base
+    assert radii[-1] == fitted
     assert tracked_with("--foot-radius", "0.05") == 0.05
+    assert radii == [0.05, 0.05]  # the file's subject's geometry, then the fitted one's
+    assert tracked_with("--foot-radius", "0.05", "--no-fit-subject") == 0.05
     assert radii == [0.05]
     assert tracked_with("--method", "paper") is None
     assert radii == []
@@ -466,8 +474,9 @@ def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
 
 def test_track_subject_sd_is_the_subject_parameters_prior(session, copy_of, monkeypatch):
     """--subject-sd is the spread the tracker's prior lets the 12 subject parameters have
-    (TrackSettings.param_prior, 0.05 by default): it reaches the filter, is stored with the
-    result and changes the tracked parameters."""
+    (TrackSettings.param_prior, 0.05 by default): it reaches the filter (the tracking's,
+    after the subject fitting pass's), is stored with the result and changes the tracked
+    parameters."""
     from taichitrack.filter import tracker as T
     from taichitrack.session import Session
 
@@ -488,11 +497,13 @@ def test_track_subject_sd_is_the_subject_parameters_prior(session, copy_of, monk
             t = s.tracking
         return t["settings"]["param_prior"], t["state"][:, 26:38]
 
+    # the subject fitting pass first, with its own wider prior (subject_fit_sd)
     default, p_default = tracked_with()
-    assert default == 0.05 and priors and set(priors) == {0.05}
-    wide, p_wide = tracked_with("--subject-sd", "0.2")
-    assert wide == 0.2 and set(priors) == {0.2}
+    assert default == 0.05 and priors == [0.2, 0.05]
+    wide, p_wide = tracked_with("--subject-sd", "0.3")
+    assert wide == 0.3 and priors == [0.2, 0.3]
     assert not np.array_equal(p_default, p_wide)
+    assert tracked_with("--no-fit-subject")[0] == 0.05 and priors == [0.05]
 
 
 def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path):

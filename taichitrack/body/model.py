@@ -9,7 +9,7 @@ the reference pose.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -115,6 +115,21 @@ class BodyModel:
         arm = [m.shoulder_width / 2, sz, m.upper_arm_length]
         leg = [m.hip_width / 2, -m.hip_drop, m.thigh_length]
         return np.array(arm + arm + leg + leg, dtype=np.float64)
+
+    def fitted_subject(self, params: np.ndarray) -> Subject:
+        """The subject with its six hard-to-measure measurements (shoulder and hip width
+        and drop, upper-arm and thigh length) read from subject parameters ``params`` (12,)
+        float64 (state indices 26-37, m; ``default_params`` undone), the left and right
+        sides averaged (one body, as the subject file has it); a drop is kept at 1 mm at
+        least. The rest of the subject, its sensor mounting included, is the file's."""
+        p = np.asarray(params, np.float64).reshape(4, 3)
+        arm, leg = (p[0] + p[1]) / 2, (p[2] + p[3]) / 2
+        m = self.m
+        fitted = replace(m, shoulder_width=2 * arm[0],
+                         shoulder_drop=max(m.torso_length - arm[1], 1e-3),
+                         upper_arm_length=arm[2], hip_width=2 * leg[0],
+                         hip_drop=max(-leg[1], 1e-3), thigh_length=leg[2])
+        return replace(self.subject, measurements=fitted)
 
     def param_bounds(self) -> np.ndarray:
         """(12, 2) bounds of the subject parameters: +-25 % of lengths, +-6 cm of heights."""

@@ -25,6 +25,12 @@ SENSORS = ("torso", "left_upper_arm", "right_upper_arm", "left_forearm", "right_
            "left_thigh", "right_thigh", "left_shank", "right_shank")
 
 
+#: The six measurements that are hard to take on a person (CONVENTIONS.md): the tracker
+#: fits them to the recording (BodyModel.fitted_subject)
+HARD = ("shoulder_width", "shoulder_drop", "hip_width", "hip_drop", "upper_arm_length",
+        "thigh_length")
+
+
 @dataclass(frozen=True)
 class Measurements:
     """What a tape measure gives, in metres, in the reference pose (CONVENTIONS.md)."""

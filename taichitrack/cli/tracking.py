@@ -53,10 +53,15 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               "each shoulder and hip height (within +-25 % and +-6 cm of the file's, "
               "whatever SHARE) [default: 0.05; 0.2 for rough measurements, 20 % off: "
               "better there, worse on good ones; docs/subject-file.md]")
+@click.option("--fit-subject/--no-fit-subject", default=None,
+              help="fit the subject file's six hard-to-measure measurements (shoulder and "
+              "hip width and drop, upper-arm and thigh length) to the recording first, in "
+              "a quicker pass over every other frame, and track with them / track with the "
+              "file's [default: on; --method paper: off; docs/subject-file.md]")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
-          max_frames, shadow_threshold, foot_radius, subject_sd, quiet):
+          max_frames, shadow_threshold, foot_radius, subject_sd, fit_subject, quiet):
     """Track a session and store the result in it (recorded data is never touched)."""
     from ..filter import warmup
     from ..filter.settings import TrackSettings
@@ -76,11 +81,15 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
     if foot_radius is not None and no_video:
         raise click.UsageError("--foot-radius is for the camera's silhouettes; it cannot be "
                                "used with --no-video")
+    if fit_subject and no_video:
+        raise click.UsageError("--fit-subject fits the subject to the camera's silhouettes; "
+                               "it cannot be used with --no-video")
     settings = TrackSettings(particles=particles, seed=seed, method=method,
                              estimate=estimate or "", use_accel=not no_accel,
                              use_video=not no_video, starts=starts,
                              shadow_threshold=shadow_threshold, foot_radius_m=foot_radius,
                              refine={True: "all", False: "off", None: None}[refine],
+                             subject_fit=fit_subject,
                              **({} if subject_sd is None else {"param_prior": subject_sd}))
     with Session.open(session) as s:
         helper = warmup.start()  # on a cold Numba cache only
@@ -106,6 +115,22 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         click.echo(f"tracked {n} frames in {res.elapsed_s:.2f} s "
                    f"({n / res.elapsed_s:.0f} frames/s; {again} passed over again, "
                    f"{res.refined_frames} refined{deep}) -> {session}", err=True)
+        if res.subject is not None:
+            click.echo(f"subject fitted to the recording: {fit_summary(s.subject, res.subject)}"
+                       f" (export --subject FILE writes it)", err=True)
+
+
+def fit_summary(file, fitted, least: float = 0.02) -> str:
+    """The hard measurements (body.subject.HARD) the fit changed by ``least`` (a share)
+    or more, as "upper arm 0.300 -> 0.331 m, ...", between Subjects ``file`` and
+    ``fitted``; or that the file's hold."""
+    from ..body.subject import HARD
+
+    a, b = file.measurements, fitted.measurements
+    moved = [f"{k.removesuffix('_length').replace('_', ' ')} {getattr(a, k):.3f} -> "
+             f"{getattr(b, k):.3f} m" for k in HARD
+             if abs(getattr(b, k) - getattr(a, k)) >= least * getattr(a, k)]
+    return ", ".join(moved) or f"the file's measurements hold (within {least:.0%})"
 
 
 @click.command()
@@ -116,13 +141,19 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
 @click.option("--bvh", "bvh_out", metavar="FILE|-",
               type=click.Path(dir_okay=False, allow_dash=True),
               help="motion as BVH (Y up, centimetres)")
+@click.option("--subject", "subject_out", metavar="FILE|-",
+              type=click.Path(dir_okay=False, allow_dash=True),
+              help="the subject file (TOML) with the six hard-to-measure measurements "
+                   "as tracked: the file for this subject's next session")
 @_friendly
-def export(session, csv_out, bvh_out):
-    """Export the tracking result as CSV and/or BVH ('-': standard output).
+def export(session, csv_out, bvh_out, subject_out):
+    """Export the tracking result as CSV, BVH and/or a subject file ('-': standard output).
 
     An existing output file is replaced atomically, and only once every requested output
     has been produced: a failed export leaves existing files as they were.
     """
+    import numpy as np
+
     from ..atomic import atomic_text
     from ..body.model import BodyModel
     from ..errors import InputError
@@ -130,13 +161,15 @@ def export(session, csv_out, bvh_out):
     from ..export.csv import write_csv
     from ..session import Session
 
-    if not csv_out and not bvh_out:
-        raise click.UsageError("give --csv FILE and/or --bvh FILE ('-' for stdout)")
-    if csv_out == "-" and bvh_out == "-":
-        raise click.UsageError("only one of --csv and --bvh can go to stdout")
-    outputs = [p for p in (csv_out, bvh_out) if p and p != "-"]
-    if len(outputs) == 2 and os.path.abspath(outputs[0]) == os.path.abspath(outputs[1]):
-        raise click.UsageError("--csv and --bvh must be different files")
+    asked = [p for p in (csv_out, bvh_out, subject_out) if p]
+    if not asked:
+        raise click.UsageError("give --csv FILE, --bvh FILE and/or --subject FILE ('-' for "
+                               "stdout)")
+    if asked.count("-") > 1:
+        raise click.UsageError("only one of --csv, --bvh and --subject can go to stdout")
+    outputs = [p for p in asked if p != "-"]
+    if len({os.path.abspath(p) for p in outputs}) < len(outputs):
+        raise click.UsageError("--csv, --bvh and --subject must be different files")
     for out in outputs:
         _refuse_inputs(out, session)
     with Session.open(session) as s:
@@ -160,6 +193,9 @@ def export(session, csv_out, bvh_out):
         except ValueError as exc:
             raise InputError(session, f"/tracking cannot be exported as BVH ({exc})") from None
         texts.append((bvh_out, buf.getvalue()))
+    if subject_out:
+        params = np.median(tr["state"][:, 26:38], axis=0)  # session-wide: one value each
+        texts.append((subject_out, model.fitted_subject(params).to_toml()))
     # then replace the files together: all temporaries are written before any rename
     with contextlib.ExitStack() as stack:
         handles = [(stack.enter_context(atomic_text(path)), text) for path, text in texts]

@@ -12,6 +12,7 @@ from tqdm import tqdm
 from .. import threads
 from ..body.limits import unwrapped, within_limits
 from ..body.model import BodyModel
+from ..body.subject import Subject
 from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
 from ..likelihoods.extent import SilhouetteExtent
@@ -47,6 +48,10 @@ class TrackResult:
     #: how far the subject stood turned from facing the camera at the start, deg
     #: (``turn_from_camera`` of the first frame's estimate)
     start_turn_deg: float = 0.0
+    #: the subject fitted to the recording (TrackSettings.fit_subject): its hard
+    #: measurements those of the result's session-wide subject parameters (which the
+    #: tracking refines from where the fitting pass left them); None: not fitted
+    subject: Subject | None = None
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -89,6 +94,12 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         k = max(3, int(round(settings.reference_hold_s / dt)))
         model.mount_R = calibrate_mounting(model.mount_R, acc.f[:k], acc.valid[:k],
                                            acc.sat[:k])
+    if settings.fit_subject:
+        t_f = time.perf_counter()
+        model, geom = _fit_subject(session, settings, model, geom, observer, acc, dt, n,
+                                   progress, before_filters)
+        before_filters = None
+        timings["fit subject"] = time.perf_counter() - t_f
     mode = settings.refine_windows
     starts = settings.starts if mode == "all" else 1
     runs = [_filter(session, replace(settings, seed=settings.seed + k), model, geom, observer,
@@ -117,21 +128,48 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         passes = np.stack([r[2] for r in runs])[refined.kept, frames]
         timings["refine"] = time.perf_counter() - t_r
     joints = model.joints(states)
+    # the fitted subject as tracked: the result's session-wide parameters
+    fitted = model.fitted_subject(states[0, 26:38]) if settings.fit_subject else None
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
-                       timings, refined_frames, shadow, turn)
+                       timings, refined_frames, shadow, turn, fitted)
+
+
+def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
+                 before_filters):
+    """TrackSettings.fit_subject: one filter run over the first n frames, about
+    subject_fit_step_s apart (every stride-th frame), with the subject parameters' prior
+    widened to subject_fit_sd and no refinement, its session-wide
+    parameters (``session_wide_params``) read as the subject's measurements
+    (BodyModel.fitted_subject); ``geom`` is the file's subject's PartGeometry. Returns the
+    fitted subject's BodyModel (the sensors' mounting calibration kept) and a PartGeometry
+    for it (the feet's radius given or, with fit_foot, fitted again at the start)."""
+    loose = replace(settings, param_prior=settings.subject_fit_sd, refine="off", starts=1)
+    timings = dict.fromkeys(("decode", "silhouette", "observations", "filter", "init"), 0.0)
+    stride = max(1, round(settings.subject_fit_step_s / dt))
+    states = _filter(session, loose, model, geom, observer, acc, dt, n, timings, progress,
+                     "fit subject", before_filters, stride)[0]
+    fitted = BodyModel(model.fitted_subject(session_wide_params(states)[0, 26:38]))
+    fitted.mount_R = model.mount_R
+    geom = PartGeometry(fitted, session.camera)
+    if settings.foot_radius_m is not None:
+        geom.set_foot_radius(settings.foot_radius_m)
+    return fitted, geom
 
 
 def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc,
-            before_filters=None):
-    """One particle-filter run over the first n frames: states (n, 38), confidence (n, 9),
-    passes (n,) and the Tracker (its timing). Adds its stage times to ``timings``."""
-    tracker = Tracker(model, geom, settings, dt)
+            before_filters=None, stride=1):
+    """One particle-filter run over the first n frames (every stride-th of them, 0 first,
+    m = ceil(n / stride) frames): states (m, 38), confidence (m, 9), passes (m,) and the
+    Tracker (its timing). Adds its stage times to ``timings``."""
+    tracker = Tracker(model, geom, settings, dt * stride)
     row_step = settings.row_step(session.camera.height)
-    states = np.zeros((n, 38))
-    conf = np.zeros((n, 9))
-    passes = np.zeros(n, np.int64)
-    bar = tqdm(total=n, desc=desc, unit="frame", disable=not progress, leave=False)
+    video = range(0, n, stride)
+    m = len(video)
+    states = np.zeros((m, 38))
+    conf = np.zeros((m, 9))
+    passes = np.zeros(m, np.int64)
+    bar = tqdm(total=m, desc=desc, unit="frame", disable=not progress, leave=False)
     centres = observer.cell_centres if observer is not None else None
 
     def observe(i):
@@ -149,17 +187,17 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
         return sil, extent, t1 - t0, time.perf_counter() - t1
 
     # the next frame's observations are made on a worker thread while this one is tracked
-    frames = threads.ahead(range(n), observe)
+    frames = threads.ahead(video, observe)
     try:
         t0 = time.perf_counter()
-        for i, (sil, extent, t_decode, t_sil) in enumerate(frames):
+        for j, (i, (sil, extent, t_decode, t_sil)) in enumerate(zip(video, frames)):
             t2 = time.perf_counter()
             timings["observations"] += t2 - t0
             timings["decode"] += t_decode
             timings["silhouette"] += t_sil
             fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],
                             extent)
-            if i == 0:
+            if j == 0:
                 state0 = _start_state(model, geom, sil, settings)
                 if before_filters is not None:
                     before_filters()
@@ -168,8 +206,8 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
                 t2b = time.perf_counter()
                 timings["init"] += t2b - t2
                 t2 = t2b
-            states[i], conf[i] = tracker.step(fi)
-            passes[i] = tracker.passes
+            states[j], conf[j] = tracker.step(fi)
+            passes[j] = tracker.passes
             t0 = time.perf_counter()
             timings["filter"] += t0 - t2
             bar.update(1)

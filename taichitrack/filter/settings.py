@@ -78,6 +78,15 @@ class TrackSettings:
     #: when the first frame's estimate stands turned at least this far from facing the
     #: camera, deg (the filter alone breaks there: docs/method.md); 180: never
     refine_turned_deg: float = 25.0
+    #: fit the subject's six hard-to-measure measurements to the recording before tracking
+    #: (``fit_subject``); None: the method's own (default: on with the camera; paper: off)
+    subject_fit: bool | None = None
+    #: the fitting pass's param_prior: how far its subject parameters may stray from the
+    #: subject file's (a standard deviation, as param_prior)
+    subject_fit_sd: float = 0.2
+    #: the fitting pass tracks frames about this far apart, s (every 2nd at 10 fps: the
+    #: median of its parameters needs the whole motion, not every frame of it)
+    subject_fit_step_s: float = 0.2
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -109,6 +118,11 @@ class TrackSettings:
         if self.foot_radius_m is not None and not 0 < self.foot_radius_m <= 0.5:
             raise ValueError(f"foot_radius_m must be between 0 and 0.5 m, got "
                              f"{self.foot_radius_m!r}")
+        if not 0 < self.subject_fit_sd <= 0.5:
+            raise ValueError(f"subject_fit_sd must be in (0, 0.5], got {self.subject_fit_sd!r}")
+        if self.subject_fit and not self.use_video:
+            raise ValueError("fitting the subject needs the camera (it cannot be used with "
+                             "--no-video)")
         if self.silhouette_rows < 1:
             raise ValueError(f"silhouette_rows must be at least 1, got {self.silhouette_rows}")
         if self.estimate not in ("", "map", "mean"):
@@ -219,6 +233,17 @@ class TrackSettings:
         """Whether the shadow threshold is chosen from the session's frames (by
         filter.run.track_session, which then fills it in)."""
         return self.shadow_threshold is None and self.method == "default" and self.use_video
+
+    @property
+    def fit_subject(self) -> bool:
+        """Whether the subject is fitted to the recording before tracking (by
+        filter.run.track_session): a filter pass over the whole session whose subject
+        parameters may stray subject_fit_sd from the subject file's, without refinement;
+        its session-wide parameters (the median over the frames) become the subject's hard
+        measurements, which the tracking then starts from. A tape measure leaves them off
+        by up to 10-20 % (docs/subject-file.md), and the start's reference pose, arms by
+        the sides, barely tells the arms' lengths: the motion does."""
+        return self.use_video and self._own(self.subject_fit, True, False)
 
     @property
     def fit_foot(self) -> bool:

@@ -11,14 +11,10 @@ from tqdm import tqdm
 
 from ..body.camera import Camera, look_at_camera
 from ..body.model import BodyModel
-from ..body.subject import Measurements, Subject
+from ..body.subject import HARD, Measurements, Subject
 from ..capture.protocol import AccelCalibration
 from ..errors import InputError
 from ..session import SessionWriter
-
-#: The six measurements that are hard to take on a person (CONVENTIONS.md).
-HARD = ("shoulder_width", "shoulder_drop", "hip_width", "hip_drop", "upper_arm_length",
-        "thigh_length")
 
 
 @dataclass(frozen=True)
