@@ -24,7 +24,9 @@ class Run:
         confidence: (M, 9) float64 in [0, 1] per body part (PARTS order), or None.
         settings: the tracker settings it was made with ({} for the ground truth).
         subject: the subject the postures belong to (the session's subject file, with
-            the feet's radius the tracker fitted; the true subject for the ground truth).
+            the feet's radius the tracker fitted and, where it fitted the subject to the
+            recording, the six measurements as tracked; the true subject for the ground
+            truth).
         meta: elapsed_s, completed_utc and software_version of a tracking run ({} else).
     """
 
@@ -52,11 +54,29 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
     meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
     settings = tr.get("settings", {})
     subject = session.subject
+    if _fitted(settings):  # the subject as tracked (TrackSettings.fit_subject)
+        from ..body.model import BodyModel
+
+        try:
+            subject = BodyModel(subject).fitted_subject(tr["state"][0, 26:38])
+        except ValueError as exc:  # a measurement out of range: not the tracker's output
+            raise InputError(session.path, f"bad subject parameters in /tracking/state "
+                                           f"({exc})") from None
     foot = _stored_foot_radius(session.path, settings)
     if foot is not None:  # the feet the tracker's silhouette model had (fitted at the start)
         subject = replace(subject, shape=replace(subject.shape, foot_radius=foot))
     return Run(label or Path(session.path).name, tr["state"], tr["joints"],
                tr["confidence"], settings, subject, meta)
+
+
+def _fitted(settings: dict) -> bool:
+    """Whether stored tracking settings fitted the subject to the recording: subject_fit
+    true, or null (the method's own) with the default method and the camera; results
+    stored before the fit existed name no subject_fit and were not fitted."""
+    if "subject_fit" not in settings:
+        return False
+    own = settings.get("method") == "default" and settings.get("use_video") is True
+    return bool(settings["subject_fit"]) if settings["subject_fit"] is not None else own
 
 
 def _stored_foot_radius(path, settings: dict) -> float | None:
