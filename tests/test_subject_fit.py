@@ -179,7 +179,7 @@ def test_track_says_what_the_fit_changed_and_export_writes_the_subject(rough, tm
     bad = tmp_path / "bad.h5"
     shutil.copy(own, bad)
     state = t["state"].copy()
-    state[:, 28] = 0.0  # an upper arm of no length
+    state[:, [28, 31]] = 0.0  # upper arms of no length
     write_tracking(bad, state, t["joints"], t["confidence"], t["settings"], t["elapsed_s"])
     error_line(invoke("render", bad, "-o", tmp_path / "o.avi", "--quiet"), str(bad),
                "bad subject parameters")
