@@ -23,11 +23,11 @@ CONFIGS = {
     "paper": {"method": "paper", "use_accel": True},
     "refine": {"method": "default", "use_accel": True, "refine": "all"},
     "refine-3": {"method": "default", "use_accel": True, "refine": "all", "starts": 3},
-    "no-fit": {"method": "default", "use_accel": True, "subject_fit": False},
+    "fit": {"method": "default", "use_accel": True, "subject_fit": True},
 }
 #: The default method's other variants (refined otherwise than the default or not at all,
-#: the subject file's measurements not fitted), each with a verdict line of its own.
-OTHER_REFINING = ("filter", "refine", "refine-3", "no-fit")
+#: the subject file's measurements fitted first), each with a verdict line of its own.
+OTHER_REFINING = ("filter", "refine", "refine-3", "fit")
 #: Issue 4's target for the suite's mean MPJPE, mm.
 SUITE_GOAL_MM = 30.0
 #: Particles per part of the error-against-cost sweep (default method; the section's own
@@ -260,9 +260,9 @@ def render(res: dict) -> str:
         "(the filter alone), **no-accel** = `--no-accel` (camera only; refined likewise), "
         "**no-video** = `--no-video` (accelerometers only: nothing to refine against), "
         "**paper** = `--method paper` (never refined), **refine** = `--refine` (every "
-        "window), **refine-3** = `--refine --starts 3`, **no-fit** = `--no-fit-subject` "
-        "(the subject file's measurements as they are, not fitted to the recording: the "
-        "default until 2026-12-25). Errors are over all frames against "
+        "window), **refine-3** = `--refine --starts 3`, **fit** = `--fit-subject` (the "
+        "subject file's six hard-to-measure measurements fitted to the recording first). "
+        "Errors are over all frames against "
         "the simulator's ground truth; means are over motions (unweighted).")
     lines.append("")
     head = ["motion", "source", "frames", *CONFIGS, "no-accel ÷ default",
@@ -378,7 +378,8 @@ def _verdicts(summ) -> list[str]:
                       "the whole recording)",
             "refine-3": "`--refine --starts 3` (three filter runs refined, window by window "
                         "the best fit kept)",
-            "no-fit": "`--no-fit-subject` (the subject file's measurements as they are)"}
+            "fit": "`--fit-subject` (the subject file's measurements fitted to the "
+                   "recording first)"}
     for c in OTHER_REFINING:
         rf, suite = summ[f"{c}_fail"], means["all"][c]["mpjpe_mm"]
         out.append(f"- **{what[c]}**: mean MPJPE " + "; ".join(

@@ -112,6 +112,9 @@ GROUPS = {
 #: ``track --subject-sd`` for rough measurements (docs/subject-file.md): the subject
 #: parameters' prior (TrackSettings.param_prior; default 0.05)
 WIDE_PRIOR = 0.2
+#: ``track --fit-subject``: the subject file's measurements fitted to the recording first
+#: (docs/subject-file.md)
+FIT = (("subject_fit", True),)
 #: ``track --shadow-threshold`` below the lowest the tracker chooses (0.4) for a lamp's
 #: black shadow (docs/method.md)
 LOW_SHADOW = 0.3
@@ -130,20 +133,21 @@ VARIANTS = (
     *(Variant(f"meas-{k}-sd", "subject", f"{k} %, `--subject-sd {WIDE_PRIOR:g}`",
               (("measurement_error", k / 100),), extra=True,
               track=(("param_prior", WIDE_PRIOR),)) for k in (5, 10, 20)),
-    *(Variant(f"meas-{k}-nofit", "subject", f"{k} %, `--no-fit-subject`",
-              (("measurement_error", k / 100),), extra=True, track=(("subject_fit", False),))
-      for k in (10, 20)),
+    *(Variant(f"meas-{k}-fit", "subject", f"{k} %, `--fit-subject`",
+              (("measurement_error", k / 100),), extra=True, track=FIT) for k in (10, 20)),
     # the three sessions of a row share one draw of the subject file's errors: two more
     *(Variant(f"meas-20-draw{d}{tag}", "subject", f"20 %, simulator seed +{d}{level}",
               (("measurement_error", 0.20),), extra=True, track=track, sim_seed=d)
       for d in (1, 2) for tag, level, track in (
-          ("", "", ()), ("-nofit", ", `--no-fit-subject`", (("subject_fit", False),)))),
+          ("", "", ()), ("-fit", ", `--fit-subject`", FIT))),
     Variant("vga", "video", "640×480", (("width", 640), ("height", 480))),
     Variant("fps-30", "video", "30 fps", (("fps", 30.0),)),
     Variant("vga-30", "video", "640×480 at 30 fps", (("width", 640), ("height", 480),
                                                      ("fps", 30.0))),
     Variant("shadow-x2", "shadow", "×2", (("shadow", 2.0),)),
     Variant("shadow-x4", "shadow", "×4", (("shadow", 4.0),)),
+    Variant("shadow-x4-fit", "shadow", "×4, `--fit-subject`", (("shadow", 4.0),), extra=True,
+            track=FIT),
     Variant("shadow-x2-fixed", "shadow", "×2, `--shadow-threshold 0.55`", (("shadow", 2.0),),
             extra=True, track=(("shadow_threshold", 0.55),)),
     Variant("shadow-x4-fixed", "shadow", "×4, `--shadow-threshold 0.55`", (("shadow", 4.0),),
@@ -155,6 +159,8 @@ VARIANTS = (
     Variant("flicker-x4", "flicker", "×4", (("flicker", 4.0),)),
     Variant("yaw-10", "heading", "10°", (("yaw_deg", 10.0),), extra=True),
     Variant("yaw-20", "heading", "20°", (("yaw_deg", 20.0),)),
+    Variant("yaw-20-fit", "heading", "20°, `--fit-subject`", (("yaw_deg", 20.0),),
+            extra=True, track=FIT),
     Variant("yaw-30", "heading", "30°", (("yaw_deg", 30.0),)),
     Variant("yaw-40", "heading", "40°", (("yaw_deg", 40.0),)),
     *(Variant(f"yaw-{k}-poor", "heading",
@@ -173,6 +179,8 @@ VARIANTS = (
     Variant("edge-100", "framing", "right 100 px", shift_px=(100, 0), extra=True),
     Variant("feet-25", "framing", "down 25 px", shift_px=(0, 25), extra=True),
     Variant("feet-40", "framing", "down 40 px", shift_px=(0, 40), extra=True),
+    Variant("feet-40-fit", "framing", "down 40 px, `--fit-subject`", shift_px=(0, 40),
+            extra=True, track=FIT),
     Variant("occl-0", "occlusion", "arms-folded", motions=("arms-folded",)),
     Variant("occl-30", "occlusion", "arms-folded 30°", (("yaw_deg", 30.0),),
             motions=("arms-folded",)),

@@ -424,7 +424,8 @@ def test_track_chooses_the_shadow_threshold_and_stores_it(session, tmp_path):
 
 
 def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
-    """By default the feet's radius is fitted at each start (from the subject file's, the
+    """By default the feet's radius is fitted at the start (at each, with --fit-subject;
+    from the subject file's, the
     run's geometry left with it) and stored with the result, and the overlay draws the
     feet with it; --foot-radius is used as given; the paper's method keeps the subject
     file's."""
@@ -451,7 +452,7 @@ def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
 
     base = Subject().shape.foot_radius
     one_fit = 1 + len(FOOT_FACTORS) + 1  # the file's radius, each searched, the best
-    fitted = tracked_with("--no-fit-subject")
+    fitted = tracked_with()
     assert np.isclose(fitted / base, FOOT_FACTORS).any()
     assert radii[0] == base and len(radii) == one_fit
     assert radii[-1] == fitted
@@ -459,13 +460,13 @@ def test_track_fits_the_feet_and_stores_it(session, copy_of, monkeypatch):
         assert tracked_run(s).subject.shape.foot_radius == fitted
     # fitting the subject first: at its pass's start, then at the tracking's, for the
     # fitted subject's body, each from the file's radius
-    fitted = tracked_with()
+    fitted = tracked_with("--fit-subject")
     assert len(radii) == 2 * one_fit and radii[0] == radii[one_fit] == base
     assert radii[-1] == fitted
     assert tracked_with("--foot-radius", "0.05") == 0.05
-    assert radii == [0.05, 0.05]  # the file's subject's geometry, then the fitted one's
-    assert tracked_with("--foot-radius", "0.05", "--no-fit-subject") == 0.05
     assert radii == [0.05]
+    assert tracked_with("--foot-radius", "0.05", "--fit-subject") == 0.05
+    assert radii == [0.05, 0.05]  # the file's subject's geometry, then the fitted one's
     assert tracked_with("--method", "paper") is None
     assert radii == []
     with Session.open(path) as s:
@@ -497,13 +498,13 @@ def test_track_subject_sd_is_the_subject_parameters_prior(session, copy_of, monk
             t = s.tracking
         return t["settings"]["param_prior"], t["state"][:, 26:38]
 
-    # the subject fitting pass first, with its own wider prior (subject_fit_sd)
     default, p_default = tracked_with()
-    assert default == 0.05 and priors == [0.2, 0.05]
-    wide, p_wide = tracked_with("--subject-sd", "0.3")
-    assert wide == 0.3 and priors == [0.2, 0.3]
+    assert default == 0.05 and priors == [0.05]
+    wide, p_wide = tracked_with("--subject-sd", "0.2")
+    assert wide == 0.2 and priors == [0.2]
     assert not np.array_equal(p_default, p_wide)
-    assert tracked_with("--no-fit-subject")[0] == 0.05 and priors == [0.05]
+    # with the subject fitting pass first, which has its own wider prior (subject_fit_sd)
+    assert tracked_with("--fit-subject")[0] == 0.05 and priors == [0.2, 0.05]
 
 
 def test_render_refuses_a_bad_stored_shadow_threshold(tracked, copy_of, tmp_path):

@@ -311,9 +311,7 @@ def test_with_starts_each_frame_reports_the_filter_run_its_window_kept(sim, monk
         kept = np.where(np.arange(starts[0].shape[0]) < 5, 1, 0)
         return Refined(starts[0], kept, np.ones(kept.size, bool))
 
-    # the subject unfitted: --starts share one fit, at the first seed, where runs of their
-    # own would each fit at theirs
-    settings = TrackSettings(particles=20, seed=0, refine="off", subject_fit=False)
+    settings = TrackSettings(particles=20, seed=0, refine="off")
     with Session.open(sim["path"]) as s:
         runs = [track_session(s, replace(settings, seed=k), progress=False, max_frames=12)
                 for k in (0, 1)]

@@ -82,12 +82,10 @@ def test_fitted_subject_averages_the_sides_and_keeps_the_drops_positive():
     assert m.shoulder_drop == 1e-3 and m.hip_drop == 1e-3
 
 
-def test_settings_fit_the_subject_with_the_camera_in_the_default_method():
-    assert TrackSettings().fit_subject
-    assert not TrackSettings(method="paper").fit_subject
+def test_settings_fit_the_subject_when_asked_with_the_camera():
+    assert not TrackSettings().fit_subject and not TrackSettings(method="paper").fit_subject
+    assert TrackSettings(subject_fit=True).fit_subject
     assert TrackSettings(method="paper", subject_fit=True).fit_subject
-    assert not TrackSettings(subject_fit=False).fit_subject
-    assert not TrackSettings(use_video=False).fit_subject
     with pytest.raises(ValueError, match="needs the camera"):
         TrackSettings(use_video=False, subject_fit=True)
     for bad in (0.0, 0.6):
@@ -118,8 +116,8 @@ def test_the_fitting_pass_comes_first_loose_and_on_every_other_frame(rough, monk
     monkeypatch.setattr(T.Tracker, "__init__", spy)
     monkeypatch.setattr(T.Tracker, "step", counted)
     with Session.open(path) as s:
-        res = track_session(s, TrackSettings(particles=30, refine="off"), progress=False,
-                            max_frames=21)
+        res = track_session(s, TrackSettings(particles=30, refine="off", subject_fit=True),
+                            progress=False, max_frames=21)
         file = s.subject
     (m_fit, s_fit, dt_fit), (m_track, s_track, dt_track) = made
     assert s_fit.param_prior == 0.2 and s_fit.refine == "off"
@@ -140,9 +138,9 @@ def test_fitting_recovers_a_rough_subject_file(rough):
     path, true = rough
     with Session.open(path) as s:
         gt = s.ground_truth
-        fitted = track_session(s, TrackSettings(particles=200), progress=False)
-        unfitted = track_session(s, TrackSettings(particles=200, subject_fit=False),
-                                 progress=False)
+        fitted = track_session(s, TrackSettings(particles=200, subject_fit=True),
+                               progress=False)
+        unfitted = track_session(s, TrackSettings(particles=200), progress=False)
         file = s.subject
     before, after = _errors(file, true), _errors(fitted.subject, true)
     for k in ROUGH:
@@ -159,7 +157,7 @@ def test_track_says_what_the_fit_changed_and_export_writes_the_subject(rough, tm
     path, _ = rough
     own = tmp_path / "s.h5"
     shutil.copy(path, own)
-    said = ok("track", own, "--particles", "30", "--max-frames", "12").stderr
+    said = ok("track", own, "--particles", "30", "--max-frames", "12", "--fit-subject").stderr
     line = [x for x in said.splitlines() if x.startswith("subject fitted to the recording:")]
     assert len(line) == 1 and "thigh" in line[0] and " -> " in line[0]
     toml = ok("export", own, "--subject", "-").stdout
@@ -183,7 +181,7 @@ def test_track_says_what_the_fit_changed_and_export_writes_the_subject(rough, tm
     write_tracking(bad, state, t["joints"], t["confidence"], t["settings"], t["elapsed_s"])
     error_line(invoke("render", bad, "-o", tmp_path / "o.avi", "--quiet"), str(bad),
                "bad subject parameters")
-    ok("track", own, "--particles", "30", "--max-frames", "12", "--no-fit-subject")
+    ok("track", own, "--particles", "30", "--max-frames", "12")
     with Session.open(own) as s:
         assert s.tracking["settings"]["subject_fit"] is False
         assert tracked_run(s).subject.measurements == s.subject.measurements

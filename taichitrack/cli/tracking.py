@@ -53,11 +53,13 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               "each shoulder and hip height (within +-25 % and +-6 cm of the file's, "
               "whatever SHARE) [default: 0.05; 0.2 for rough measurements, 20 % off: "
               "better there, worse on good ones; docs/subject-file.md]")
-@click.option("--fit-subject/--no-fit-subject", default=None,
+@click.option("--fit-subject", is_flag=True,
               help="fit the subject file's six hard-to-measure measurements (shoulder and "
               "hip width and drop, upper-arm and thigh length) to the recording first, in "
-              "a quicker pass over every other frame, and track with them / track with the "
-              "file's [default: on; --method paper: off; docs/subject-file.md]")
+              "a quicker pass over every other frame, and track with them: for rough "
+              "measurements (20 % off: 35.5 -> 26.6 mm), in a well-lit, whole-body "
+              "recording (a black shadow or feet out of the picture: far worse; "
+              "docs/subject-file.md)")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
 def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,

@@ -79,8 +79,8 @@ class TrackSettings:
     #: camera, deg (the filter alone breaks there: docs/method.md); 180: never
     refine_turned_deg: float = 25.0
     #: fit the subject's six hard-to-measure measurements to the recording before tracking
-    #: (``fit_subject``); None: the method's own (default: on with the camera; paper: off)
-    subject_fit: bool | None = None
+    #: (``fit_subject``; off by default: docs/method.md, "Fitting the subject")
+    subject_fit: bool = False
     #: the fitting pass's param_prior: how far its subject parameters may stray from the
     #: subject file's (a standard deviation, as param_prior)
     subject_fit_sd: float = 0.2
@@ -242,8 +242,10 @@ class TrackSettings:
         its session-wide parameters (the median over the frames) become the subject's hard
         measurements, which the tracking then starts from. A tape measure leaves them off
         by up to 10-20 % (docs/subject-file.md), and the start's reference pose, arms by
-        the sides, barely tells the arms' lengths: the motion does."""
-        return self.use_video and self._own(self.subject_fit, True, False)
+        the sides, barely tells the arms' lengths: the motion does. Off by default: it
+        mends a rough file, but under a black shadow or with the feet out of the picture
+        the pass fits the wrong body (docs/method.md)."""
+        return self.use_video and self.subject_fit
 
     @property
     def fit_foot(self) -> bool:

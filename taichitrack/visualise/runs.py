@@ -70,13 +70,9 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
 
 
 def _fitted(settings: dict) -> bool:
-    """Whether stored tracking settings fitted the subject to the recording: subject_fit
-    true, or null (the method's own) with the default method and the camera; results
-    stored before the fit existed name no subject_fit and were not fitted."""
-    if "subject_fit" not in settings:
-        return False
-    own = settings.get("method") == "default" and settings.get("use_video") is True
-    return bool(settings["subject_fit"]) if settings["subject_fit"] is not None else own
+    """Whether stored tracking settings fitted the subject to the recording (``track
+    --fit-subject``; results stored before the option existed name no subject_fit)."""
+    return settings.get("subject_fit") is True
 
 
 def _stored_foot_radius(path, settings: dict) -> float | None:
