@@ -181,6 +181,9 @@ def test_track_says_what_the_fit_changed_and_export_writes_the_subject(rough, tm
     write_tracking(bad, state, t["joints"], t["confidence"], t["settings"], t["elapsed_s"])
     error_line(invoke("render", bad, "-o", tmp_path / "o.avi", "--quiet"), str(bad),
                "bad subject parameters")
+    error_line(invoke("export", bad, "--subject", tmp_path / "x.toml"), str(bad),
+               "bad subject parameters")
+    assert not (tmp_path / "x.toml").exists()
     ok("track", own, "--particles", "30", "--max-frames", "12")
     with Session.open(own) as s:
         assert s.tracking["settings"]["subject_fit"] is False

@@ -197,7 +197,11 @@ def export(session, csv_out, bvh_out, subject_out):
         texts.append((bvh_out, buf.getvalue()))
     if subject_out:
         params = np.median(tr["state"][:, 26:38], axis=0)  # session-wide: one value each
-        texts.append((subject_out, model.fitted_subject(params).to_toml()))
+        try:
+            texts.append((subject_out, model.fitted_subject(params).to_toml()))
+        except ValueError as exc:  # a measurement out of range: not the tracker's output
+            raise InputError(session, f"bad subject parameters in /tracking/state "
+                                      f"({exc})") from None
     # then replace the files together: all temporaries are written before any rename
     with contextlib.ExitStack() as stack:
         handles = [(stack.enter_context(atomic_text(path)), text) for path, text in texts]
