@@ -139,8 +139,8 @@ def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
                  before_filters):
     """TrackSettings.fit_subject: one filter run over the first n frames, about
     subject_fit_step_s apart (every stride-th frame), with the subject parameters' prior
-    widened to subject_fit_sd and no refinement, its session-wide
-    parameters (``session_wide_params``) read as the subject's measurements
+    widened to subject_fit_sd and no refinement, its session-wide parameters (their
+    median over its frames, as ``session_wide_params``) read as the subject's measurements
     (BodyModel.fitted_subject); ``geom`` is the file's subject's PartGeometry. Returns the
     fitted subject's BodyModel (the sensors' mounting calibration kept) and a PartGeometry
     for it (the feet's radius given or, with fit_foot, fitted again at the start)."""
@@ -149,7 +149,7 @@ def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
     stride = max(1, round(settings.subject_fit_step_s / dt))
     states = _filter(session, loose, model, geom, observer, acc, dt, n, timings, progress,
                      "fit subject", before_filters, stride)[0]
-    fitted = BodyModel(model.fitted_subject(session_wide_params(states)[0, 26:38]))
+    fitted = BodyModel(model.fitted_subject(np.median(states[:, 26:38], axis=0)))
     fitted.mount_R = model.mount_R
     geom = PartGeometry(fitted, session.camera)
     if settings.foot_radius_m is not None:
