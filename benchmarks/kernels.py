@@ -348,11 +348,9 @@ def _track(path, particles, seed, window, record: bool) -> _Recorder:
     from taichitrack.session import Session
 
     rec = _Recorder(window, record)
-    # the subject not fitted: the window's frames are the tracking filter's (a fitting
-    # pass, the same filter on every other frame, would take the first steps)
     with Session.open(path) as s, _instrumented(rec):
-        track_session(s, TrackSettings(particles=particles, seed=seed, subject_fit=False),
-                      progress=False, max_frames=window[1])
+        track_session(s, TrackSettings(particles=particles, seed=seed), progress=False,
+                      max_frames=window[1])
     return rec
 
 
@@ -545,9 +543,7 @@ def render(res: dict) -> str:
     lines = [
         "### Kernels", "",
         f"On inputs recorded from the tracker itself: `track_session` on the same session, "
-        f"{p} particles per part, the subject not fitted (`--no-fit-subject`: the filter "
-        f"that tracks, without the fitting pass before it), with every kernel call of "
-        f"frames {w[0]}–{w[1] - 1} "
+        f"{p} particles per part, with every kernel call of frames {w[0]}–{w[1] - 1} "
         f"({frames} frames) kept (argument copies; the bindings the tracker calls are "
         "wrapped by the benchmark, taichitrack/ is unchanged). *In the tracker*: time inside "
         "each kernel per frame in that run. *Numba* and *oracle*: least time per call on the "

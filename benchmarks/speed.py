@@ -200,8 +200,7 @@ def _first_run_lines(fr: dict, particles: int) -> list:
 
 # -- stages -----------------------------------------------------------------------------------
 #: (label, seconds of a run): track_session's own timers (TrackResult.timings:
-#: "observations", "filter", "init", "refine", "fit subject" and the tracking's
-#: Tracker.timing per-stage "filter: ..." sums,
+#: "observations", "filter", "init", and Tracker.timing's per-stage "filter: ..." sums,
 #: which include the first frame's settling iterations), the rest of the wall time, and
 #: write_tracking timed by the benchmark; they add up to the wall time
 STAGES = (
@@ -213,10 +212,8 @@ STAGES = (
      - t["filter: upper arms and thighs"] - t["filter: forearms and shanks"]),
     ("refinement (judging the fit; refining where it is poor)",
      lambda r, t: t.get("refine", 0.0)),
-    ("fitting the subject (a filter pass over every other frame, observations included)",
-     lambda r, t: t.get("fit subject", 0.0)),
     ("setup and the rest", lambda r, t: r["wall_s"] - t["observations"] - t["filter"]
-     - t["init"] - t.get("refine", 0.0) - t.get("fit subject", 0.0)),
+     - t["init"] - t.get("refine", 0.0)),
     ("writing results", lambda r, t: r["write_s"]),
 )
 #: the observations' own work, on a worker thread one frame ahead of the filters
@@ -269,10 +266,7 @@ def _stage_table(res: dict) -> list[str]:
         "default's check of the filter's fit, window by window (every third frame's "
         "silhouette residuals), and the refinement of the windows it fits poorly (frames "
         "refined at each count: " + ", ".join(str(r.get("refined_frames", "?")) for r in runs)
-        + "); *fitting the subject* is the default's first filter pass, over every other "
-        "frame with the subject parameters' prior widened (TrackSettings.fit_subject), its "
-        "observations, start and filters together (the stage rows above are the tracking's "
-        "alone); *setup and the rest* the "
+        + "); *setup and the rest* the "
         "rest of the wall time (background model fit, accelerometer resampling, smoothing, "
         "joints); *writing results* is `write_tracking`, what `taichitrack track` does "
         "last, timed by the benchmark on a throw-away copy of the session (best of as many "
@@ -290,8 +284,8 @@ def plots(res: dict, report) -> dict:
     fig, ax = P.figure(9.0, 4.2)
     x = np.arange(len(runs))
     bottom = np.zeros(len(runs))
-    colours = ["#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#9467bd",
-               "#7f7f7f", "#d62728"]
+    colours = ["#1f77b4", "#aec7e8", "#ff7f0e", "#ffbb78", "#2ca02c", "#98df8a", "#7f7f7f",
+               "#d62728"]
     for (label, _), colour in zip(STAGES, colours):
         v = np.array([1000 * stages(r)[label] for r in runs])
         ax.bar(x, v, 0.6, bottom=bottom, label=label, color=colour)

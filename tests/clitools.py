@@ -47,3 +47,12 @@ def error_line(result, *needles, code=None) -> str:
         assert str(needle) in lines[0], (needle, lines[0])
     assert out == ""
     return lines[0]
+
+
+def usage_error(result, *needles) -> None:
+    """Click's usage error: exit code 2, ``Error: ...`` naming the problem, no traceback."""
+    assert result.exit_code == 2, result.stderr
+    assert "Traceback" not in result.stdout + result.stderr
+    assert "Error:" in result.stderr
+    for needle in needles:
+        assert needle in result.stderr, (needle, result.stderr)

@@ -20,7 +20,7 @@ import bvh_reader
 import h5py
 import numpy as np
 import pytest
-from clitools import error_line, invoke, ok
+from clitools import error_line, invoke, ok, usage_error
 
 from taichitrack.body.state import JOINTS
 from taichitrack.cli import main
@@ -34,15 +34,6 @@ PARTICLES = "100"
 
 def sha256(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def usage_error(result, *needles) -> None:
-    """Click's usage error: exit code 2, ``Error: ...`` naming the problem, no traceback."""
-    assert result.exit_code == 2, result.stderr
-    assert "Traceback" not in result.stdout + result.stderr
-    assert "Error:" in result.stderr
-    for needle in needles:
-        assert needle in result.stderr, (needle, result.stderr)
 
 
 def recorded(path) -> dict:

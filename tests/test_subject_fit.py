@@ -13,7 +13,7 @@ except ModuleNotFoundError:  # Python < 3.11
 
 import h5py
 import pytest
-from clitools import error_line, invoke, ok
+from clitools import error_line, invoke, ok, usage_error
 
 from taichitrack.body.model import BodyModel
 from taichitrack.body.subject import HARD, Measurements, Subject
@@ -41,14 +41,6 @@ def rough(tmp_path_factory):
     with h5py.File(path, "r+") as f:  # a test's own copy: the file as the user wrote it
         fmt.set_text_attr(f[fmt.SUBJECT], "toml", file.to_toml())
     return path, true
-
-
-def usage_error(result, *needles) -> None:
-    """Click's usage error: exit code 2, ``Error: ...`` naming the problem, no traceback."""
-    assert result.exit_code == 2, result.stderr
-    assert "Traceback" not in result.stdout + result.stderr and "Error:" in result.stderr
-    for needle in needles:
-        assert needle in result.stderr, (needle, result.stderr)
 
 
 def _errors(subject: Subject, true: Subject) -> dict:
@@ -82,10 +74,8 @@ def test_fitted_subject_averages_the_sides_and_keeps_the_drops_positive():
     assert m.shoulder_drop == 1e-3 and m.hip_drop == 1e-3
 
 
-def test_settings_fit_the_subject_when_asked_with_the_camera():
-    assert not TrackSettings().fit_subject and not TrackSettings(method="paper").fit_subject
-    assert TrackSettings(subject_fit=True).fit_subject
-    assert TrackSettings(method="paper", subject_fit=True).fit_subject
+def test_settings_fit_the_subject_only_when_asked_and_with_the_camera():
+    assert not TrackSettings().subject_fit and not TrackSettings(method="paper").subject_fit
     with pytest.raises(ValueError, match="needs the camera"):
         TrackSettings(use_video=False, subject_fit=True)
     for bad in (0.0, 0.6):

@@ -154,14 +154,13 @@ def export(session, csv_out, bvh_out, subject_out):
     An existing output file is replaced atomically, and only once every requested output
     has been produced: a failed export leaves existing files as they were.
     """
-    import numpy as np
-
     from ..atomic import atomic_text
     from ..body.model import BodyModel
     from ..errors import InputError
     from ..export.bvh import write_bvh
     from ..export.csv import write_csv
     from ..session import Session
+    from ..visualise.runs import tracked_subject
 
     asked = [p for p in (csv_out, bvh_out, subject_out) if p]
     if not asked:
@@ -181,8 +180,9 @@ def export(session, csv_out, bvh_out, subject_out):
                                       f"{session})")
         times = s.video_times[: tr["state"].shape[0]]
         model = BodyModel(s.subject)
+        subject = tracked_subject(s, tr) if subject_out else None
     # produce everything in memory first, so that a failure writes nothing anywhere
-    texts = []
+    texts = [(subject_out, subject.to_toml())] if subject_out else []
     if csv_out:
         buf = io.StringIO()
         write_csv(buf, times, tr["state"], tr["joints"], tr["confidence"])
@@ -195,13 +195,6 @@ def export(session, csv_out, bvh_out, subject_out):
         except ValueError as exc:
             raise InputError(session, f"/tracking cannot be exported as BVH ({exc})") from None
         texts.append((bvh_out, buf.getvalue()))
-    if subject_out:
-        params = np.median(tr["state"][:, 26:38], axis=0)  # session-wide: one value each
-        try:
-            texts.append((subject_out, model.fitted_subject(params).to_toml()))
-        except ValueError as exc:  # a measurement out of range: not the tracker's output
-            raise InputError(session, f"bad subject parameters in /tracking/state "
-                                      f"({exc})") from None
     # then replace the files together: all temporaries are written before any rename
     with contextlib.ExitStack() as stack:
         handles = [(stack.enter_context(atomic_text(path)), text) for path, text in texts]

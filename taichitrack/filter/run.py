@@ -48,7 +48,7 @@ class TrackResult:
     #: how far the subject stood turned from facing the camera at the start, deg
     #: (``turn_from_camera`` of the first frame's estimate)
     start_turn_deg: float = 0.0
-    #: the subject fitted to the recording (TrackSettings.fit_subject): its hard
+    #: the subject fitted to the recording (TrackSettings.subject_fit): its hard
     #: measurements those of the result's session-wide subject parameters (which the
     #: tracking refines from where the fitting pass left them); None: not fitted
     subject: Subject | None = None
@@ -66,9 +66,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     timings = {"decode": 0.0, "silhouette": 0.0, "observations": 0.0, "filter": 0.0,
                "init": 0.0}
     model = BodyModel(session.subject)
-    geom = PartGeometry(model, session.camera)
-    if settings.foot_radius_m is not None:
-        geom.set_foot_radius(settings.foot_radius_m)
+    geom = _geometry(model, session.camera, settings)
     vt = session.video_times
     n = vt.size if max_frames is None else min(vt.size, max_frames)
     if n < 3:
@@ -94,7 +92,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         k = max(3, int(round(settings.reference_hold_s / dt)))
         model.mount_R = calibrate_mounting(model.mount_R, acc.f[:k], acc.valid[:k],
                                            acc.sat[:k])
-    if settings.fit_subject:
+    if settings.subject_fit:
         t_f = time.perf_counter()
         model, geom = _fit_subject(session, settings, model, geom, observer, acc, dt, n,
                                    progress, before_filters)
@@ -129,7 +127,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         timings["refine"] = time.perf_counter() - t_r
     joints = model.joints(states)
     # the fitted subject as tracked: the result's session-wide parameters
-    fitted = model.fitted_subject(states[0, 26:38]) if settings.fit_subject else None
+    fitted = model.fitted_subject(states[0, 26:38]) if settings.subject_fit else None
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
                        timings, refined_frames, shadow, turn, fitted)
@@ -137,7 +135,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
 
 def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
                  before_filters):
-    """TrackSettings.fit_subject: one filter run over the first n frames, about
+    """TrackSettings.subject_fit: one filter run over the first n frames, about
     subject_fit_step_s apart (every stride-th frame), with the subject parameters' prior
     widened to subject_fit_sd and no refinement, its session-wide parameters (their
     median over its frames, as ``session_wide_params``) read as the subject's measurements
@@ -151,10 +149,16 @@ def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
                      "fit subject", before_filters, stride)[0]
     fitted = BodyModel(model.fitted_subject(np.median(states[:, 26:38], axis=0)))
     fitted.mount_R = model.mount_R
-    geom = PartGeometry(fitted, session.camera)
+    return fitted, _geometry(fitted, session.camera, settings)
+
+
+def _geometry(model, camera, settings) -> PartGeometry:
+    """The PartGeometry of ``model`` seen by ``camera``, with the feet's radius
+    settings.foot_radius_m where given (else the subject file's, until the start fits it)."""
+    geom = PartGeometry(model, camera)
     if settings.foot_radius_m is not None:
         geom.set_foot_radius(settings.foot_radius_m)
-    return fitted, geom
+    return geom
 
 
 def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc,

@@ -79,7 +79,12 @@ class TrackSettings:
     #: camera, deg (the filter alone breaks there: docs/method.md); 180: never
     refine_turned_deg: float = 25.0
     #: fit the subject's six hard-to-measure measurements to the recording before tracking
-    #: (``fit_subject``; off by default: docs/method.md, "Fitting the subject")
+    #: (filter.run._fit_subject; needs the camera): a filter pass over the session whose
+    #: subject parameters may stray subject_fit_sd from the file's, their median over its
+    #: frames then the measurements the tracking starts from. The reference pose, arms by
+    #: the sides, barely tells the arms' lengths; the motion does. Off by default: it mends
+    #: a rough file, but under a black shadow or with the feet out of the picture the pass
+    #: fits the wrong body (docs/method.md, "Fitting the subject to the recording")
     subject_fit: bool = False
     #: the fitting pass's param_prior: how far its subject parameters may stray from the
     #: subject file's (a standard deviation, as param_prior)
@@ -233,19 +238,6 @@ class TrackSettings:
         """Whether the shadow threshold is chosen from the session's frames (by
         filter.run.track_session, which then fills it in)."""
         return self.shadow_threshold is None and self.method == "default" and self.use_video
-
-    @property
-    def fit_subject(self) -> bool:
-        """Whether the subject is fitted to the recording before tracking (by
-        filter.run.track_session): a filter pass over the whole session whose subject
-        parameters may stray subject_fit_sd from the subject file's, without refinement;
-        its session-wide parameters (the median over the frames) become the subject's hard
-        measurements, which the tracking then starts from. A tape measure leaves them off
-        by up to 10-20 % (docs/subject-file.md), and the start's reference pose, arms by
-        the sides, barely tells the arms' lengths: the motion does. Off by default: it
-        mends a rough file, but under a black shadow or with the feet out of the picture
-        the pass fits the wrong body (docs/method.md)."""
-        return self.use_video and self.subject_fit
 
     @property
     def fit_foot(self) -> bool:

@@ -53,15 +53,10 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
         raise InputError(session.path, "/tracking holds no frames")
     meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
     settings = tr.get("settings", {})
-    subject = session.subject
-    if _fitted(settings):  # the subject as tracked (TrackSettings.fit_subject)
-        from ..body.model import BodyModel
-
-        try:
-            subject = BodyModel(subject).fitted_subject(tr["state"][0, 26:38])
-        except ValueError as exc:  # a measurement out of range: not the tracker's output
-            raise InputError(session.path, f"bad subject parameters in /tracking/state "
-                                           f"({exc})") from None
+    # the subject the tracker had: as tracked where it fitted it (track --fit-subject;
+    # results stored before the option existed name no subject_fit)
+    subject = tracked_subject(session, tr) if settings.get("subject_fit") is True \
+        else session.subject
     foot = _stored_foot_radius(session.path, settings)
     if foot is not None:  # the feet the tracker's silhouette model had (fitted at the start)
         subject = replace(subject, shape=replace(subject.shape, foot_radius=foot))
@@ -69,10 +64,18 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
                tr["confidence"], settings, subject, meta)
 
 
-def _fitted(settings: dict) -> bool:
-    """Whether stored tracking settings fitted the subject to the recording (``track
-    --fit-subject``; results stored before the option existed name no subject_fit)."""
-    return settings.get("subject_fit") is True
+def tracked_subject(session: Session, tracking: dict) -> Subject:
+    """The session's subject with its six hard-to-measure measurements as tracked: those
+    of the session-wide subject parameters of ``tracking`` (``session.tracking``; columns
+    26-37 of its state, the same in every row); InputError where they are no body's."""
+    from ..body.model import BodyModel
+
+    params = np.median(tracking["state"][:, 26:38], axis=0)
+    try:
+        return BodyModel(session.subject).fitted_subject(params)
+    except ValueError as exc:  # a measurement out of range: not the tracker's output
+        raise InputError(session.path, f"bad subject parameters in /tracking/state "
+                                       f"({exc})") from None
 
 
 def _stored_foot_radius(path, settings: dict) -> float | None:
