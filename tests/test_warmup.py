@@ -120,7 +120,7 @@ from taichitrack.filter.settings import TrackSettings
 from taichitrack.session import Session
 with Session.open(sys.argv[1]) as s:
     track_session(s, TrackSettings(particles=20), progress=False, max_frames=4,
-                  before_filters=helper.catch_up)
+                  helper=helper)
 helper.process.wait(timeout=300)
 claims = {f[:-6]: int(open(os.path.join(helper.folder, f)).read())
           for f in os.listdir(helper.folder) if f.endswith(".claim")}
@@ -207,6 +207,32 @@ def test_catch_up_stops_waiting_when_the_helper_is_gone(tmp_path, monkeypatch):
     p.wait()
     warmup.Helper(p, folder).catch_up()
     assert calls == ["d", "c", "a"]
+
+
+def test_the_early_steps_are_taken_before_the_start_and_not_again(tmp_path, monkeypatch):
+    """The start's search needs an EARLY step's kernels before the first frame: the tracker
+    makes it then unless the helper has claimed it (it waits for that one instead), and
+    catch_up leaves it alone."""
+    import threading
+    import time
+
+    calls = []
+    monkeypatch.setattr(warmup, "steps", _fake_steps(calls))
+    monkeypatch.setattr(warmup, "EARLY", ("b", "c"))
+    folder = str(tmp_path)
+    assert warmup.claim(folder, "c")  # the helper is on it: done in 0.3 s
+    threading.Timer(0.3, lambda: warmup.make(folder, "c", lambda: None)).start()
+    helper = warmup.Helper(subprocess.Popen([sys.executable, "-c",
+                                             "import time; time.sleep(60)"]), folder)
+    try:
+        t0 = time.monotonic()
+        helper.take_early()
+        waited = time.monotonic() - t0
+        assert calls == ["b"] and waited >= 0.25
+        helper.catch_up()
+    finally:
+        warmup.stop(helper)
+    assert calls == ["b", "d", "a"]  # e (the refinement's) is the helper's
 
 
 def test_the_helper_skips_what_the_tracker_claimed_and_marks_what_it_made(tmp_path,

@@ -99,7 +99,7 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
             from ..filter.run import track_session
 
             res = track_session(s, settings, progress=not quiet, max_frames=max_frames,
-                                before_filters=helper.catch_up if helper else None)
+                                helper=helper)
         finally:
             warmup.stop(helper)
         mask = first_silhouette(s, res.settings) if settings.use_video else None

@@ -55,11 +55,12 @@ class TrackResult:
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
-                  max_frames: int | None = None, before_filters=None) -> TrackResult:
+                  max_frames: int | None = None, helper=None) -> TrackResult:
     """Run the tracker over an open :class:`~taichitrack.session.reader.Session`.
 
-    before_filters: called (no arguments) once the first frame's start is found, before
-    the filters first run (the cold-start helper's ``warmup.Helper.catch_up``)."""
+    helper: the cold-start helper (``filter.warmup.Helper``) or None: on the first frame,
+    its ``take_early`` is called before the start is searched and its ``catch_up`` once
+    the start is found, before the filters first run."""
     t_start = time.perf_counter()
     # decode, silhouette: the seconds spent on them (on a worker thread, threads.ahead);
     # observations: those the tracking waited for them
@@ -95,14 +96,14 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     if settings.subject_fit:
         t_f = time.perf_counter()
         model, geom = _fit_subject(session, settings, model, geom, observer, acc, dt, n,
-                                   progress, before_filters)
-        before_filters = None
+                                   progress, helper)
+        helper = None
         timings["fit subject"] = time.perf_counter() - t_f
     mode = settings.refine_windows
     starts = settings.starts if mode == "all" else 1
     runs = [_filter(session, replace(settings, seed=settings.seed + k), model, geom, observer,
                     acc, dt, n, timings, progress, "track" if starts == 1 else
-                    f"track {k + 1}/{starts}", before_filters if k == 0 else None)
+                    f"track {k + 1}/{starts}", helper if k == 0 else None)
             for k in range(starts)]
     states, conf, passes, tracker = runs[0]
     if settings.fit_foot:  # the radius every run's start found (the same first frame)
@@ -133,8 +134,7 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
                        timings, refined_frames, shadow, turn, fitted)
 
 
-def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
-                 before_filters):
+def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress, helper):
     """TrackSettings.subject_fit: one filter run over the first n frames, about
     subject_fit_step_s apart (every stride-th frame), with the subject parameters' prior
     widened to subject_fit_sd and no refinement, its session-wide parameters (their
@@ -146,7 +146,7 @@ def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress,
     timings = dict.fromkeys(("decode", "silhouette", "observations", "filter", "init"), 0.0)
     stride = max(1, round(settings.subject_fit_step_s / dt))
     states = _filter(session, loose, model, geom, observer, acc, dt, n, timings, progress,
-                     "fit subject", before_filters, stride)[0]
+                     "fit subject", helper, stride)[0]
     fitted = BodyModel(model.fitted_subject(np.median(states[:, 26:38], axis=0)))
     fitted.mount_R = model.mount_R
     return fitted, _geometry(fitted, session.camera, settings)
@@ -162,10 +162,11 @@ def _geometry(model, camera, settings) -> PartGeometry:
 
 
 def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progress, desc,
-            before_filters=None, stride=1):
+            helper=None, stride=1):
     """One particle-filter run over the first n frames (every stride-th of them, 0 first,
     m = ceil(n / stride) frames): states (m, 38), confidence (m, 9), passes (m,) and the
-    Tracker (its timing). Adds its stage times to ``timings``."""
+    Tracker (its timing). Adds its stage times to ``timings``. helper: the cold-start
+    helper (``track_session``), or None."""
     tracker = Tracker(model, geom, settings, dt * stride)
     row_step = settings.row_step(session.camera.height)
     video = range(0, n, stride)
@@ -202,9 +203,11 @@ def _filter(session, settings, model, geom, observer, acc, dt, n, timings, progr
             fi = FrameInput(sil, centres, acc.f[i], acc.sat[i], acc.sat_value[i], acc.valid[i],
                             extent)
             if j == 0:
+                if helper is not None:
+                    helper.take_early()
                 state0 = _start_state(model, geom, sil, settings)
-                if before_filters is not None:
-                    before_filters()
+                if helper is not None:
+                    helper.catch_up()
                 tracker.start(state0, spread=1.5)
                 tracker.settle(fi, settings.init_iterations)
                 t2b = time.perf_counter()

@@ -14,7 +14,10 @@ The two meet without compiling a kernel twice: the helper's calls are steps that
 process claims before it makes them (a file created exclusively in a folder of their
 own). Just before its first frame the tracker takes the steps the helper has not claimed,
 from the last back (``Helper.catch_up``), and waits for the one the helper is on instead
-of compiling it again; the helper skips what the tracker has claimed.
+of compiling it again; the helper skips what the tracker has claimed. The start's search
+needs one of them earlier (EARLY): the tracker takes or waits for it then
+(``Helper.take_early``), so a helper slowed down by a busy machine does not compile it
+beside the tracker.
 
 The calls use the tracker's own methods (PartGeometry, Tracker) on a default subject, so
 the argument types are the tracker's; tests/test_warmup.py checks that none of these
@@ -57,6 +60,10 @@ LATE = (
     ("taichitrack.refine.residuals", "_cover_distance"),
 )
 
+
+#: the steps whose kernels the tracker calls before its first frame's filters: the start's
+#: search scores whole bodies (filter.init), the limbs' shapes among them
+EARLY = ("_limb_into",)
 
 #: LATE kernels in modules that declare no ``eager`` kernel (taichitrack.jit), the ones
 #: ``cold`` looks at: importing such a module compiles nothing, where importing one with
@@ -101,17 +108,34 @@ class Helper:
     def __init__(self, process: subprocess.Popen, folder: str):
         self.process = process
         self.folder = folder
+        self._steps = None
+
+    def take_early(self) -> None:
+        """In the tracker, before the first frame's start is searched: the EARLY steps,
+        each made here unless the helper has claimed it, else waited for."""
+        for name, call in self._all():
+            if name in EARLY:
+                self._take(name, call)
 
     def catch_up(self) -> None:
         """In the tracker, just before its first frame: the first frame's steps (all but
         the refinement's last) from the last back, each made here unless the helper has
         claimed it, waiting for the one the helper is on (then Numba loads what the
         helper made from its cache)."""
-        for name, call in reversed(steps()[:-1]):
-            if claim(self.folder, name):
-                make(self.folder, name, call)
-            else:
-                self._wait(name)
+        for name, call in reversed(self._all()[:-1]):
+            if name not in EARLY:
+                self._take(name, call)
+
+    def _all(self) -> list:
+        if self._steps is None:
+            self._steps = steps()
+        return self._steps
+
+    def _take(self, name: str, call) -> None:
+        if claim(self.folder, name):
+            make(self.folder, name, call)
+        else:
+            self._wait(name)
 
     def _wait(self, name: str) -> None:
         until = time.monotonic() + self.WAIT_S
