@@ -74,7 +74,7 @@ def _span_subset(args, idx, threads: bool):
             np.ascontiguousarray(ra[:, idx]), np.ascontiguousarray(rb[:, idx]), rnd, prefix,
             row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift,
             np.zeros_like(cells), np.zeros((len(idx), 3)), args[13],
-            np.zeros((0, 1, 1), np.uint64), np.empty((7, 4)))
+            np.zeros((0, 1, 1), np.uint64))
 
 
 def _oracles(nv):

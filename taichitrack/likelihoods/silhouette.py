@@ -38,37 +38,22 @@ def _project(points, R_cw, t_cw, K, uv, z):
 
 
 @njit(**INLINE)
-def _edges(qx, qy, ylo, yhi, x0, y0, sl):
-    """Scan-line form of a quad's edges (corners qx, qy (4,) px): each edge e spans rows
-    ylo[e]..yhi[e] and crosses row y at x0[e] + (y - y0[e]) * sl[e]; horizontal edges get
-    an empty range (their end points belong to the neighbouring edges)."""
-    for e in range(4):
-        xa, ya = qx[e], qy[e]
-        xb, yb = qx[(e + 1) % 4], qy[(e + 1) % 4]
-        x0[e], y0[e] = xa, ya
-        if ya == yb:
-            ylo[e], yhi[e], sl[e] = 1.0, -1.0, 0.0
-        else:
-            ylo[e] = yb if yb < ya else ya  # min and max (taichitrack.jit)
-            yhi[e] = yb if yb > ya else ya
-            sl[e] = (xb - xa) / (yb - ya)
+def _edge(xa, ya, xb, yb):
+    """Scan-line form of the edge from (xa, ya) to (xb, yb), px: it spans rows ylo..yhi
+    and crosses row y at x0 + (y - y0) * sl; a horizontal edge gets an empty range (its
+    end points belong to the neighbouring edges). Returns (ylo, yhi, x0, y0, sl)."""
+    if ya == yb:
+        return 1.0, -1.0, xa, ya, 0.0
+    return (yb if yb < ya else ya), (yb if yb > ya else ya), xa, ya, (xb - xa) / (yb - ya)
 
 
 @njit(**INLINE)
-def _span(y, ylo, yhi, x0, y0, sl, rnd, ax, ay, r0, bx, by, r1):
-    """Row section [lo, hi] of one primitive on the horizontal line at height y (px): the
-    hull of the sections of its quad (edges from ``_edges``) and, with round ends, of its
-    end discs. lo > hi when the line misses it."""
-    lo = np.inf
-    hi = -np.inf
-    for e in range(4):
-        if ylo[e] <= y <= yhi[e]:
-            x = x0[e] + (y - y0[e]) * sl[e]
-            lo = x if x < lo else lo  # min(lo, x), max(hi, x) (taichitrack.jit)
-            hi = x if x > hi else hi
-    if rnd:
-        lo, hi = _with_disc(y, ax, ay, r0, lo, hi)
-        lo, hi = _with_disc(y, bx, by, r1, lo, hi)
+def _cross(y, ylo, yhi, x0, y0, sl, lo, hi):
+    """[lo, hi] widened by where the edge (``_edge``) crosses row y, if it does."""
+    if ylo <= y <= yhi:
+        x = x0 + (y - y0) * sl
+        lo = x if x < lo else lo  # min(lo, x), max(hi, x) (taichitrack.jit)
+        hi = x if x > hi else hi
     return lo, hi
 
 
@@ -134,9 +119,9 @@ def claim_bits(cells: np.ndarray) -> np.ndarray:
     return packed.view("<u8").astype(np.uint64, copy=False)
 
 
-@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3, C2))
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, cells, out, censor, kept, work):
+                cell_shift, cells, out, censor, kept):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -177,7 +162,6 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             Wc too); of shape (0, ...): not kept. Not checked (a raise in the kernel
             costs 0.2 s of its compile): the only caller, ``SilhouetteScorer.cells``,
             makes it.
-        work: (7, 4) float64 scratch, C-contiguous.
     """
     P, n = ra.shape
     keep = kept.shape[0] > 0
@@ -198,7 +182,6 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         step = cs
         while row_step % step != 0:
             step //= 2
-    qx, qy, ylo, yhi, ex, ey, sl = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     for i in range(n):
         cy_lo = Hc  # the cell rows this particle covers: cy_lo..cy_hi
         cy_hi = -1
@@ -218,19 +201,24 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 nx, ny = -dy / L, dx / L
             else:
                 nx, ny = 0.0, 1.0
-            qx[0], qy[0] = ax + nx * r0, ay + ny * r0
-            qx[1], qy[1] = bx + nx * r1, by + ny * r1
-            qx[2], qy[2] = bx - nx * r1, by - ny * r1
-            qx[3], qy[3] = ax - nx * r0, ay - ny * r0
-            _edges(qx, qy, ylo, yhi, ex, ey, sl)
-            if rnd:  # the end edges are diameters of the end discs: inside them
-                ylo[1], yhi[1], ylo[3], yhi[3] = 1.0, -1.0, 1.0, -1.0
+            qx0, qy0 = ax + nx * r0, ay + ny * r0
+            qx1, qy1 = bx + nx * r1, by + ny * r1
+            qx2, qy2 = bx - nx * r1, by - ny * r1
+            qx3, qy3 = ax - nx * r0, ay - ny * r0
+            # the quad's edges 0-3 in scan-line form (``_edge``); with round ends, the end
+            # edges (1 and 3) are diameters of the end discs: inside them, left out
+            l0, h0, x00, y00, s0 = _edge(qx0, qy0, qx1, qy1)
+            l1, h1, x01, y01, s1 = _edge(qx1, qy1, qx2, qy2)
+            l2, h2, x02, y02, s2 = _edge(qx2, qy2, qx3, qy3)
+            l3, h3, x03, y03, s3 = _edge(qx3, qy3, qx0, qy0)
+            if rnd:
+                l1, h1, l3, h3 = 1.0, -1.0, 1.0, -1.0
             # min(min(q0, q1), min(q2, q3)) and the max alike, written out (taichitrack.jit)
-            lo01 = qy[1] if qy[1] < qy[0] else qy[0]
-            lo23 = qy[3] if qy[3] < qy[2] else qy[2]
+            lo01 = qy1 if qy1 < qy0 else qy0
+            lo23 = qy3 if qy3 < qy2 else qy2
             ymin = lo23 if lo23 < lo01 else lo01
-            hi01 = qy[1] if qy[1] > qy[0] else qy[0]
-            hi23 = qy[3] if qy[3] > qy[2] else qy[2]
+            hi01 = qy1 if qy1 > qy0 else qy0
+            hi23 = qy3 if qy3 > qy2 else qy2
             ymax = hi23 if hi23 > hi01 else hi01
             if rnd:
                 ymin = ay - r0 if ay - r0 < ymin else ymin
@@ -247,8 +235,18 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 counted = step == row_step or (y - off) % row_step == 0
                 centres = cover and ((y - half) & (cs - 1)) == 0
                 if counted or centres:
-                    lo, hi = _span(float(y), ylo, yhi, ex, ey, sl, rnd, ax, ay, r0, bx, by,
-                                   r1)
+                    # the row's section [lo, hi]: the hull of the quad's and, with round
+                    # ends, the end discs' sections (lo > hi: the row misses it)
+                    fy = float(y)
+                    lo, hi = _cross(fy, l0, h0, x00, y00, s0, np.inf, -np.inf)
+                    if not rnd:
+                        lo, hi = _cross(fy, l1, h1, x01, y01, s1, lo, hi)
+                    lo, hi = _cross(fy, l2, h2, x02, y02, s2, lo, hi)
+                    if not rnd:
+                        lo, hi = _cross(fy, l3, h3, x03, y03, s3, lo, hi)
+                    if rnd:
+                        lo, hi = _with_disc(fy, ax, ay, r0, lo, hi)
+                        lo, hi = _with_disc(fy, bx, by, r1, lo, hi)
                     x0 = np.int64(np.ceil(lo))
                     x1 = np.int64(np.floor(hi))
                     if counted and x1 >= x0:
@@ -310,10 +308,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
 
 
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                        cell_shift, cells, out, censor, work):
+                        cell_shift, cells, out, censor):
     """``_span_score`` over contiguous slices of the particles side by side
-    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, and
-    work (T, 7, 4) float64, slice k using cells[k] and work[k]. The slices are of about
+    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, slice
+    k using cells[k]. The slices are of about
     equal work: each particle's is taken as the rows its primitives span (the four limbs'
     particles side by side: the legs' cost half as much again as the arms'). Every
     particle's result is that of the serial kernel on all of them, whatever the number of
@@ -321,7 +319,7 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, clai
     def part(k, i0, i1):
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
                     row_step, claims, claim_of[i0:i1], cover, cell_shift, cells[k], out[i0:i1],
-                    censor, _NOT_KEPT, work[k])
+                    censor, _NOT_KEPT)
 
     rows = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
     threads.split(ra.shape[1], part, _THREADED_FROM // 2, cells.shape[0], rows)
@@ -403,8 +401,6 @@ class SilhouetteScorer:
         #: (T, Hc, NW) uint64 the kernels' scratch bit rows, one per thread, all 0
         nw = -(-wc // 64)
         self.scratch = np.zeros((threads.count(), hc, nw), np.uint64)
-        #: (T, 7, 4) float64 the kernels' other scratch, one per thread
-        self.work = np.empty((threads.count(), 7, 4))
         #: (1, Hc, NW) every bit set: the claims where none are read (no coverage) or only
         #: the covered bits are (``cells``); made on the observations' worker thread, so
         #: with one NumPy call
@@ -433,7 +429,7 @@ class SilhouetteScorer:
                     shapes.b[slots, :1].transpose(1, 0, 2), shapes.ra[slots, :1].T,
                     shapes.rb[slots, :1].T, ends, self.prefix, 1, self._ones,
                     np.zeros(k, np.int64), True, self.shift, self.scratch[0], np.zeros((k, 3)),
-                    False, kept, self.work[0])
+                    False, kept)
 
     def score(self, shapes, claims: np.ndarray | None = None,
               claim_of: np.ndarray | None = None) -> np.ndarray:
@@ -462,9 +458,9 @@ class SilhouetteScorer:
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
         if n >= _THREADED_FROM and self.scratch.shape[0] > 1:
-            _span_score_threads(*args, self.scratch, out, self.censor, self.work)
+            _span_score_threads(*args, self.scratch, out, self.censor)
         else:
-            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT, self.work[0])
+            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT)
         return out
 
 
