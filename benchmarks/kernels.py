@@ -68,13 +68,14 @@ def _span_args(args):
 def _span_subset(args, idx, threads: bool):
     """The call restricted to hypotheses ``idx`` (the serial kernel's argument list)."""
     a, b, ra, rb, rnd, prefix, row_step, claims, claim_of, cover, shift, cells, out = args[:13]
+    rows = args[-1]
     if threads:
-        cells = cells[0]
+        cells, rows = cells[0], rows[0]
     return (np.ascontiguousarray(a[:, idx]), np.ascontiguousarray(b[:, idx]),
             np.ascontiguousarray(ra[:, idx]), np.ascontiguousarray(rb[:, idx]), rnd, prefix,
             row_step, claims, np.ascontiguousarray(claim_of[idx]), cover, shift,
             np.zeros_like(cells), np.zeros((len(idx), 3)), args[13],
-            np.zeros((0, 1, 1), np.uint64))
+            np.zeros((0, 1, 1), np.uint64), np.zeros_like(rows))
 
 
 def _oracles(nv):

@@ -49,7 +49,7 @@ F1, F2, F3, F4 = (_t.Array(_t.float64, d, "A") for d in (1, 2, 3, 4))
 C1, C2 = (_t.Array(_t.float64, d, "C") for d in (1, 2))
 B1 = _t.Array(_t.boolean, 1, "C")
 I4_2 = _t.Array(_t.int32, 2, "C")
-I8_1 = _t.Array(_t.int64, 1, "C")
+I8_1, I8_2 = _t.Array(_t.int64, 1, "C"), _t.Array(_t.int64, 2, "C")
 #: U8: uint64 (the span scorer's cells, as bit rows)
 U8_2, U8_3 = _t.Array(_t.uint64, 2, "C"), _t.Array(_t.uint64, 3, "C")
 f8, i8, b1 = _t.float64, _t.int64, _t.boolean

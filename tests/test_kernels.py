@@ -1,5 +1,7 @@
 """Every Numba kernel against its plain NumPy twin (tests/naive.py)."""
 
+import itertools
+
 import naive
 import numpy as np
 import pytest
@@ -37,6 +39,7 @@ from taichitrack.likelihoods.silhouette import (
 
 ZERO = np.zeros(1, np.int64)  # the claim group of a single hypothesis
 NOT_KEPT = np.zeros((0, 1, 1), np.uint64)  # no particle's cells kept
+ROWS = np.zeros((2, 64), np.int64)  # the span scorer's rows' sections, 64 rows at a time
 
 
 @pytest.fixture
@@ -185,13 +188,14 @@ def _random_primitives(rng, height, P, n, lo, hi, spread, width=80):
 
 
 def _span_score_matches_naive(a, b, ra, rb, rnd, mask, claims, claim_of, cases, censor):
-    """The kernel against its naive twin for each (row_step, cover) of ``cases``."""
+    """The kernel against its naive twin for each (row_step, cover) of ``cases``, its rows'
+    sections made 1, 5 and 64 rows at a time (a primitive's rows in several chunks)."""
     n, bits = ra.shape[1], claim_bits(claims)
-    for row_step, cover in cases:
+    for (row_step, cover), chunk in itertools.product(cases, (1, 5, 64)):
         got, want = np.zeros((n, 3)), np.zeros((n, 3))
         scratch = np.zeros(bits.shape[1:], np.uint64)
         _span_score(a, b, ra, rb, rnd, row_prefix(mask), row_step, bits, claim_of, cover,
-                    2, scratch, got, censor, NOT_KEPT)
+                    2, scratch, got, censor, NOT_KEPT, np.zeros((2, chunk), np.int64))
         naive.span_score(a, b, ra, rb, rnd, mask, row_step, claims, claim_of, cover, 2, want,
                          censor=censor)
         np.testing.assert_allclose(got, want)
@@ -231,7 +235,7 @@ def test_span_score_counts_cells_across_words(rng, width):
     wc = claims.shape[2]
     _span_score(a[:1, :1], b[:1, :1], ra[:1, :1], rb[:1, :1], rnd[:1], row_prefix(mask), 1,
                 claim_bits(whole), ZERO, True, 2, np.zeros((10, -(-wc // 64)), np.uint64), out,
-                False, NOT_KEPT)
+                False, NOT_KEPT, ROWS)
     assert out[0, 2] == 3 * wc  # the cell rows of centres 18, 22, 26, every column
 
 
@@ -251,7 +255,7 @@ def test_span_score_keeps_each_particles_cells(rng):
     scratch = np.zeros(bits.shape[1:], np.uint64)
     got, want = np.zeros((12, 3)), np.zeros((12, 3))
     _span_score(a, b, ra, rb, rnd, row_prefix(mask), 2, bits, claim_of, True, 2, scratch,
-                got, False, kept)
+                got, False, kept, ROWS)
     naive.span_score(a, b, ra, rb, rnd, mask, 2, claims, claim_of, True, 2, want)
     np.testing.assert_allclose(got, want)
     assert not scratch.any()
@@ -303,10 +307,10 @@ def test_span_score_censored_border(rng, height):
            np.array([[3.0]]), np.array([[3.0]]), np.array([True]))
     bits = claim_bits(claims[:1])
     _span_score(*seg, row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
-                out, True, NOT_KEPT)
+                out, True, NOT_KEPT, ROWS)
     below = np.zeros((1, 3))
     _span_score(*seg, row_prefix(mask), 1, bits, ZERO, False, 2, np.zeros((hc, 1), np.uint64),
-                below, False, NOT_KEPT)
+                below, False, NOT_KEPT, ROWS)
     assert out[0, 1] == below[0, 1] and out[0, 0] < below[0, 0]
 
 
@@ -323,13 +327,14 @@ def test_span_score_threads_match_the_serial_kernel(rng):
     want = np.zeros((n, 3))
     bits = claim_bits(claims)
     _span_score(a, b, ra, rb, rnd, row_prefix(mask), 2, bits, claim_of, True, 2,
-                np.zeros((15, 1), np.uint64), want, False, NOT_KEPT)
+                np.zeros((15, 1), np.uint64), want, False, NOT_KEPT, ROWS)
     for n_threads, n_scratch in ((1, 1), (2, 2), (3, 3), (7, 7), (3, 2)):
         got = np.zeros((n, 3))
         scratch = np.zeros((n_scratch, 15, 1), np.uint64)
         with threads.using(n_threads):
             _span_score_threads(a, b, ra, rb, rnd, row_prefix(mask), 2, bits, claim_of,
-                                True, 2, scratch, got, False)
+                                True, 2, scratch, got, False,
+                                np.zeros((n_scratch, 2, 64), np.int64))
         np.testing.assert_array_equal(got, want)
         assert not scratch.any()
 
@@ -345,7 +350,7 @@ def test_span_score_counts_pixels_and_cells():
             np.array([[5.0]]), np.array([False]))
     out = np.zeros((1, 3))
     kept = np.zeros((1, 12, 1), np.uint64)
-    _span_score(*quad, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, kept)
+    _span_score(*quad, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, kept, ROWS)
     assert out[0, 0] == 0 and out[0, 1] == 21 * 11
     # cell centres at 4k + 2: x in 10..26 (5 columns), y in 18..22 (2 rows) -> 10 cells
     assert out[0, 2] == sum(_popcount(w) for w in kept[0, :, 0]) == 10  # the kept cells
@@ -353,14 +358,15 @@ def test_span_score_counts_pixels_and_cells():
     twice = tuple(np.concatenate([q, q]) for q in quad)
     out2 = np.zeros((1, 3))
     _span_score(*twice, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out2, False,
-                NOT_KEPT)
+                NOT_KEPT, ROWS)
     assert out2[0, 2] == out[0, 2] and out2[0, 1] == 2 * out[0, 1]
     mask[:, 18:] = 0  # the right half (11 of its 21 columns) now outside
     out = np.zeros((1, 3))
-    _span_score(*quad, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, NOT_KEPT)
+    _span_score(*quad, row_prefix(mask), 1, claim, ZERO, True, 2, cells, out, False, NOT_KEPT, ROWS)
     assert out[0, 0] == 11 * 11
     out = np.zeros((1, 3))  # rows 0 mod 2 (cells of 4 px): 5 of its rows 15..25: 16, ..., 24
-    _span_score(*quad, row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, NOT_KEPT)
+    _span_score(*quad, row_prefix(mask), 2, claim, ZERO, False, 2, cells, out, False, NOT_KEPT,
+                ROWS)
     assert out[0, 1] == 21 * 5
 
 
@@ -380,7 +386,7 @@ def test_span_score_counts_the_pixels_of_a_rotated_capsule(rng):
             out = np.zeros((1, 3))
             _span_score((c - d)[None, None], (c + d)[None, None], np.array([[r]]),
                         np.array([[r]]), np.array([True]), row_prefix(mask), 1, claim,
-                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, NOT_KEPT)
+                        ZERO, False, 2, np.zeros((50, 1), np.uint64), out, False, NOT_KEPT, ROWS)
             q = pix - (c - d)
             t = np.clip(q @ (2 * d) / max(4 * d @ d, 1e-12), 0, 1)
             want = (np.linalg.norm(q - t[..., None] * (2 * d), axis=-1) <= r).sum()

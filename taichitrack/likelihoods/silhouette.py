@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from .. import threads
-from ..jit import B1, C2, F2, F3, I4_2, I8_1, INLINE, JIT, U8_2, U8_3, b1, eager, i8
+from ..jit import B1, C2, F2, F3, I4_2, I8_1, I8_2, INLINE, JIT, U8_2, U8_3, b1, eager, i8
 
 
 @njit(**JIT)
@@ -49,12 +49,35 @@ def _edge(xa, ya, xb, yb):
 
 @njit(**INLINE)
 def _cross(y, ylo, yhi, x0, y0, sl, lo, hi):
-    """[lo, hi] widened by where the edge (``_edge``) crosses row y, if it does."""
-    if ylo <= y <= yhi:
-        x = x0 + (y - y0) * sl
-        lo = x if x < lo else lo  # min(lo, x), max(hi, x) (taichitrack.jit)
-        hi = x if x > hi else hi
-    return lo, hi
+    """[lo, hi] widened by where the edge (``_edge``) crosses row y, if it does (without a
+    branch: the row loops it is in are vectorised)."""
+    x = x0 + (y - y0) * sl
+    on = (ylo <= y) & (y <= yhi)
+    return (x if on & (x < lo) else lo), (x if on & (x > hi) else hi)
+
+
+@njit(**INLINE)
+def _with_disc_at(y, rnd, cx, cy, r, lo, hi):
+    """``_with_disc`` when rnd, else [lo, hi] as it is, without a branch."""
+    d = y - cy
+    h2 = r * r - d * d
+    h = np.sqrt(h2 if h2 > 0.0 else 0.0)
+    on = rnd & (h2 >= 0.0)
+    return (cx - h if on & (cx - h < lo) else lo), (cx + h if on & (cx + h > hi) else hi)
+
+
+@njit(**INLINE)
+def _section(y, e0, e1, e2, e3, rnd, ax, ay, r0, bx, by, r1):
+    """The pixels x0..x1 (int64; x0 > x1: none) whose centres lie on row y's section of a
+    primitive: the hull of its quad's edges e0..e3 (each ``_edge``'s tuple; a round-ended
+    one's end edges empty) and, with round ends (rnd), its end discs' sections."""
+    lo, hi = _cross(y, e0[0], e0[1], e0[2], e0[3], e0[4], np.inf, -np.inf)
+    lo, hi = _cross(y, e1[0], e1[1], e1[2], e1[3], e1[4], lo, hi)
+    lo, hi = _cross(y, e2[0], e2[1], e2[2], e2[3], e2[4], lo, hi)
+    lo, hi = _cross(y, e3[0], e3[1], e3[2], e3[3], e3[4], lo, hi)
+    lo, hi = _with_disc_at(y, rnd, ax, ay, r0, lo, hi)
+    lo, hi = _with_disc_at(y, rnd, bx, by, r1, lo, hi)
+    return np.int64(np.ceil(lo)), np.int64(np.floor(hi))
 
 
 @njit(**INLINE)
@@ -119,9 +142,9 @@ def claim_bits(cells: np.ndarray) -> np.ndarray:
     return packed.view("<u8").astype(np.uint64, copy=False)
 
 
-@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3))
+@eager((F3, F3, F2, F2, B1, I4_2, i8, U8_3, I8_1, b1, i8, U8_2, C2, b1, U8_3, I8_2))
 def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                cell_shift, cells, out, censor, kept):
+                cell_shift, cells, out, censor, kept, rows):
     """Score every particle's 2-D primitives by row spans, for both silhouette terms.
 
     A primitive is the quad with corners a +- n ra, b +- n rb (n the unit normal of b - a)
@@ -162,6 +185,8 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             Wc too); of shape (0, ...): not kept. Not checked (a raise in the kernel
             costs 0.2 s of its compile): the only caller, ``SilhouetteScorer.cells``,
             makes it.
+        rows: (2, K) int64 scratch, C-contiguous: the sections (first and last pixel) of
+            up to K rows at a time (``ROW_CHUNK``).
     """
     P, n = ra.shape
     keep = kept.shape[0] > 0
@@ -182,6 +207,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
         step = cs
         while row_step % step != 0:
             step //= 2
+    chunk = rows.shape[1]
     for i in range(n):
         cy_lo = Hc  # the cell rows this particle covers: cy_lo..cy_hi
         cy_hi = -1
@@ -207,12 +233,13 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             qx3, qy3 = ax - nx * r0, ay - ny * r0
             # the quad's edges 0-3 in scan-line form (``_edge``); with round ends, the end
             # edges (1 and 3) are diameters of the end discs: inside them, left out
-            l0, h0, x00, y00, s0 = _edge(qx0, qy0, qx1, qy1)
-            l1, h1, x01, y01, s1 = _edge(qx1, qy1, qx2, qy2)
-            l2, h2, x02, y02, s2 = _edge(qx2, qy2, qx3, qy3)
-            l3, h3, x03, y03, s3 = _edge(qx3, qy3, qx0, qy0)
+            e0 = _edge(qx0, qy0, qx1, qy1)
+            e1 = _edge(qx1, qy1, qx2, qy2)
+            e2 = _edge(qx2, qy2, qx3, qy3)
+            e3 = _edge(qx3, qy3, qx0, qy0)
             if rnd:
-                l1, h1, l3, h3 = 1.0, -1.0, 1.0, -1.0
+                e1 = (1.0, -1.0, 0.0, 0.0, 0.0)
+                e3 = e1
             # min(min(q0, q1), min(q2, q3)) and the max alike, written out (taichitrack.jit)
             lo01 = qy1 if qy1 < qy0 else qy0
             lo23 = qy3 if qy3 < qy2 else qy2
@@ -232,29 +259,24 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             y += (half - y) % step
             ylast = np.int64(np.floor(ymax))
             while y <= ylast:
-                counted = step == row_step or (y - off) % row_step == 0
-                centres = cover and ((y - half) & (cs - 1)) == 0
-                if counted or centres:
-                    # the row's section [lo, hi]: the hull of the quad's and, with round
-                    # ends, the end discs' sections (lo > hi: the row misses it)
-                    fy = float(y)
-                    lo, hi = _cross(fy, l0, h0, x00, y00, s0, np.inf, -np.inf)
-                    if not rnd:
-                        lo, hi = _cross(fy, l1, h1, x01, y01, s1, lo, hi)
-                    lo, hi = _cross(fy, l2, h2, x02, y02, s2, lo, hi)
-                    if not rnd:
-                        lo, hi = _cross(fy, l3, h3, x03, y03, s3, lo, hi)
-                    if rnd:
-                        lo, hi = _with_disc(fy, ax, ay, r0, lo, hi)
-                        lo, hi = _with_disc(fy, bx, by, r1, lo, hi)
-                    x0 = np.int64(np.ceil(lo))
-                    x1 = np.int64(np.floor(hi))
+                # the sections of the next rows visited, up to a chunk of them, in a loop
+                # without a branch (vectorised); then what each row counts
+                m = (ylast - y) // step + 1
+                m = m if m < chunk else chunk
+                for k in range(m):
+                    rows[0, k], rows[1, k] = _section(float(y + k * step), e0, e1, e2, e3, rnd,
+                                                      ax, ay, r0, bx, by, r1)
+                for k in range(m):
+                    yk = y + k * step
+                    x0, x1 = rows[0, k], rows[1, k]
+                    counted = step == row_step or (yk - off) % row_step == 0
+                    centres = cover and ((yk - half) & (cs - 1)) == 0
                     if counted and x1 >= x0:
-                        k = x1 - x0 + 1
-                        cnt += k
-                        yy = _clamp(y, 0, H - 1) if censor else y
+                        npx = x1 - x0 + 1
+                        cnt += npx
+                        yy = _clamp(yk, 0, H - 1) if censor else yk
                         if yy < 0 or yy >= H:
-                            bad += k
+                            bad += npx
                         else:
                             c0 = x0 if x0 > 0 else 0
                             c1 = x1 if x1 < W - 1 else W - 1
@@ -266,10 +288,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                                 if x1 >= W:
                                     inside += ((x1 - (x0 if x0 > W else W) + 1)
                                                * (prefix[yy, W] - prefix[yy, W - 1]))
-                            bad += k - inside
+                            bad += npx - inside
                     # a cell centre is a pixel: the row's pixels x0..x1 hold the centres
                     # cx * cs + half of cells -((half - x0) // cs) .. (x1 - half) // cs
-                    cy = (y - half) >> cell_shift
+                    cy = (yk - half) >> cell_shift
                     if centres and x1 >= x0 and 0 <= cy < Hc:
                         cx0 = -((half - x0) >> cell_shift)
                         cx1 = (x1 - half) >> cell_shift
@@ -279,7 +301,7 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                             _set_cells(cells, cy, cx0, cx1)
                             cy_lo = cy if cy < cy_lo else cy_lo
                             cy_hi = cy if cy > cy_hi else cy_hi
-                y += step
+                y += m * step
             if cnt == 0:  # smaller than one pixel row: test the pixel at its centre
                 ix = np.int64(np.floor(ax + 0.5 * dx + 0.5))
                 iy = np.int64(np.floor(ay + 0.5 * dy + 0.5))
@@ -308,10 +330,10 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
 
 
 def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, cover,
-                        cell_shift, cells, out, censor):
+                        cell_shift, cells, out, censor, rows):
     """``_span_score`` over contiguous slices of the particles side by side
-    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, slice
-    k using cells[k]. The slices are of about
+    (taichitrack.threads), at most one per scratch: cells (T, Hc, NW) uint64, all 0, and
+    rows (T, 2, K) int64, slice k using cells[k] and rows[k]. The slices are of about
     equal work: each particle's is taken as the rows its primitives span (the four limbs'
     particles side by side: the legs' cost half as much again as the arms'). Every
     particle's result is that of the serial kernel on all of them, whatever the number of
@@ -319,10 +341,10 @@ def _span_score_threads(a, b, ra, rb, round_ends, prefix, row_step, claims, clai
     def part(k, i0, i1):
         _span_score(a[:, i0:i1], b[:, i0:i1], ra[:, i0:i1], rb[:, i0:i1], round_ends, prefix,
                     row_step, claims, claim_of[i0:i1], cover, cell_shift, cells[k], out[i0:i1],
-                    censor, _NOT_KEPT)
+                    censor, _NOT_KEPT, rows[k])
 
-    rows = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
-    threads.split(ra.shape[1], part, _THREADED_FROM // 2, cells.shape[0], rows)
+    spans = (np.abs(a[:, :, 1] - b[:, :, 1]) + ra + rb).sum(axis=0)
+    threads.split(ra.shape[1], part, _THREADED_FROM // 2, cells.shape[0], spans)
 
 
 @njit(**JIT)
@@ -401,6 +423,8 @@ class SilhouetteScorer:
         #: (T, Hc, NW) uint64 the kernels' scratch bit rows, one per thread, all 0
         nw = -(-wc // 64)
         self.scratch = np.zeros((threads.count(), hc, nw), np.uint64)
+        #: (T, 2, ROW_CHUNK) int64 the kernels' rows' sections, one per thread
+        self.rows = np.empty((threads.count(), 2, ROW_CHUNK), np.int64)
         #: (1, Hc, NW) every bit set: the claims where none are read (no coverage) or only
         #: the covered bits are (``cells``); made on the observations' worker thread, so
         #: with one NumPy call
@@ -429,7 +453,7 @@ class SilhouetteScorer:
                     shapes.b[slots, :1].transpose(1, 0, 2), shapes.ra[slots, :1].T,
                     shapes.rb[slots, :1].T, ends, self.prefix, 1, self._ones,
                     np.zeros(k, np.int64), True, self.shift, self.scratch[0], np.zeros((k, 3)),
-                    False, kept)
+                    False, kept, self.rows[0])
 
     def score(self, shapes, claims: np.ndarray | None = None,
               claim_of: np.ndarray | None = None) -> np.ndarray:
@@ -458,12 +482,15 @@ class SilhouetteScorer:
         args = (shapes.a, shapes.b, shapes.ra, shapes.rb, shapes.round_ends, self.prefix,
                 self.row_step, claims, claim_of, cover, self.shift)
         if n >= _THREADED_FROM and self.scratch.shape[0] > 1:
-            _span_score_threads(*args, self.scratch, out, self.censor)
+            _span_score_threads(*args, self.scratch, out, self.censor, self.rows)
         else:
-            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT)
+            _span_score(*args, self.scratch[0], out, self.censor, _NOT_KEPT, self.rows[0])
         return out
 
 
+#: rows whose sections ``_span_score`` computes at a time, in one vectorised loop (a
+#: primitive's rows visited: 10-30 at 320x240)
+ROW_CHUNK = 64
 #: ``_span_score``'s kept cells when none are kept
 _NOT_KEPT = np.zeros((0, 1, 1), np.uint64)
 #: round_ends of one round-ended or flat-ended primitive (``SilhouetteScorer.cells``)
