@@ -52,6 +52,7 @@ def test_a_soft_shadow_keeps_the_background_models_threshold(scene):
     check = shadow.choose_dark_threshold(model, frames_with(bg, 0.25))
     assert check.threshold == BackgroundSettings().dark_threshold
     assert not check.lowered and check.tried[0][1] < shadow.PILE_UP
+    assert not check.unresolved
 
 
 def test_a_lamps_deep_shadow_lowers_the_threshold_until_it_is_background(scene):
@@ -60,6 +61,7 @@ def test_a_lamps_deep_shadow_lowers_the_threshold_until_it_is_background(scene):
     check = shadow.choose_dark_threshold(model, frames)
     assert check.lowered and check.threshold < model.settings.dark_threshold
     assert check.tried[0][1] > shadow.PILE_UP >= check.tried[-1][1]
+    assert not check.unresolved  # the chosen threshold takes it out
     chosen = model.with_dark_threshold(check.threshold)
     # by the model's own threshold the shadow's core along the subject's edge is taken for
     # the subject; by the chosen one it is background, and the subject is whole
@@ -72,6 +74,7 @@ def test_a_black_shadow_lowers_it_to_the_floor_and_no_further(scene):
     bg, model = scene
     check = shadow.choose_dark_threshold(model, frames_with(bg, 1.0))
     assert check.threshold == pytest.approx(shadow.FLOOR)
+    assert check.unresolved  # the floor lets it through: it still piles up there
     steps = [t for t, _ in check.tried]
     assert steps == pytest.approx(np.arange(0.55, shadow.FLOOR - 1e-9, -shadow.STEP))
 

@@ -189,3 +189,61 @@ def test_fit_subject_and_export_refuse_what_they_cannot_do(rough, tmp_path):
     usage_error(invoke("export", path, "--csv", "-", "--subject", "-"), "stdout")
     error_line(invoke("export", path, "--subject", out), str(path), "not tracked yet")
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def unfit(tmp_path_factory):
+    """Sessions whose silhouette is not the body's whole outline: a black shadow (the
+    simulator's x4), the feet out of the picture (the subject 45 px lower, the camera
+    still calibrated); and one with a shadow twice the default's, which the shadow
+    threshold takes out."""
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    from benchmarks.derived import shift_session
+
+    d = tmp_path_factory.mktemp("unfit")
+    paths = {}
+    for name, shadow in (("black", 4), ("shadow2", 2), ("whole", 1)):
+        paths[name] = d / f"{name}.h5"
+        ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2,
+           "--shadow", shadow, "-o", paths[name], "--quiet")
+    paths["feet-cut"] = d / "feet-cut.h5"
+    shift_session(paths["whole"], paths["feet-cut"], 0, 45)
+    return paths
+
+
+@pytest.mark.parametrize("name, why", [("black", "deep shadow"),
+                                       ("feet-cut", "feet are out of the picture")])
+def test_the_fit_is_declined_where_the_silhouette_is_not_the_whole_body(unfit, name, why):
+    """There the fitting pass would fit the wrong body (docs/method.md): the fit is not
+    made, the result says why, and the tracking is the one without it, bit for bit."""
+    st = TrackSettings(particles=30, subject_fit=True)
+    with Session.open(unfit[name]) as s:
+        res = track_session(s, st, progress=False)
+        plain = track_session(s, replace(st, subject_fit=False), progress=False)
+    assert why in res.fit_declined
+    assert res.subject is None and not res.settings.subject_fit  # stored as not fitted
+    assert (res.states == plain.states).all() and plain.fit_declined == ""
+    r = ok("track", unfit[name], "--particles", 30, "--fit-subject", stdout_empty=True)
+    assert "--fit-subject declined: " in r.stderr and why in r.stderr
+    assert "subject fitted to the recording" not in r.stderr
+
+
+def test_a_shadow_the_threshold_takes_out_leaves_the_fit_alone(unfit):
+    with Session.open(unfit["shadow2"]) as s:
+        res = track_session(s, TrackSettings(particles=30, subject_fit=True), progress=False)
+    assert res.shadow.lowered and not res.shadow.unresolved
+    assert res.fit_declined == "" and res.subject is not None
+
+
+def test_track_warns_of_a_shadow_deeper_than_the_threshold_takes_out(unfit):
+    r = ok("track", unfit["black"], "--particles", 30, "--quiet", stdout_empty=True)
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1 and "a deep shadow joins the subject's silhouette" in lines[0]
+    assert "--shadow-threshold" in lines[0]
+    r = ok("track", unfit["shadow2"], "--particles", 30, "--quiet", stdout_empty=True)
+    assert r.stderr == ""

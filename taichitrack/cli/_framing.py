@@ -14,10 +14,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..likelihoods.framing import edges_reached
+
 _ADVICE = "frame the whole body, feet included (docs/method.md, \"Framing\")"
-#: a silhouette with at least this many pixels in an edge's outer two rows or columns
-#: reaches that edge
-_EDGE_PIXELS = 3
+_PROBLEMS = {
+    "bottom": "the subject's silhouette reaches the image's bottom edge at the start: the "
+              "feet are out of the picture, and the distance from the camera is tracked "
+              f"poorly without them; {_ADVICE}",
+    "top": f"the subject's silhouette reaches the image's top edge at the start: the head "
+           f"is out of the picture; {_ADVICE}",
+    "side": "the subject's silhouette reaches the image's side at the start: part of the "
+            f"body is out of the picture; {_ADVICE}",
+}
 
 
 def framing_problems(mask: np.ndarray | None) -> list[str]:
@@ -27,26 +35,7 @@ def framing_problems(mask: np.ndarray | None) -> list[str]:
         mask: (H, W) uint8 the first frame's silhouette (nonzero = subject) in the camera's
             image (``first_silhouette``); None (no video or background frames): none.
     """
-    if mask is None:
-        return []
-    ys, xs = np.nonzero(mask)
-    h, w = mask.shape
-
-    def reaches(hits) -> bool:
-        return int(np.count_nonzero(hits)) >= _EDGE_PIXELS
-
-    out = []
-    if reaches(ys >= h - 2):
-        out.append("the subject's silhouette reaches the image's bottom edge at the start: "
-                   "the feet are out of the picture, and the distance from the camera is "
-                   f"tracked poorly without them; {_ADVICE}")
-    if reaches(ys <= 1):
-        out.append("the subject's silhouette reaches the image's top edge at the start: "
-                   f"the head is out of the picture; {_ADVICE}")
-    if reaches((xs <= 1) | (xs >= w - 2)):
-        out.append("the subject's silhouette reaches the image's side at the start: part "
-                   f"of the body is out of the picture; {_ADVICE}")
-    return out
+    return [_PROBLEMS[edge] for edge in edges_reached(mask)]
 
 
 def first_silhouette(session, settings=None) -> np.ndarray | None:

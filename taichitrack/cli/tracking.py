@@ -105,7 +105,7 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         mask = first_silhouette(s, res.settings) if settings.use_video else None
     write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),
                    res.elapsed_s)
-    warn(session, framing_problems(mask))
+    warn(session, framing_problems(mask) + tracking_problems(res))
     if not quiet:
         n = res.states.shape[0]
         again = int((res.passes > 1).sum())
@@ -120,6 +120,22 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
         if res.subject is not None:
             click.echo(f"subject fitted to the recording: {fit_summary(s.subject, res.subject)}"
                        f" (export --subject FILE writes it)", err=True)
+
+
+def tracking_problems(res) -> list[str]:
+    """What the tracking of a TrackResult ``res`` found wrong with the recording or could
+    not do, one sentence each (``warn``'s lines)."""
+    out = []
+    if res.shadow is not None and res.shadow.unresolved:
+        out.append(f"a deep shadow joins the subject's silhouette even at the lowest shadow "
+                   f"threshold chosen automatically ({res.shadow.threshold:g}), and the "
+                   f"tracking may suffer; a lower --shadow-threshold (0.3, say) takes more "
+                   f"of it out, unless the subject wears dark clothes of the background's "
+                   f"colour (docs/method.md, \"The shadow threshold, chosen per session\")")
+    if res.fit_declined:
+        out.append(f"--fit-subject declined: {res.fit_declined}, and the fit would fit the "
+                   f"wrong body; tracked with the subject file's measurements")
+    return out
 
 
 def fit_summary(file, fitted, least: float = 0.02) -> str:

@@ -16,6 +16,7 @@ from ..body.subject import Subject
 from ..errors import InputError
 from ..likelihoods.background import BackgroundModel
 from ..likelihoods.extent import SilhouetteExtent
+from ..likelihoods.framing import edges_reached
 from ..likelihoods.observation import SilhouetteObserver, accel_at_video_times
 from ..likelihoods.shadow import ShadowCheck, choose_dark_threshold, session_frames
 from ..likelihoods.silhouette import SilhouetteScorer
@@ -52,6 +53,9 @@ class TrackResult:
     #: measurements those of the result's session-wide subject parameters (which the
     #: tracking refines from where the fitting pass left them); None: not fitted
     subject: Subject | None = None
+    #: why the subject fit asked for (TrackSettings.subject_fit) was not made, a sentence
+    #: (``fit_declined``; settings.subject_fit is then False); "" otherwise
+    fit_declined: str = ""
 
 
 def track_session(session, settings: TrackSettings, progress: bool = True,
@@ -93,6 +97,9 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
         k = max(3, int(round(settings.reference_hold_s / dt)))
         model.mount_R = calibrate_mounting(model.mount_R, acc.f[:k], acc.valid[:k],
                                            acc.sat[:k])
+    declined = fit_declined(shadow, background, session) if settings.subject_fit else ""
+    if declined:
+        settings = replace(settings, subject_fit=False)
     if settings.subject_fit:
         t_f = time.perf_counter()
         model, geom = _fit_subject(session, settings, model, geom, observer, acc, dt, n,
@@ -131,7 +138,23 @@ def track_session(session, settings: TrackSettings, progress: bool = True,
     fitted = model.fitted_subject(states[0, 26:38]) if settings.subject_fit else None
     timings.update({f"filter: {k}": v for k, v in tracker.timing.items()})  # the first run
     return TrackResult(states, joints, conf, passes, settings, time.perf_counter() - t_start,
-                       timings, refined_frames, shadow, turn, fitted)
+                       timings, refined_frames, shadow, turn, fitted, declined)
+
+
+def fit_declined(shadow: ShadowCheck | None, background: BackgroundModel, session) -> str:
+    """Why the subject's measurements are not to be fitted to this recording ("": they
+    may be): the fitting pass fits the body to the silhouette, and where the silhouette is
+    not the body's whole outline it fits the wrong body, which the tracking then holds
+    (docs/method.md, "Fitting the subject to the recording": a black shadow, the feet out
+    of the picture). ``shadow``: the shadow threshold's choice (None: given); the first
+    frame is segmented by ``background`` in the camera's own image."""
+    if shadow is not None and shadow.unresolved:
+        return (f"a deep shadow joins the silhouette along the subject's edge even at the "
+                f"lowest shadow threshold chosen automatically ({shadow.threshold:g})")
+    if "bottom" in edges_reached(background.segment(session.video_frame(0))):
+        return ("the subject's silhouette reaches the image's bottom edge at the start: the "
+                "feet are out of the picture")
+    return ""
 
 
 def _fit_subject(session, settings, model, geom, observer, acc, dt, n, progress, helper):

@@ -56,6 +56,13 @@ class ShadowCheck:
     def lowered(self) -> bool:
         return len(self.tried) > 1
 
+    @property
+    def unresolved(self) -> bool:
+        """The pile-up still above PILE_UP at the threshold chosen: a shadow deeper than
+        FLOOR lets through (a black one) still joins the silhouette along the subject's
+        edge."""
+        return self.tried[-1][1] > PILE_UP
+
 
 def colour_kept_brightness(model: BackgroundModel, frame: np.ndarray,
                            where: np.ndarray) -> np.ndarray:
