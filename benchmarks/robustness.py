@@ -39,7 +39,7 @@ METRICS = ("mpjpe_mm", "root_relative_mpjpe_mm", "angle_error_deg")
 #: Extra facts of each run (:func:`track_variant`), averaged over motions in the report.
 FACTS = ("p95_frame_mpjpe_mm", "hold_mpjpe_mm", "start_heading_err_deg", "heading_err_deg",
          "arm_on_torso", "subject_file_err", "params_file_mm", "params_tracked_mm",
-         "shadow_threshold")
+         "shadow_threshold", "subject_fitted")
 
 
 @dataclass(frozen=True)
@@ -146,6 +146,8 @@ VARIANTS = (
                                                      ("fps", 30.0))),
     Variant("shadow-x2", "shadow", "×2", (("shadow", 2.0),)),
     Variant("shadow-x4", "shadow", "×4", (("shadow", 4.0),)),
+    Variant("shadow-x2-fit", "shadow", "×2, `--fit-subject`", (("shadow", 2.0),), extra=True,
+            track=FIT),
     Variant("shadow-x4-fit", "shadow", "×4, `--fit-subject`", (("shadow", 4.0),), extra=True,
             track=FIT),
     Variant("shadow-x2-fixed", "shadow", "×2, `--shadow-threshold 0.55`", (("shadow", 2.0),),
@@ -261,7 +263,9 @@ def track_variant(path: str, particles: int, seed: int, track: tuple = ()) -> di
     the session and the run: the MPJPE while the subject holds the reference pose at the
     start, the torso's heading error on the first frame and on average, the share of the
     arms on the torso's image, the subject file's errors, the subject parameters' errors
-    and the shadow threshold the silhouettes were made with (given, or chosen)."""
+    and the shadow threshold the silhouettes were made with (given, or chosen); with
+    ``--fit-subject``, whether the fit was made (1) or declined (0: TrackResult.
+    fit_declined)."""
     from taichitrack.body.model import BodyModel
     from taichitrack.session import Session
     from taichitrack.simulate.motions import HOLD_S
@@ -291,7 +295,8 @@ def track_variant(path: str, particles: int, seed: int, track: tuple = ()) -> di
         subject_file_err=float(np.sqrt(np.mean(rel**2))),
         params_file_mm=float(np.abs(BodyModel(subject).default_params() - truth).mean() * 1e3),
         params_tracked_mm=float(np.abs(res.states[0, 26:38] - truth).mean() * 1e3),
-        shadow_threshold=float(res.settings.shadow_threshold))
+        shadow_threshold=float(res.settings.shadow_threshold),
+        subject_fitted=float(res.subject is not None))
     return out
 
 
@@ -576,7 +581,7 @@ def render(res: dict) -> str:
               "(deg, torso and limb angles):", "", md_table(head, table), ""]
     head = ["variant", "p95 frame MPJPE", "MPJPE in the first 1.5 s", "heading error, frame 0",
             "heading error, mean", "arm on torso", "subject file error", "subject params, file",
-            "… after tracking", "shadow threshold"]
+            "… after tracking", "shadow threshold", "subject fitted"]
     table = []
     for r in rows:
         v, m = BY_KEY[r["key"]], srow[r["key"]]["means"]
@@ -585,7 +590,8 @@ def render(res: dict) -> str:
                       num(m["heading_err_deg"]),
                       _pct(m["arm_on_torso"]), _pct(m["subject_file_err"], 1),
                       num(m["params_file_mm"]), num(m["params_tracked_mm"]),
-                      num(m["shadow_threshold"], 2)])
+                      num(m["shadow_threshold"], 2),
+                      _pct(m["subject_fitted"]) if dict(v.track).get("subject_fit") else "–"])
     lines += [
         "Diagnostics, means over the row's motions: the 95th percentile of the per-frame MPJPE "
         "(mm); the MPJPE while the subject still holds the reference pose at the start (mm: "
@@ -597,7 +603,10 @@ def render(res: dict) -> str:
         "parameters (mm), from the subject file and after tracking (refined from the "
         f"reference pose, ±{d['refine']:.0%} searches, and by the filters, prior sd "
         f"{d['param_prior']:.0%}); the shadow threshold the silhouettes were made with "
-        "(chosen from each session's frames unless the row gives it; mean over motions):",
+        "(chosen from each session's frames unless the row gives it; mean over motions); "
+        "with `--fit-subject`, the share of the row's sessions whose subject was fitted "
+        "(`track` declines the fit where the silhouette is not the whole body: a shadow the "
+        "chosen threshold cannot take out, the feet out of the picture):",
         "", md_table(head, table), ""]
     lines += ["**Where it breaks** (from the numbers above):", ""]
     lines += [f"- {s}" for s in where_it_breaks(res)]
