@@ -152,8 +152,8 @@ def fit_declined(shadow: ShadowCheck | None, background: BackgroundModel, sessio
         return (f"a deep shadow joins the silhouette along the subject's edge even at the "
                 f"lowest shadow threshold chosen automatically ({shadow.threshold:g})")
     if "bottom" in edges_reached(background.segment(session.video_frame(0))):
-        return ("the subject's silhouette reaches the image's bottom edge at the start: the "
-                "feet are out of the picture")
+        return ("the subject's silhouette reaches the image's bottom edge at the start (the "
+                "feet are out of the picture)")
     return ""
 
 

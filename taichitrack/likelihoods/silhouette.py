@@ -57,8 +57,10 @@ def _cross(y, ylo, yhi, x0, y0, sl, lo, hi):
 
 
 @njit(**INLINE)
-def _with_disc_at(y, rnd, cx, cy, r, lo, hi):
-    """``_with_disc`` when rnd, else [lo, hi] as it is, without a branch."""
+def _with_disc(y, rnd, cx, cy, r, lo, hi):
+    """[lo, hi] widened, when rnd, by the section of the disc (centre cx, cy; radius r px)
+    at row y, without a branch (here and in the other kernels min and max are written
+    out: taichitrack.jit)."""
     d = y - cy
     h2 = r * r - d * d
     h = np.sqrt(h2 if h2 > 0.0 else 0.0)
@@ -75,22 +77,9 @@ def _section(y, e0, e1, e2, e3, rnd, ax, ay, r0, bx, by, r1):
     lo, hi = _cross(y, e1[0], e1[1], e1[2], e1[3], e1[4], lo, hi)
     lo, hi = _cross(y, e2[0], e2[1], e2[2], e2[3], e2[4], lo, hi)
     lo, hi = _cross(y, e3[0], e3[1], e3[2], e3[3], e3[4], lo, hi)
-    lo, hi = _with_disc_at(y, rnd, ax, ay, r0, lo, hi)
-    lo, hi = _with_disc_at(y, rnd, bx, by, r1, lo, hi)
+    lo, hi = _with_disc(y, rnd, ax, ay, r0, lo, hi)
+    lo, hi = _with_disc(y, rnd, bx, by, r1, lo, hi)
     return np.int64(np.ceil(lo)), np.int64(np.floor(hi))
-
-
-@njit(**INLINE)
-def _with_disc(y, cx, cy, r, lo, hi):
-    """[lo, hi] widened by the section of the disc (centre cx, cy; radius r px) at row y.
-    (Here and in the other kernels min and max are written out: taichitrack.jit.)"""
-    d = y - cy
-    h2 = r * r - d * d
-    if h2 >= 0.0:
-        h = np.sqrt(h2)
-        left, right = cx - h, cx + h
-        return (left if left < lo else lo), (right if right > hi else hi)
-    return lo, hi
 
 
 @njit(**INLINE)
