@@ -174,9 +174,18 @@ def _fake_steps(calls):
     return lambda n=8: [(name, lambda name=name: calls.append(name)) for name in "abcde"]
 
 
+def _helper_on(folder: str, step: str) -> warmup.Helper:
+    """A helper (its process asleep) that has claimed ``step`` and makes it in 0.3 s."""
+    import threading
+
+    assert warmup.claim(folder, step)
+    threading.Timer(0.3, lambda: warmup.make(folder, step, lambda: None)).start()
+    return warmup.Helper(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]),
+                         folder)
+
+
 def test_catch_up_makes_the_free_steps_from_the_last_back_and_waits_for_the_helpers(
         tmp_path, monkeypatch):
-    import threading
     import time
 
     calls = []
@@ -184,10 +193,7 @@ def test_catch_up_makes_the_free_steps_from_the_last_back_and_waits_for_the_help
     folder = str(tmp_path)
     assert warmup.claim(folder, "a") and not warmup.claim(folder, "a")  # the helper's
     warmup.make(folder, "a", lambda: None)
-    assert warmup.claim(folder, "c")  # the helper is on it: done in 0.3 s
-    threading.Timer(0.3, lambda: warmup.make(folder, "c", lambda: None)).start()
-    helper = warmup.Helper(subprocess.Popen([sys.executable, "-c",
-                                             "import time; time.sleep(60)"]), folder)
+    helper = _helper_on(folder, "c")
     try:
         t0 = time.monotonic()
         helper.catch_up()
@@ -213,17 +219,12 @@ def test_the_early_steps_are_taken_before_the_start_and_not_again(tmp_path, monk
     """The start's search needs an EARLY step's kernels before the first frame: the tracker
     makes it then unless the helper has claimed it (it waits for that one instead), and
     catch_up leaves it alone."""
-    import threading
     import time
 
     calls = []
     monkeypatch.setattr(warmup, "steps", _fake_steps(calls))
     monkeypatch.setattr(warmup, "EARLY", ("b", "c"))
-    folder = str(tmp_path)
-    assert warmup.claim(folder, "c")  # the helper is on it: done in 0.3 s
-    threading.Timer(0.3, lambda: warmup.make(folder, "c", lambda: None)).start()
-    helper = warmup.Helper(subprocess.Popen([sys.executable, "-c",
-                                             "import time; time.sleep(60)"]), folder)
+    helper = _helper_on(str(tmp_path), "c")
     try:
         t0 = time.monotonic()
         helper.take_early()
