@@ -69,20 +69,6 @@ def _with_disc(y, rnd, cx, cy, r, lo, hi):
 
 
 @njit(**INLINE)
-def _section(y, e0, e1, e2, e3, rnd, ax, ay, r0, bx, by, r1):
-    """The pixels x0..x1 (int64; x0 > x1: none) whose centres lie on row y's section of a
-    primitive: the hull of its quad's edges e0..e3 (each ``_edge``'s tuple; a round-ended
-    one's end edges empty) and, with round ends (rnd), its end discs' sections."""
-    lo, hi = _cross(y, e0[0], e0[1], e0[2], e0[3], e0[4], np.inf, -np.inf)
-    lo, hi = _cross(y, e1[0], e1[1], e1[2], e1[3], e1[4], lo, hi)
-    lo, hi = _cross(y, e2[0], e2[1], e2[2], e2[3], e2[4], lo, hi)
-    lo, hi = _cross(y, e3[0], e3[1], e3[2], e3[3], e3[4], lo, hi)
-    lo, hi = _with_disc(y, rnd, ax, ay, r0, lo, hi)
-    lo, hi = _with_disc(y, rnd, bx, by, r1, lo, hi)
-    return np.int64(np.ceil(lo)), np.int64(np.floor(hi))
-
-
-@njit(**INLINE)
 def _clamp(v, lo, hi):
     """The int v within [lo, hi] (lo <= hi), without min and max."""
     return lo if v < lo else (hi if v > hi else v)
@@ -222,13 +208,12 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
             qx3, qy3 = ax - nx * r0, ay - ny * r0
             # the quad's edges 0-3 in scan-line form (``_edge``); with round ends, the end
             # edges (1 and 3) are diameters of the end discs: inside them, left out
-            e0 = _edge(qx0, qy0, qx1, qy1)
-            e1 = _edge(qx1, qy1, qx2, qy2)
-            e2 = _edge(qx2, qy2, qx3, qy3)
-            e3 = _edge(qx3, qy3, qx0, qy0)
+            l0, h0, x00, y00, s0 = _edge(qx0, qy0, qx1, qy1)
+            l1, h1, x01, y01, s1 = _edge(qx1, qy1, qx2, qy2)
+            l2, h2, x02, y02, s2 = _edge(qx2, qy2, qx3, qy3)
+            l3, h3, x03, y03, s3 = _edge(qx3, qy3, qx0, qy0)
             if rnd:
-                e1 = (1.0, -1.0, 0.0, 0.0, 0.0)
-                e3 = e1
+                l1, h1, l3, h3 = 1.0, -1.0, 1.0, -1.0
             # min(min(q0, q1), min(q2, q3)) and the max alike, written out (taichitrack.jit)
             lo01 = qy1 if qy1 < qy0 else qy0
             lo23 = qy3 if qy3 < qy2 else qy2
@@ -253,8 +238,16 @@ def _span_score(a, b, ra, rb, round_ends, prefix, row_step, claims, claim_of, co
                 m = (ylast - y) // step + 1
                 m = m if m < chunk else chunk
                 for k in range(m):
-                    rows[0, k], rows[1, k] = _section(float(y + k * step), e0, e1, e2, e3, rnd,
-                                                      ax, ay, r0, bx, by, r1)
+                    fy = float(y + k * step)
+                    lo, hi = _cross(fy, l0, h0, x00, y00, s0, np.inf, -np.inf)
+                    lo, hi = _cross(fy, l1, h1, x01, y01, s1, lo, hi)
+                    lo, hi = _cross(fy, l2, h2, x02, y02, s2, lo, hi)
+                    lo, hi = _cross(fy, l3, h3, x03, y03, s3, lo, hi)
+                    lo, hi = _with_disc(fy, rnd, ax, ay, r0, lo, hi)
+                    lo, hi = _with_disc(fy, rnd, bx, by, r1, lo, hi)
+                    # the pixels whose centres lie on the section
+                    rows[0, k] = np.int64(np.ceil(lo))
+                    rows[1, k] = np.int64(np.floor(hi))
                 for k in range(m):
                     yk = y + k * step
                     x0, x1 = rows[0, k], rows[1, k]
