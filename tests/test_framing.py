@@ -4,7 +4,6 @@ poorly (docs/method.md, "Framing")."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,19 +37,9 @@ def test_each_edge_the_silhouette_reaches_is_one_problem():
     assert framing_problems(speck) == []
 
 
-@pytest.fixture(scope="module")
-def sessions(tmp_path_factory):
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    from benchmarks.derived import shift_session
-
-    d = tmp_path_factory.mktemp("framing")
-    whole = d / "whole.h5"
-    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", whole,
-       "--quiet")
-    cut = d / "feet-cut.h5"
-    shift_session(whole, cut, 0, 45)
-    return whole, cut
+@pytest.fixture
+def sessions(framed):
+    return framed
 
 
 def test_track_warns_when_the_feet_are_out_of_the_picture(sessions):

@@ -192,27 +192,16 @@ def test_fit_subject_and_export_refuse_what_they_cannot_do(rough, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def unfit(tmp_path_factory):
+def unfit(tmp_path_factory, framed):
     """Sessions whose silhouette is not the body's whole outline: a black shadow (the
-    simulator's x4), the feet out of the picture (the subject 45 px lower, the camera
-    still calibrated); and one with a shadow twice the default's, which the shadow
-    threshold takes out."""
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1]
-    if str(root) not in sys.path:
-        sys.path.insert(0, str(root))
-    from benchmarks.derived import shift_session
-
+    simulator's x4), the feet out of the picture (conftest's ``framed``); and one with a
+    shadow twice the default's, which the shadow threshold takes out."""
     d = tmp_path_factory.mktemp("unfit")
-    paths = {}
-    for name, shadow in (("black", 4), ("shadow2", 2), ("whole", 1)):
+    paths = {"feet-cut": framed[1]}
+    for name, shadow in (("black", 4), ("shadow2", 2)):
         paths[name] = d / f"{name}.h5"
         ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2,
            "--shadow", shadow, "-o", paths[name], "--quiet")
-    paths["feet-cut"] = d / "feet-cut.h5"
-    shift_session(paths["whole"], paths["feet-cut"], 0, 45)
     return paths
 
 
