@@ -536,6 +536,20 @@ def _range(values) -> str:
     return str(values[0]) if len(values) == 1 else f"{values[0]}–{values[-1]}"
 
 
+def ceiling_verdict(bare: float, like: float, step: float, e2e: float) -> str:
+    """The likelihood ceiling against issue 4's target, in both of its readings: the
+    tracker's likelihood time (its likelihood methods) and, stricter, its whole filter,
+    each within TARGET times the bare likelihood kernels' time ``bare`` or not (all s per
+    frame; e2e: end to end)."""
+    def judged(t):
+        return f"{num(t / bare, 2)}×, {'within' if t <= TARGET * bare else 'not within'}"
+
+    return (f"Issue 4 asks for the tracker's likelihood time within {TARGET:g}× the bare "
+            f"kernel's: the tracker's likelihood methods take {judged(like)} the target; "
+            f"read more strictly, its whole filter (every kernel and the Python between "
+            f"them) takes {judged(step)} it (end to end {num(e2e / bare, 2)}×).")
+
+
 def render(res: dict) -> str:
     p, w = res["particles"], res["window"]
     frames = res["frames"]
@@ -573,7 +587,6 @@ def render(res: dict) -> str:
                               f"(the `{r['kernel']}` calls' samples)" for r in span)
                   + "; the table's ratio is the kernel as the tracker calls it, on whole "
                   "batches.", ""]
-    verdict = "within" if step <= TARGET * bare else "not within"
     lines += [
         "**Likelihood ceiling.** The silhouette and accelerometer likelihood kernels "
         "(`_span_score`/`_span_score_threads`, `_accel_loglik_limbs`) "
@@ -594,9 +607,7 @@ def render(res: dict) -> str:
              num(1 / step, 0), f"**{num(step / bare, 2)}**"],
             ["end to end (filter, waiting for the observations)", num(1e3 * e2e, 2),
              num(1 / e2e, 0), num(e2e / bare, 2)]]), "",
-        f"The tracker's filter takes {num(step / bare, 2)} times the bare likelihood "
-        f"kernels' time: {verdict} the {TARGET:g}× target (end to end "
-        f"{num(e2e / bare, 2)}×).", "",
+        ceiling_verdict(bare, like, step, e2e), "",
     ]
     if res.get("parts"):
         from . import parts

@@ -758,3 +758,13 @@ def test_the_speed_rows_perform_the_motion_faster_with_the_hold_kept():
     assert rb.spec_of(rb.BY_KEY["yaw-30"], "tai-chi", 0).seconds is None
     assert rb.spec_of(rb.BY_KEY["fast-x2"], "circling", 0).stem != \
         rb.spec_of(rb.BY_KEY["baseline"], "circling", 0).stem
+
+
+def test_the_likelihood_ceiling_is_judged_in_both_readings_of_the_target():
+    kernels = _bench("kernels")
+    text = kernels.ceiling_verdict(1.0, 1.31, 3.21, 3.23)
+    assert "likelihood methods take 1.31×, within the target" in text
+    assert "whole filter (every kernel and the Python between them) takes 3.21×, not " \
+           "within it (end to end 3.23×)" in text
+    assert "takes 2.72×, within it" in kernels.ceiling_verdict(1.0, 1.11, 2.72, 2.74)
+    assert "take 3.50×, not within the target" in kernels.ceiling_verdict(1.0, 3.5, 4.0, 4.1)
