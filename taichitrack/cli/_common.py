@@ -31,24 +31,75 @@ def _friendly(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except TaichitrackError as exc:
-            _fail(str(exc), exc.exit_code)
-        except ValueError as exc:
-            _fail(str(exc), 2)
         except BrokenPipeError:
             # the reader went away (``| head``): stop quietly, and keep Python's final flush
             # of stdout from printing a second BrokenPipeError
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             sys.exit(0)
-        except OSError as exc:
-            where = exc.filename2 or exc.filename
-            _fail(f"{where}: {exc.strerror or exc}" if where else str(exc), 3)
+        except (TaichitrackError, ValueError, OSError) as exc:
+            _fail(*_problem(exc))
         except KeyboardInterrupt:
             click.echo("taichitrack: interrupted; nothing was written", err=True)
             sys.exit(130)
 
     return wrapper
+
+
+def _problem(exc: TaichitrackError | ValueError | OSError) -> tuple[str, int]:
+    """The error line's text and the exit code (see ``_friendly``) of a library error, a
+    bad value or a failed read or write."""
+    if isinstance(exc, TaichitrackError):
+        return str(exc), exc.exit_code
+    if isinstance(exc, ValueError):
+        return str(exc), 2
+    where = exc.filename2 or exc.filename
+    return (f"{where}: {exc.strerror or exc}" if where else str(exc)), 3
+
+
+def distinct_sessions(paths) -> None:
+    """Click's usage error when one session file is named twice (as a path or through
+    another path to the same file)."""
+    seen = {}
+    for p in paths:
+        key = os.path.realpath(p)
+        if key in seen:
+            raise click.UsageError(f"{p} is named twice (as {seen[key]})"
+                                   if seen[key] != p else f"{p} is named twice")
+        seen[key] = p
+
+
+def each_session(paths, work, verb: str, headers: bool = False) -> None:
+    """``work(path)`` for each session file of ``paths`` in turn. One file: its errors are
+    left to ``_friendly``. Several: a file that fails gets its one error line and the
+    others go on (what it would have written is not written); then, if any failed, one
+    line says which, ``verb`` naming what was done to the others ("tracked 2 of 3 session
+    files; not tracked: a.h5"), and the command exits with the first failure's code.
+    ``headers``: a line "[k/N] path" on stderr before each file's work."""
+    if len(paths) == 1:
+        work(paths[0])
+        return
+    failed = []
+    for k, path in enumerate(paths, 1):
+        if headers:
+            click.echo(f"[{k}/{len(paths)}] {path}", err=True)
+        try:
+            work(path)
+        except BrokenPipeError:
+            raise
+        except KeyboardInterrupt:
+            click.echo(f"taichitrack: interrupted at {path}: nothing was written to it or to "
+                       f"the files after it; the {k - 1} before it were {verb}", err=True)
+            sys.exit(130)
+        except (TaichitrackError, ValueError, OSError) as exc:
+            message, code = _problem(exc)
+            click.echo(f"taichitrack: error: {' '.join(message.split())}", err=True)
+            failed.append((path, code))
+    if failed:
+        names = ", ".join(str(p) for p, _ in failed)
+        click.echo(f"taichitrack: {verb} {len(paths) - len(failed)} of {len(paths)} session "
+                   f"files; not {verb}: {names}", err=True)
+        sys.exit(failed[0][1])
 
 
 

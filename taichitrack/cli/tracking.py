@@ -9,11 +9,12 @@ import os
 
 import click
 
-from ._common import _friendly, _jsonable, _refuse_inputs
+from ._common import _friendly, _jsonable, _refuse_inputs, distinct_sessions, each_session
 
 
 @click.command()
-@click.argument("session", type=click.Path())
+@click.argument("sessions", metavar="SESSION...", nargs=-1, required=True,
+                type=click.Path())
 @click.option("--particles", default=500, show_default=True, type=click.IntRange(min=2),
               help="particles per body part")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
@@ -62,14 +63,18 @@ from ._common import _friendly, _jsonable, _refuse_inputs
               "docs/subject-file.md)")
 @click.option("--quiet", is_flag=True, help="no progress bar or summary")
 @_friendly
-def track(session, particles, seed, method, estimate, no_accel, no_video, refine, starts,
+def track(sessions, particles, seed, method, estimate, no_accel, no_video, refine, starts,
           max_frames, shadow_threshold, foot_radius, subject_sd, fit_subject, quiet):
-    """Track a session and store the result in it (recorded data is never touched)."""
+    """Track sessions and store each one's result in it (recorded data is never touched).
+
+    Several session files are tracked one after another with the same options, in one
+    process (the kernels compiled or loaded once); one that cannot be tracked gets its
+    error line and leaves its file as it was, and the others go on (the exit code is then
+    the first failure's)."""
     from ..filter import warmup
     from ..filter.settings import TrackSettings
-    from ..session import Session, write_tracking
-    from ._framing import first_silhouette, framing_problems, warn
 
+    distinct_sessions(sessions)
     if no_accel and no_video:
         raise click.UsageError("--no-accel and --no-video together leave nothing to track "
                                "with; give at most one of them")
@@ -93,15 +98,33 @@ def track(session, particles, seed, method, estimate, no_accel, no_video, refine
                              refine={True: "all", False: "off", None: None}[refine],
                              subject_fit=fit_subject,
                              **({} if subject_sd is None else {"param_prior": subject_sd}))
-    with Session.open(session) as s:
-        helper = warmup.start()  # on a cold Numba cache only
-        try:
-            from ..filter.run import track_session
+    started = []  # the cold-start helper, once: for the first file that opens
 
-            res = track_session(s, settings, progress=not quiet, max_frames=max_frames,
-                                helper=helper)
-        finally:
-            warmup.stop(helper)
+    def helper():
+        if started:
+            return None
+        started.append(warmup.start())  # on a cold Numba cache only (else None)
+        return started[0]
+
+    try:
+        each_session(sessions, lambda path: _track_one(path, settings, max_frames, quiet,
+                                                       helper), "tracked", headers=not quiet)
+    finally:
+        for h in started:
+            warmup.stop(h)
+
+
+def _track_one(session, settings, max_frames, quiet, helper) -> None:
+    """``track`` of one session file with TrackSettings ``settings``; ``helper()``: the
+    cold-start helper (filter.warmup) to track with, or None, asked once the file opens."""
+    from ..session import Session, write_tracking
+    from ._framing import first_silhouette, framing_problems, warn
+
+    with Session.open(session) as s:
+        from ..filter.run import track_session
+
+        res = track_session(s, settings, progress=not quiet, max_frames=max_frames,
+                            helper=helper())
         mask = first_silhouette(s, res.settings) if settings.use_video else None
     write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),
                    res.elapsed_s)
@@ -219,14 +242,67 @@ def export(session, csv_out, bvh_out, subject_out):
 
 
 @click.command()
-@click.argument("session", type=click.Path())
-@click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
+@click.argument("sessions", metavar="SESSION...", nargs=-1, required=True,
+                type=click.Path())
+@click.option("--json", "as_json", is_flag=True,
+              help="one JSON object on stdout (several sessions: one per line, each with "
+                   "its \"session\")")
 @_friendly
-def evaluate(session, as_json):
-    """Compare the tracking result with the session's ground truth."""
+def evaluate(sessions, as_json):
+    """Compare the tracking result with the session's ground truth.
+
+    Several session files: one row each and their mean (each file's errors counted once,
+    whatever its length); a file that cannot be evaluated gets its error line, the others
+    go on (the exit code is then the first failure's)."""
+    from ..evaluate import format_report
+
+    distinct_sessions(sessions)
+    rows = []
+
+    def one(session):
+        r = _evaluated(session)
+        if len(sessions) == 1:
+            click.echo(json.dumps(r) if as_json else format_report(r))
+        elif as_json:
+            click.echo(json.dumps({"session": str(session), **r}))
+        else:
+            rows.append((str(session), r))
+
+    try:
+        each_session(sessions, one, "evaluated")
+    finally:
+        if rows:
+            click.echo(format_table(rows))
+
+
+#: format_table's columns: (heading, the evaluate() key, decimals)
+_COLUMNS = (("frames", "frames", 0), ("MPJPE mm", "mpjpe_mm", 1),
+            ("root-rel. mm", "root_relative_mpjpe_mm", 1),
+            ("p95 frame mm", "p95_frame_mpjpe_mm", 1), ("angle deg", "angle_error_deg", 1))
+
+
+def format_table(rows) -> str:
+    """Several sessions' evaluate() results ``rows`` [(name, result), ...] as a plain-text
+    table, one line per session and a last line with the errors' means over the sessions
+    (each counted once, whatever its length)."""
+    width = max(len("session"), *(len(n) for n, _ in rows))
+
+    def line(name, cells):
+        return f"{name:<{width}}  " + "  ".join(f"{c:>12s}" for c in cells)
+
+    out = [line("session", [h for h, _, _ in _COLUMNS])]
+    out += [line(name, [f"{r[k]:.{d}f}" for _, k, d in _COLUMNS]) for name, r in rows]
+    out.append(line(f"mean of {len(rows)}", [
+        "" if k == "frames" else f"{sum(r[k] for _, r in rows) / len(rows):.{d}f}"
+        for _, k, d in _COLUMNS]))
+    return "\n".join(out)
+
+
+def _evaluated(session) -> dict:
+    """``evaluate.evaluate`` of one session file's tracking against its ground truth, with
+    the tracking's settings."""
     from ..errors import InputError
     from ..evaluate import evaluate as run_eval
-    from ..evaluate import format_report
     from ..session import Session
 
     with Session.open(session) as s:
@@ -239,10 +315,7 @@ def evaluate(session, as_json):
     n = tr["state"].shape[0]
     r = run_eval(tr["joints"], gt["joints"][:n], tr["state"], gt["state"][:n])
     r["settings"] = tr.get("settings", {})
-    if as_json:
-        click.echo(json.dumps(r, indent=None, sort_keys=False))
-    else:
-        click.echo(format_report(r))
+    return r
 
 
 @click.command()
