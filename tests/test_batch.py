@@ -135,3 +135,27 @@ def test_evaluate_goes_on_past_a_session_it_cannot_evaluate(alone, recorded, tmp
         f"taichitrack: error: {untracked}: not tracked yet (run: taichitrack track "
         f"{untracked})",
         f"taichitrack: evaluated 1 of 2 session files; not evaluated: {untracked}"]
+
+
+def test_track_finds_a_file_it_cannot_store_into_before_the_work(recorded, tmp_path,
+                                                                monkeypatch):
+    from taichitrack.filter import run
+    from taichitrack.session import results
+
+    a, b = copies(recorded, tmp_path, "a.h5", "b.h5")
+    before = sha256(a)
+    real, tracked = run.track_session, []
+
+    def track_session(session, *args, **kwargs):
+        tracked.append(str(session.path))
+        return real(session, *args, **kwargs)
+
+    monkeypatch.setattr(run, "track_session", track_session)
+    monkeypatch.setattr(results, "_writable", lambda p: Path(p).name != "a.h5")
+    result = invoke("track", a, b, "--particles", PARTICLES, "--quiet")
+    assert result.exit_code == 3
+    assert result.stderr.splitlines()[0] == (
+        f"taichitrack: error: {a}: cannot be written (no permission, or a read-only file "
+        "system); the tracking results are stored in the session file: track a copy in a "
+        "writable folder")
+    assert sha256(a) == before and tracked == [str(b)]

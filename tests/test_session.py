@@ -398,6 +398,54 @@ def test_write_tracking_needs_a_session(tmp_path):
         write_tracking(tmp_path / "none.h5", *tracking_args(1))
 
 
+def test_write_tracking_refuses_before_writing_without_room(session_path, monkeypatch):
+    from taichitrack.session import results
+
+    raw = session_path.read_bytes()
+    need = results.tracking_bytes(N)
+    assert need > N * (38 + 45 + 9) * 8
+    monkeypatch.setattr(results.shutil, "disk_usage",
+                        lambda p: shutil_usage(free=need - 1))
+    with pytest.raises(OutputError, match=r"no room to store the tracking results: they "
+                                          r"need about \d+ KiB, the device has \d+ KiB free"):
+        write_tracking(session_path, *tracking_args(1))
+    assert session_path.read_bytes() == raw
+    monkeypatch.setattr(results.shutil, "disk_usage", lambda p: shutil_usage(free=need))
+    write_tracking(session_path, *tracking_args(1))  # just enough
+
+
+def test_write_tracking_refuses_a_file_it_cannot_write(session_path, monkeypatch):
+    from taichitrack.session import results
+
+    raw = session_path.read_bytes()
+    monkeypatch.setattr(results, "_writable", lambda p: False)
+    with pytest.raises(OutputError, match="cannot be written"):
+        write_tracking(session_path, *tracking_args(1))
+    assert session_path.read_bytes() == raw
+
+
+def test_a_failed_flush_is_an_output_error(session_path, monkeypatch):
+    from taichitrack.session import results
+
+    def full(f, *args):  # h5py's error when the device fills during a flush
+        raise RuntimeError("Unable to flush file's cached information (file write failed: "
+                           "errno = 28, error message = 'No space left on device')")
+
+    monkeypatch.setattr(results, "_swap_in", full)
+    with pytest.raises(OutputError, match="could not write the tracking results .*No space"):
+        write_tracking(session_path, *tracking_args(1))
+    with Session.open(session_path) as s:
+        assert not s.tracked
+
+
+_DISK_USAGE = type(shutil.disk_usage("."))  # before any test replaces shutil.disk_usage
+
+
+def shutil_usage(free: int):
+    """What shutil.disk_usage returns, for a device with ``free`` bytes free."""
+    return _DISK_USAGE(10 * free, 9 * free, free)
+
+
 @pytest.fixture
 def sigint_default():
     """SIGINT at Python's default handler for the test, whatever this process inherited (a

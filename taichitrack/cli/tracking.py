@@ -117,12 +117,14 @@ def track(sessions, particles, seed, method, estimate, no_accel, no_video, refin
 def _track_one(session, settings, max_frames, quiet, helper) -> None:
     """``track`` of one session file with TrackSettings ``settings``; ``helper()``: the
     cold-start helper (filter.warmup) to track with, or None, asked once the file opens."""
-    from ..session import Session, write_tracking
+    from ..session import Session, check_room, write_tracking
     from ._framing import first_silhouette, framing_problems, warn
 
     with Session.open(session) as s:
         from ..filter.run import track_session
 
+        # before the work, not after it: the result is stored in the session file
+        check_room(session, min(s.n_video_frames, max_frames or s.n_video_frames))
         res = track_session(s, settings, progress=not quiet, max_frames=max_frames,
                             helper=helper())
         mask = first_silhouette(s, res.settings) if settings.use_video else None

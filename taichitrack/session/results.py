@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import shutil
 import signal
 import threading
 
@@ -84,6 +86,7 @@ def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.n
     if not 1 <= n <= n_video:
         raise ValueError(f"Expected one row per video frame from the first (1 to "
                          f"{n_video} rows), got {n} rows")
+    check_room(path, n)
 
     try:
         f = h5py.File(path, "r+", libver=fmt.LIBVER)
@@ -92,10 +95,46 @@ def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.n
     try:
         with deferred_signals():
             _swap_in(f, st, jt, conf, settings_json, elapsed)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # h5py raises RuntimeError when a flush fails
         raise OutputError(path, f"could not write the tracking results ({exc})") from None
     finally:
         f.close()
+
+
+#: bytes a stored /tracking takes besides its arrays (groups, the attributes and their
+#: settings' JSON text of a few KiB, HDF5's metadata), with a margin
+TRACKING_OVERHEAD = 256 * 1024
+
+
+def tracking_bytes(n_frames: int) -> int:
+    """Bytes the session file may grow by when ``write_tracking`` stores ``n_frames``
+    frames: the arrays (state, joints, confidence; float64) and TRACKING_OVERHEAD."""
+    per_frame = sum(8 * int(np.prod(shape[1:])) for shape, _ in fmt.TRACKING_DATASETS.values())
+    return n_frames * per_frame + TRACKING_OVERHEAD
+
+
+def _writable(path) -> bool:
+    return os.access(path, os.W_OK)
+
+
+def check_room(path, n_frames: int) -> None:
+    """OutputError unless the session file ``path`` can be written and its device has room
+    for ``n_frames`` frames of results (``tracking_bytes``), checked before anything is
+    written: a write that runs out of space midway can leave HDF5's state in memory broken
+    (h5py fails, then crashes on close) and the file grown."""
+    if not _writable(path):
+        raise OutputError(path, "cannot be written (no permission, or a read-only file "
+                                "system); the tracking results are stored in the session "
+                                "file: track a copy in a writable folder")
+    need = tracking_bytes(n_frames)
+    try:
+        free = shutil.disk_usage(os.path.dirname(os.path.abspath(path))).free
+    except OSError:  # nothing to ask: the write itself will tell
+        return
+    if free < need:
+        raise OutputError(path, f"no room to store the tracking results: they need about "
+                                f"{need / 1024:.0f} KiB, the device has {free / 1024:.0f} "
+                                f"KiB free")
 
 
 def _swap_in(f: h5py.File, state, joints, confidence, settings_json: str,
