@@ -188,6 +188,27 @@ def test_render_writes_atomically_and_cleans_up(sessions, tmp_path, monkeypatch)
     assert len(read_video(out)) == 2  # a complete render replaces the older file
 
 
+@pytest.mark.parametrize("suffix", [".mp4", ".avi"])
+def test_a_video_the_writer_could_not_finish_is_refused(suffix, sessions, tmp_path,
+                                                       monkeypatch):
+    # OpenCV's writer reports no failed write (a full disk: it warns and goes on), so the
+    # video is read back before it replaces the target
+    out = tmp_path / f"overlay{suffix}"
+    out.write_bytes(b"an older render")
+    real = sinks._frames_in
+    monkeypatch.setattr(sinks, "_frames_in", lambda path: real(path) - 1)
+    line = error_line(invoke("render", sessions["tracked"], "-o", out, "--quiet",
+                             "--max-frames", 3), out, code=3)
+    assert "the video could not be written whole (2 of its 3 frames read back" in line
+    assert out.read_bytes() == b"an older render"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+    cut = tmp_path / f"cut{suffix}"  # a file cut short, as a full disk leaves it
+    monkeypatch.undo()
+    ok("render", sessions["tracked"], "-o", cut, "--quiet", "--max-frames", 3)
+    cut.write_bytes(cut.read_bytes()[: cut.stat().st_size // 2])
+    assert sinks._frames_in(cut) < 3
+
+
 @pytest.mark.parametrize("case", ["gif", "full-folder", "file-as-folder", "missing-folder",
                                   "session-itself", "other-recording", "untracked-compare",
                                   "no-truth", "fig6-without-background"])

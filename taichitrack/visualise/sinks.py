@@ -10,6 +10,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from cv2.utils import logging as _cv_log
 
 from ..atomic import _umask
 from ..capture.quiet import native_stderr_silenced
@@ -103,7 +104,12 @@ class FrameSink:
                 frame = cv2.copyMakeBorder(frame, 0, self.frame_size[1] - self.size[1], 0,
                                            self.frame_size[0] - self.size[0],
                                            cv2.BORDER_CONSTANT, value=(0, 0, 0))
-            self._writer.write(frame)
+            level = _cv_log.getLogLevel()
+            _cv_log.setLogLevel(_cv_log.LOG_LEVEL_ERROR)  # a failed write: judged at the end
+            try:
+                self._writer.write(frame)
+            finally:
+                _cv_log.setLogLevel(level)
         else:
             name = self._tmp / f"frame_{self.count:05d}.png"
             if not cv2.imwrite(str(name), frame):
@@ -129,6 +135,11 @@ class FrameSink:
             self._writer = None
             if self.count and self._tmp.stat().st_size == 0:
                 raise OutputError(self.path, "OpenCV wrote an empty video")
+            readable = _frames_in(self._tmp)
+            if readable != self.count:  # OpenCV's writer reports no failed write
+                raise OutputError(self.path, f"the video could not be written whole ("
+                                             f"{readable} of its {self.count} frames read "
+                                             "back; is the disk full?)")
             os.chmod(self._tmp, 0o666 & ~_umask())
             os.replace(self._tmp, self.path)
             return
@@ -146,3 +157,22 @@ class FrameSink:
         elif self._tmp.exists():
             self._tmp.unlink()
 
+
+def _frames_in(path: Path) -> int:
+    """How many frames of the video file ``path`` OpenCV can read back: the count its
+    header gives, if its last frame is there (a seek to it and one frame read, not the
+    whole video decoded); else the frames up to where reading stopped (0 when it does not
+    open: an MP4 cut short has no index)."""
+    with native_stderr_silenced():
+        cap = cv2.VideoCapture(str(path))
+        try:
+            if not cap.isOpened():
+                return 0
+            n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+            if n > 0:
+                cap.set(cv2.CAP_PROP_POS_FRAMES, n - 1)
+                if not cap.grab():
+                    return max(0, int(cap.get(cv2.CAP_PROP_POS_FRAMES)))
+            return max(n, 0)
+        finally:
+            cap.release()
