@@ -24,25 +24,55 @@ def atomic_path(target, overwrite: bool = True):
     folder = target.parent if str(target.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(target, f"folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
+    tmp = str(temp_beside(target))
     try:
         yield Path(tmp)
         if not overwrite and target.exists():
             raise OutputError(target, "appeared while writing; refusing to overwrite it")
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs follow the umask
         os.replace(tmp, target)
+    except OSError as exc:
+        if exc.filename not in (None, tmp):
+            raise  # about another file
+        # the temporary's write, or its rename (a full disk, a folder made read-only):
+        # named by the target, which is left as it was
+        raise OutputError(target, f"could not be written ({exc.strerror or exc})") from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def temp_beside(target, suffix: str = ".tmp", folder: bool = False) -> Path:
+    """A new, empty temporary file (a folder with ``folder``) beside ``target``, hidden,
+    named after it; OutputError naming ``target`` when its folder cannot be written to."""
+    target = Path(target)
+    where = target.parent if str(target.parent) else Path(".")
+    prefix = f".{target.name}."
+    try:
+        if folder:
+            return Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=where))
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=where)
+    except OSError as exc:
+        raise OutputError(target, f"cannot be written in {where} "
+                                  f"({exc.strerror or exc})") from None
+    os.close(fd)
+    return Path(tmp)
 
 
 @contextlib.contextmanager
 def atomic_text(target):
     """Open ``target`` for text writing atomically; ``"-"`` writes to stdout."""
     if str(target) == "-":
-        yield sys.stdout
-        sys.stdout.flush()
+        try:
+            yield sys.stdout
+            sys.stdout.flush()
+        except BrokenPipeError:
+            raise  # the reader went away: the command stops quietly
+        except OSError as exc:
+            if exc.filename is not None:
+                raise  # about another file
+            raise OutputError("stdout", f"could not be written ({exc.strerror or exc})") \
+                from None
         return
     with atomic_path(target) as tmp, open(tmp, "w", newline="") as fh:
         yield fh

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
-import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from .. import __version__
+from ..atomic import temp_beside
 from ..body.camera import Camera
 from ..body.subject import Subject
 from ..errors import OutputError
@@ -75,9 +75,7 @@ class SessionWriter:
         folder = self.path.parent
         if not folder.is_dir():
             raise OutputError(self.path, f"folder {folder} does not exist")
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=folder)
-        os.close(fd)
-        self.tmp_path = Path(tmp)
+        self.tmp_path = temp_beside(self.path)
         self._last_t = -np.inf
         self._closed = False
         try:

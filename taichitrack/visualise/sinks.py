@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 from cv2.utils import logging as _cv_log
 
-from ..atomic import _umask
+from ..atomic import _umask, temp_beside
 from ..capture.quiet import native_stderr_silenced
 from ..errors import OutputError
 
@@ -74,16 +73,12 @@ class FrameSink:
             if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
                 raise OutputError(self.path, "already exists and is not an empty folder; "
                                              "refusing to overwrite it")
-            self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                              dir=folder))
+            self._tmp = temp_beside(self.path, folder=True)
             self._writer = None
         else:
             if self.path.is_dir():
                 raise OutputError(self.path, "is a folder")
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.",
-                                       suffix=f".tmp.{self.kind}", dir=folder)
-            os.close(fd)
-            self._tmp = Path(tmp)
+            self._tmp = temp_beside(self.path, suffix=f".tmp.{self.kind}")
             fourcc = cv2.VideoWriter_fourcc(*VIDEO_CODECS["." + self.kind][0])
             with native_stderr_silenced():
                 self._writer = cv2.VideoWriter(str(self._tmp), fourcc, self.fps,
