@@ -11,7 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from clitools import invoke, ok, usage_error
+from clitools import error_line, invoke, ok, usage_error
 
 PARTICLES = "40"
 
@@ -101,8 +101,8 @@ def test_an_interrupted_batch_keeps_what_it_tracked(recorded, alone, tmp_path, m
     result = invoke("track", a, b, c, "--particles", PARTICLES, "--seed", 2, "--quiet")
     assert result.exit_code == 130
     assert result.stderr.strip() == (f"taichitrack: interrupted at {b}: nothing was written "
-                                     "to it or to the files after it; the 1 before it were "
-                                     "tracked")
+                                     "to it or to the files after it; the one before it "
+                                     "was tracked")
     np.testing.assert_array_equal(state(a), state(alone))
     assert sha256(b) == before
     assert json.loads(ok("info", c, "--json").stdout)["tracked"] is False
@@ -111,7 +111,7 @@ def test_an_interrupted_batch_keeps_what_it_tracked(recorded, alone, tmp_path, m
 def test_several_sessions_are_evaluated_in_one_table(alone, recorded, tmp_path):
     a, b = copies(alone, tmp_path, "a.h5", "b.h5")
     one = json.loads(ok("evaluate", a, "--json").stdout)
-    assert "session" not in one  # one session: the object as before
+    assert one.pop("session") == str(a)  # one file: the same shape as several
     text = ok("evaluate", a, b).stdout.splitlines()
     assert text[0].split() == ["session", "frames", "MPJPE", "mm", "root-rel.", "mm", "p95",
                                "frame", "mm", "angle", "deg"]
@@ -159,3 +159,18 @@ def test_track_finds_a_file_it_cannot_store_into_before_the_work(recorded, tmp_p
         "system); the tracking results are stored in the session file: track a copy in a "
         "writable folder")
     assert sha256(a) == before and tracked == [str(b)]
+
+
+def test_running_out_of_memory_is_one_line(recorded, tmp_path, monkeypatch):
+    from taichitrack.filter import run
+
+    def greedy(*args, **kwargs):
+        raise MemoryError("Unable to allocate 4.47 GiB for an array with shape (100000000, "
+                          "6) and data type float64")
+
+    monkeypatch.setattr(run, "track_session", greedy)
+    (a,) = copies(recorded, tmp_path, "a.h5")
+    before = sha256(a)
+    error_line(invoke("track", a, "--quiet"), "out of memory: Unable to allocate 4.47 GiB",
+               code=1)
+    assert sha256(a) == before

@@ -243,6 +243,20 @@ def test_simulate_into_a_missing_folder(tmp_path):
     assert not out.parent.exists()
 
 
+@pytest.mark.parametrize("args, what", [
+    (["simulate", "--motion", "tai-chi"], "a session file"),
+    (["import", "--video", "v.mp4", "--serial-log", "box.log", "--camera-calib", "c.yaml",
+      "--subject", "me.toml"], "a session file"),
+    (["record", "--camera", "0", "--serial", "loop://", "--camera-calib", "c.yaml",
+      "--subject", "me.toml"], "a session file"),
+    (["calibrate", "accel", "six.log"], "a calibration file"),
+])
+def test_files_made_by_name_cannot_go_to_stdout(args, what, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    usage_error(invoke(*args, "-o", "-"), f"{what} cannot go to stdout")
+    assert list(tmp_path.iterdir()) == []  # no file named '-'
+
+
 @pytest.mark.parametrize("args", [[], ["--motion", "tai-chi", "--bvh", "clip.bvh"]])
 def test_simulate_needs_exactly_one_source(args, tmp_path):
     usage_error(invoke("simulate", *args, "-o", tmp_path / "s.h5"), "--motion", "--bvh")

@@ -22,9 +22,9 @@ def _fail(message: str, code: int):
 def _friendly(fn):
     """Turn library errors into ``taichitrack: error: <file>: <problem>`` and an exit code.
 
-    Exit codes: 1 other errors, 2 bad input (InputError, bad values), 3 outputs that cannot
-    be written (OutputError, OSError), 130 interrupted. Click's own usage errors (exit 2)
-    pass through unchanged.
+    Exit codes: 1 other errors (out of memory too), 2 bad input (InputError, bad values),
+    3 outputs that cannot be written (OutputError, OSError), 130 interrupted. Click's own
+    usage errors (exit 2) pass through unchanged.
     """
 
     @functools.wraps(fn)
@@ -39,6 +39,8 @@ def _friendly(fn):
             sys.exit(0)
         except (TaichitrackError, ValueError, OSError) as exc:
             _fail(*_problem(exc))
+        except MemoryError as exc:  # NumPy's says how much it asked for
+            _fail(f"out of memory{f': {exc}' if str(exc) else ''}", 1)
         except KeyboardInterrupt:
             click.echo("taichitrack: interrupted; nothing was written", err=True)
             sys.exit(130)
@@ -88,8 +90,10 @@ def each_session(paths, work, verb: str, headers: bool = False) -> None:
         except BrokenPipeError:
             raise
         except KeyboardInterrupt:
+            done = {0: "none before it was", 1: "the one before it was"}.get(
+                k - 1, f"the {k - 1} before it were")
             click.echo(f"taichitrack: interrupted at {path}: nothing was written to it or to "
-                       f"the files after it; the {k - 1} before it were {verb}", err=True)
+                       f"the files after it; {done} {verb}", err=True)
             sys.exit(130)
         except (TaichitrackError, ValueError, OSError) as exc:
             message, code = _problem(exc)
@@ -120,6 +124,13 @@ def _signals_interrupt():
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
+
+
+def no_stdout(output, what: str, suffix: str) -> None:
+    """Click's usage error for ``-o -`` where ``what`` cannot go to stdout (a file it
+    makes by name: a session file, a calibration file); ``suffix``: the file's."""
+    if str(output) == "-":
+        raise click.UsageError(f"{what} cannot go to stdout; give -o FILE{suffix}")
 
 
 def _refuse_inputs(output, *inputs) -> None:

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from ._common import _friendly, _refuse_inputs
+from ._common import _friendly, _refuse_inputs, no_stdout
 
 
 @click.group()
@@ -20,6 +20,7 @@ def _check_output(output, force, inputs):
     """Refuse an output that exists (unless --force), sits in no folder, or is an input."""
     from ..errors import OutputError
 
+    no_stdout(output, "a calibration file", "")
     _refuse_inputs(output, *inputs)
     if os.path.lexists(output) and not force:
         raise OutputError(output, "already exists; refusing to overwrite it (--force "

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from ._common import _friendly
+from ._common import _friendly, no_stdout
 from ._framing import check_recorded
 
 
@@ -53,6 +53,7 @@ def record(output, camera_spec, serial_url, camera_calib, subject_path, accel_ca
     from ..capture.sources import SerialSource, VideoSource
     from ..errors import OutputError
 
+    no_stdout(output, "a session file", ".h5")
     for path in (output, journal_path(output)):
         if os.path.lexists(path):
             raise OutputError(path, "already exists; refusing to overwrite a recording")

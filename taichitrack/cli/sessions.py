@@ -6,7 +6,7 @@ import os
 
 import click
 
-from ._common import _friendly
+from ._common import _friendly, no_stdout
 from ._framing import check_recorded
 
 
@@ -24,7 +24,10 @@ from ._framing import check_recorded
               help="with --loose: damage N frames of serial.log as a noisy line would")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
               help="random seed")
-@click.option("--seconds", type=float, help="length of the motion, s (default: the motion's)")
+@click.option("--seconds", type=float,
+              help="a built-in motion: its length, s, the motion time-scaled to it (the "
+                   "reference hold kept: shorter is faster, and harder to track; more than "
+                   "2.5 s); a BVH clip: cut to this length [default: the motion's own]")
 @click.option("--fps", default=10.0, show_default=True, help="video frame rate")
 @click.option("--size", default="320x240", show_default=True, help="video size WxH")
 @click.option("--measurement-error", default=0.05, show_default=True,
@@ -59,6 +62,7 @@ def simulate(motion_name, bvh_path, output, loose_dir, line_errors, seed, second
     if line_errors and loose_dir is None:
         raise click.UsageError("--line-errors needs --loose DIR (it damages serial.log)")
     # say so before the work (the writer checks again when it creates the file)
+    no_stdout(output, "a session file", ".h5")
     if output is not None:
         if os.path.lexists(output):
             raise OutputError(output, "already exists; refusing to overwrite it")
@@ -129,6 +133,7 @@ def import_(video, serial_log, camera_calib, subject_path, background, accel_off
     """
     from ..capture.importer import import_session
 
+    no_stdout(output, "a session file", ".h5")
     calibration = None
     if accel_calib is not None:
         from ..capture.accel_calibration import load_accel_calibration

@@ -247,8 +247,8 @@ def export(session, csv_out, bvh_out, subject_out):
 @click.argument("sessions", metavar="SESSION...", nargs=-1, required=True,
                 type=click.Path())
 @click.option("--json", "as_json", is_flag=True,
-              help="one JSON object on stdout (several sessions: one per line, each with "
-                   "its \"session\")")
+              help="one JSON object per session file on stdout, one per line, each with "
+                   "its \"session\" (the path as given)")
 @_friendly
 def evaluate(sessions, as_json):
     """Compare the tracking result with the session's ground truth.
@@ -263,10 +263,10 @@ def evaluate(sessions, as_json):
 
     def one(session):
         r = _evaluated(session)
-        if len(sessions) == 1:
-            click.echo(json.dumps(r) if as_json else format_report(r))
-        elif as_json:
+        if as_json:  # the same shape for one file as for several (a glob that matches one)
             click.echo(json.dumps({"session": str(session), **r}))
+        elif len(sessions) == 1:
+            click.echo(format_report(r))
         else:
             rows.append((str(session), r))
 
