@@ -174,3 +174,14 @@ def test_running_out_of_memory_is_one_line(recorded, tmp_path, monkeypatch):
     error_line(invoke("track", a, "--quiet"), "out of memory: Unable to allocate 4.47 GiB",
                code=1)
     assert sha256(a) == before
+
+
+def test_info_says_what_was_tracked(recorded, tmp_path):
+    (a,) = copies(recorded, tmp_path, "a.h5")
+    ok("track", a, "--particles", PARTICLES, "--seed", 7, "--max-frames", 5, "--no-refine",
+       "--quiet")
+    info = json.loads(ok("info", a, "--json").stdout)
+    assert info["tracked"] is True and info["tracking_frames"] == 5
+    assert (info["tracking_method"], info["tracking_particles"], info["tracking_seed"]) == \
+        ("default", int(PARTICLES), 7)
+    assert "tracking_frames" not in json.loads(ok("info", recorded, "--json").stdout)

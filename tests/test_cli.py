@@ -272,7 +272,11 @@ def test_simulate_unknown_motion(tmp_path):
 
 @pytest.mark.parametrize("args, words", [(["--size", "320"], "--size"),
                                          (["--seed", "-1"], "--seed"),
-                                         (["--seconds", "abc"], "--seconds")])
+                                         (["--seconds", "abc"], "--seconds"),
+                                         (["--shadow", "-1"], "--shadow"),
+                                         (["--shadow", "5"], "--shadow"),
+                                         (["--flicker", "nan"], "--flicker"),
+                                         (["--accel-noise", "-2"], "--accel-noise")])
 def test_simulate_bad_options(args, words, tmp_path):
     usage_error(invoke("simulate", "--motion", "tai-chi", *args, "-o", tmp_path / "s.h5"),
                 words)

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 import click
 
 from ._common import _friendly, no_stdout
 from ._framing import check_recorded
+
+#: the largest --shadow (the default shadow's strength, 0.25, times 4: black) and --flicker
+#: (the default's 3 % amplitude times 30: 90 %) factors
+SHADOW_MAX, FLICKER_MAX = 4.0, 30.0
 
 
 @click.command()
@@ -36,8 +41,10 @@ from ._framing import check_recorded
               help="accelerometer noise, times the default")
 @click.option("--mounting-error-deg", default=0.0, show_default=True,
               help="random sensor mounting error, degrees")
-@click.option("--shadow", default=1.0, show_default=True, help="shadow strength, times default")
-@click.option("--flicker", default=1.0, show_default=True, help="flicker, times default")
+@click.option("--shadow", default=1.0, show_default=True,
+              help="shadow strength, times the default (0..4; 4: a black shadow)")
+@click.option("--flicker", default=1.0, show_default=True,
+              help="lighting flicker's amplitude, times the default (0..30)")
 @click.option("--yaw-deg", default=0.0, show_default=True,
               help="subject's heading relative to facing the camera, degrees")
 @click.option("--quiet", is_flag=True, help="no progress bar")
@@ -77,6 +84,12 @@ def simulate(motion_name, bvh_path, output, loose_dir, line_errors, seed, second
         w, h = (int(v) for v in size.lower().split("x"))
     except ValueError:
         raise click.BadParameter(f"expected WxH, got {size!r}", param_hint="--size") from None
+    for hint, v, most in (("--accel-noise", accel_noise, None), ("--shadow", shadow, SHADOW_MAX),
+                          ("--flicker", flicker, FLICKER_MAX)):
+        if not (v >= 0 and math.isfinite(v)) or (most is not None and v > most):
+            span = "of at least 0" if most is None else f"in 0..{most:g}"
+            raise click.BadParameter(f"expected a factor of the default {span}, got {v:g}",
+                                     param_hint=hint)
     opts = SimOptions(fps=fps, width=w, height=h, seconds=seconds,
                       measurement_error=measurement_error, accel_noise=accel_noise,
                       mounting_error_deg=mounting_error_deg, shadow=shadow, flicker=flicker,

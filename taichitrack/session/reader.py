@@ -408,4 +408,13 @@ class Session:
             g = self._file[fmt.TRACKING]
             out["tracking_completed_utc"] = self._text(g, "completed_utc")
             out["tracking_elapsed_s"] = self._number(g, "elapsed_s")
+            out["tracking_frames"] = int(g["state"].shape[0])
+            try:
+                settings = json.loads(self._text(g, "settings_json"))
+            except (InputError, ValueError):
+                settings = {}
+            settings = settings if isinstance(settings, dict) else {}
+            for key in ("method", "particles", "seed"):  # what a run is told apart by
+                if key in settings:
+                    out[f"tracking_{key}"] = settings[key]
         return out
