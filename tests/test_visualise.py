@@ -393,6 +393,8 @@ def test_report_without_ground_truth_to_stdout(sessions, tmp_path):
     p = parse(page)
     assert len(embedded_images(p)) == 2 + 3  # no error plot
     assert "no ground truth" in " ".join(p.text)
+    assert "degrees; solid: tracked" in page  # the angles' caption: only what is drawn
+    assert "dashed: ground truth" not in page and "dotted: compared run" not in page
     assert list(tmp_path.iterdir()) == [path]
 
 

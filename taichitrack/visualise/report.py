@@ -184,8 +184,9 @@ def session_report(path, compare=None, strip: int = 8, progress: bool = True) ->
                             "frame against the ground truth",
                             figure_bytes(error_figure(times, runs, truth))))
         bar.update(1)
-        figures.append(("Joint angles", "degrees; solid: tracked, dotted: compared run, "
-                        "dashed: ground truth", figure_bytes(angle_figure(
+        styles = ["solid: tracked"] + ["dotted: compared run"] * (len(runs) > 1) \
+            + ["dashed: ground truth"] * (truth is not None)
+        figures.append(("Joint angles", "degrees; " + ", ".join(styles), figure_bytes(angle_figure(
                             times, runs[0], truth, runs[1:]))))
         bar.update(1)
         figures.append(("Confidence", "per body part, 0-1: exp of the best hypothesis' "
