@@ -208,6 +208,12 @@ def test_subject_file(tmp_path):
     p.write_text("[measurements\n")
     with pytest.raises(InputError, match="not a valid TOML"):
         Subject.load(p)
+    height = next(line for line in text.splitlines() if line.startswith("height"))
+    for bad, shown in (('"tall"', "'tall'"), ("true", "True")):
+        p.write_text(text.replace(height, f"height = {bad}"))
+        with pytest.raises(InputError) as e:
+            Subject.load(p)
+        assert str(e.value) == f"{p}: [measurements] height must be a number, got {shown}"
 
 
 def test_example_subject_file_loads():

@@ -334,6 +334,16 @@ def test_ground_truth_of_another_length(made, tmp_path):
     nothing_left(out)
 
 
+def test_ground_truth_that_is_not_an_npz_archive(made, tmp_path):
+    gt = tmp_path / "gt.txt"
+    gt.write_text("frame,x,y,z\n0,1,2,3\n")  # numpy would try it as a pickle
+    out = tmp_path / "out.h5"
+    line = error_line(invoke(*import_args(made["loose"], out, ground_truth=gt)), gt, code=2)
+    assert line.endswith("not a ground-truth .npz file (a NumPy .npz archive, as simulate "
+                         "--loose writes)")
+    nothing_left(out)
+
+
 def test_an_existing_output_is_never_overwritten(made, tmp_path):
     out = tmp_path / "out.h5"
     out.write_bytes(b"precious")

@@ -213,7 +213,7 @@ class Subject:
         for k in sorted(names):
             if k not in meas:
                 raise ValueError(f"missing measurement '{k}'")
-        m = Measurements(**{k: float(v) for k, v in meas.items()})
+        m = Measurements(**{k: _number("measurements", k, v) for k, v in meas.items()})
         shape_d = doc.get("shape", {})
         snames = {f.name for f in fields(Shape)}
         for k in shape_d:
@@ -250,3 +250,13 @@ class Subject:
             lines.append(f"x_axis = {fmt(r[:, 0])}")
             lines.append(f"z_axis = {fmt(r[:, 2])}")
         return "\n".join(lines) + "\n"
+
+
+def _number(table: str, key: str, value) -> float:
+    """A subject file's number ``[table] key = value``; ValueError naming it otherwise."""
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"[{table}] {key} must be a number, got {value!r}") from None

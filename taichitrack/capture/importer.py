@@ -191,6 +191,10 @@ def load_ground_truth(path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "ground-truth file not found")
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":  # what np.load would try next is a pickle
+            raise InputError(path, "not a ground-truth .npz file (a NumPy .npz archive, as "
+                                   "simulate --loose writes)")
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in GROUND_TRUTH_KEYS if k not in z.files]
