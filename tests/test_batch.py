@@ -182,6 +182,8 @@ def test_info_says_what_was_tracked(recorded, tmp_path):
        "--quiet")
     info = json.loads(ok("info", a, "--json").stdout)
     assert info["tracked"] is True and info["tracking_frames"] == 5
+    assert info["tracking_refined_frames"] == 0  # --no-refine
+    assert json.loads(ok("evaluate", a, "--json").stdout)["refined_frames"] == 0
     assert (info["tracking_method"], info["tracking_particles"], info["tracking_seed"]) == \
         ("default", int(PARTICLES), 7)
     assert "tracking_frames" not in json.loads(ok("info", recorded, "--json").stdout)

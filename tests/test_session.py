@@ -398,6 +398,20 @@ def test_write_tracking_needs_a_session(tmp_path):
         write_tracking(tmp_path / "none.h5", *tracking_args(1))
 
 
+def test_write_tracking_stores_how_many_frames_were_refined(session_path):
+    write_tracking(session_path, *tracking_args(1))
+    assert read_tracking(session_path)["refined_frames"] is None  # not given: not stored
+    write_tracking(session_path, *tracking_args(1), refined_frames=3)
+    assert read_tracking(session_path)["refined_frames"] == 3
+    with Session.open(session_path) as s:
+        assert s.info()["tracking_refined_frames"] == 3
+    raw = session_path.read_bytes()
+    for bad in (-1, N + 1, 2.5, True):
+        with pytest.raises(ValueError, match="refined_frames"):
+            write_tracking(session_path, *tracking_args(2), refined_frames=bad)
+    assert session_path.read_bytes() == raw
+
+
 def test_write_tracking_refuses_before_writing_without_room(session_path, monkeypatch):
     from taichitrack.session import results
 

@@ -129,7 +129,7 @@ def _track_one(session, settings, max_frames, quiet, helper) -> None:
                             helper=helper())
         mask = first_silhouette(s, res.settings) if settings.use_video else None
     write_tracking(session, res.states, res.joints, res.confidence, res.settings.to_dict(),
-                   res.elapsed_s)
+                   res.elapsed_s, res.refined_frames)
     warn(session, framing_problems(mask) + tracking_problems(res))
     if not quiet:
         n = res.states.shape[0]
@@ -317,6 +317,7 @@ def _evaluated(session) -> dict:
     n = tr["state"].shape[0]
     r = run_eval(tr["joints"], gt["joints"][:n], tr["state"], gt["state"][:n])
     r["settings"] = tr.get("settings", {})
+    r["refined_frames"] = tr.get("refined_frames")
     return r
 
 
@@ -333,6 +334,7 @@ def info(session, as_json):
     if as_json:
         click.echo(json.dumps(d, default=_jsonable))
     else:
+        width = max(map(len, d), default=0)
         for k, v in d.items():
             v = _jsonable(v)
-            click.echo(f"{k:<22s} {f'{v:.6g}' if isinstance(v, float) else v}")
+            click.echo(f"{k:<{width}s} {f'{v:.6g}' if isinstance(v, float) else v}")

@@ -356,7 +356,8 @@ class Session:
         """None, or the tracker's results for the first M <= N video frames: dict(state
         (M, 38) float64, joints (M, 15, 3) float64 metres world frame, confidence (M, 9)
         float64 in [0, 1] in PARTS order,
-        settings (dict), elapsed_s (float), completed_utc, software_version (str))."""
+        settings (dict), elapsed_s (float), completed_utc, software_version (str),
+        refined_frames (int: how many of the M the refinement took; None when not stored))."""
         out = self._optional(fmt.TRACKING, fmt.TRACKING_DATASETS, prefix=True)
         if out is None:
             return None
@@ -372,6 +373,8 @@ class Session:
         out["elapsed_s"] = self._number(g, "elapsed_s")
         out["completed_utc"] = self._text(g, "completed_utc")
         out["software_version"] = self._text(g, "software_version")
+        out["refined_frames"] = (self._number(g, "refined_frames", integer=True)
+                                 if "refined_frames" in g.attrs else None)
         return out
 
     @property
@@ -409,6 +412,9 @@ class Session:
             out["tracking_completed_utc"] = self._text(g, "completed_utc")
             out["tracking_elapsed_s"] = self._number(g, "elapsed_s")
             out["tracking_frames"] = int(g["state"].shape[0])
+            if "refined_frames" in g.attrs:
+                out["tracking_refined_frames"] = self._number(g, "refined_frames",
+                                                              integer=True)
             try:
                 settings = json.loads(self._text(g, "settings_json"))
             except (InputError, ValueError):

@@ -48,7 +48,7 @@ def deferred_signals(signums=(signal.SIGINT, signal.SIGTERM)):
 
 
 def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.ndarray,
-                   settings: dict, elapsed_s: float) -> None:
+                   settings: dict, elapsed_s: float, refined_frames: int | None = None) -> None:
     """Add or replace ``/tracking`` in an existing session file.
 
     Close any :class:`Session` open on ``path`` first. Every argument is checked before the
@@ -62,6 +62,7 @@ def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.n
         confidence: (N, 9) float64 in [0, 1], per body part (PARTS order) and frame.
         settings: the tracker's settings, a JSON-serialisable dict (stored as JSON text).
         elapsed_s: float, wall-clock seconds the tracking took.
+        refined_frames: how many of the N frames the refinement took (stored when given).
     Raises:
         ValueError: a bad argument (nothing written).
         InputError: ``path`` is not a valid session.
@@ -81,6 +82,10 @@ def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.n
     except (TypeError, ValueError) as exc:
         raise ValueError(f"Expected JSON-serialisable settings, got {exc}") from None
     elapsed = fmt.check_scalar("elapsed_s", elapsed_s, minimum=0.0)
+    if refined_frames is not None and (isinstance(refined_frames, bool) or not (
+            isinstance(refined_frames, (int, np.integer)) and 0 <= refined_frames <= n)):
+        raise ValueError(f"Expected refined_frames a whole number in 0..{n}, got "
+                         f"{refined_frames!r}")
     with Session.open(path) as session:
         n_video = session.n_video_frames
     if not 1 <= n <= n_video:
@@ -94,7 +99,7 @@ def write_tracking(path, state: np.ndarray, joints: np.ndarray, confidence: np.n
         raise OutputError(path, f"cannot be opened for writing ({exc})") from None
     try:
         with deferred_signals():
-            _swap_in(f, st, jt, conf, settings_json, elapsed)
+            _swap_in(f, st, jt, conf, settings_json, elapsed, refined_frames)
     except (OSError, RuntimeError) as exc:  # h5py raises RuntimeError when a flush fails
         raise OutputError(path, f"could not write the tracking results ({exc})") from None
     finally:
@@ -138,7 +143,7 @@ def check_room(path, n_frames: int) -> None:
 
 
 def _swap_in(f: h5py.File, state, joints, confidence, settings_json: str,
-             elapsed_s: float) -> None:
+             elapsed_s: float, refined_frames: int | None = None) -> None:
     """Write /tracking_new, flush, then replace /tracking with it."""
     if fmt.TRACKING_NEW in f:  # left by an earlier write that died (power loss, SIGKILL)
         del f[fmt.TRACKING_NEW]
@@ -149,6 +154,8 @@ def _swap_in(f: h5py.File, state, joints, confidence, settings_json: str,
         g.create_dataset("confidence", data=confidence)
         fmt.set_text_attr(g, "settings_json", settings_json)
         g.attrs["elapsed_s"] = np.float64(elapsed_s)
+        if refined_frames is not None:
+            g.attrs["refined_frames"] = np.int64(refined_frames)
         fmt.set_text_attr(g, "completed_utc", utc_now())
         fmt.set_text_attr(g, "software_version", __version__)
         f.flush()
