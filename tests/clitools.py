@@ -56,3 +56,19 @@ def usage_error(result, *needles) -> None:
     assert "Error:" in result.stderr
     for needle in needles:
         assert needle in result.stderr, (needle, result.stderr)
+
+
+def simulated(path, seconds, seed: int, motion: str = "hands-on-hips"):
+    """A session simulated by the CLI at ``path`` (returned)."""
+    ok("simulate", "--motion", motion, "--seconds", seconds, "--seed", seed, "-o", path,
+       "--quiet")
+    return path
+
+
+def tracked_copy(src, path, particles, seed: int):
+    """A copy of session ``src`` at ``path`` (returned), tracked by the CLI."""
+    import shutil
+
+    shutil.copy(src, path)
+    ok("track", path, "--particles", particles, "--seed", seed, "--quiet")
+    return path

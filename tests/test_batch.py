@@ -11,7 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from clitools import error_line, invoke, ok, usage_error
+from clitools import error_line, invoke, ok, simulated, tracked_copy, usage_error
 
 PARTICLES = "40"
 
@@ -28,19 +28,13 @@ def state(path: Path) -> np.ndarray:
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory) -> Path:
     """A simulated 3 s session, untracked (never modified: copy it)."""
-    path = tmp_path_factory.mktemp("batch") / "recorded.h5"
-    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 5, "-o", path,
-       "--quiet")
-    return path
+    return simulated(tmp_path_factory.mktemp("batch") / "recorded.h5", 3, 5)
 
 
 @pytest.fixture(scope="module")
 def alone(recorded, tmp_path_factory) -> Path:
     """The session tracked by itself (seed 2)."""
-    path = tmp_path_factory.mktemp("alone") / "alone.h5"
-    shutil.copy(recorded, path)
-    ok("track", path, "--particles", PARTICLES, "--seed", 2, "--quiet")
-    return path
+    return tracked_copy(recorded, tmp_path_factory.mktemp("alone") / "alone.h5", PARTICLES, 2)
 
 
 def copies(src: Path, folder: Path, *names: str) -> list[Path]:

@@ -20,7 +20,7 @@ import bvh_reader
 import h5py
 import numpy as np
 import pytest
-from clitools import error_line, invoke, ok, usage_error
+from clitools import error_line, invoke, ok, simulated, tracked_copy, usage_error
 
 from taichitrack.body.state import JOINTS
 from taichitrack.cli import main
@@ -65,19 +65,14 @@ def tracking_state(path) -> np.ndarray:
 @pytest.fixture(scope="module")
 def session(tmp_path_factory) -> Path:
     """A simulated, untracked 4 s hands-on-hips session (never modified: copy it)."""
-    path = tmp_path_factory.mktemp("session") / "session.h5"
-    ok("simulate", "--motion", "hands-on-hips", "--seconds", SECONDS, "--seed", 1,
-       "-o", path, "--quiet")
-    return path
+    return simulated(tmp_path_factory.mktemp("session") / "session.h5", SECONDS, 1)
 
 
 @pytest.fixture(scope="module")
 def tracked(session, tmp_path_factory) -> Path:
     """The same session tracked with 100 particles, seed 3 (never modified: copy it)."""
-    path = tmp_path_factory.mktemp("tracked") / "tracked.h5"
-    shutil.copy(session, path)
-    ok("track", path, "--particles", PARTICLES, "--seed", 3, "--quiet")
-    return path
+    return tracked_copy(session, tmp_path_factory.mktemp("tracked") / "tracked.h5",
+                        PARTICLES, 3)
 
 
 @pytest.fixture
