@@ -77,7 +77,8 @@ def projected_joints(path) -> np.ndarray:
 
 # -- render --------------------------------------------------------------------------------
 @pytest.mark.parametrize("suffix, scale, size", [(".mp4", "1", (W, H)),
-                                                 (".avi", None, (2 * W, 2 * H))])
+                                                 (".avi", None, (2 * W, 2 * H)),
+                                                 (".webm", "1", (W, H))])
 def test_render_video_decodes_with_every_frame(suffix, scale, size, sessions, tmp_path):
     out = tmp_path / f"overlay{suffix}"
     args = ["render", sessions["tracked"], "-o", out] + (["--scale", scale] if scale else [])
@@ -188,7 +189,7 @@ def test_render_writes_atomically_and_cleans_up(sessions, tmp_path, monkeypatch)
     assert len(read_video(out)) == 2  # a complete render replaces the older file
 
 
-@pytest.mark.parametrize("suffix", [".mp4", ".avi"])
+@pytest.mark.parametrize("suffix", [".mp4", ".avi", ".webm"])
 def test_a_video_the_writer_could_not_finish_is_refused(suffix, sessions, tmp_path,
                                                        monkeypatch):
     # OpenCV's writer reports no failed write (a full disk: it warns and goes on), so the
@@ -452,6 +453,7 @@ def test_ideal_to_real_matches_the_distorting_projection(sessions):
 
 def test_output_kinds():
     assert sinks.output_kind("a.mp4") == "mp4" and sinks.output_kind("A.AVI") == "avi"
+    assert sinks.output_kind("a.webm") == "webm"
     assert sinks.output_kind("frames") == sinks.output_kind("frames.d/") == "png"
     with pytest.raises(ValueError, match="cannot write '.mov'"):
         sinks.output_kind("x.mov")

@@ -48,8 +48,9 @@ def _write_bytes(out: str, data: bytes) -> None:
 @click.command()
 @click.argument("session", type=click.Path())
 @click.option("-o", "--output", "out", required=True, type=click.Path(),
-              metavar="OUT.mp4|OUT.avi|FOLDER",
-              help="video file (.mp4, .avi) or a folder for PNG frames")
+              metavar="OUT.mp4|OUT.avi|OUT.webm|FOLDER",
+              help="video file (.mp4, .avi; .webm plays in web browsers) or a folder for "
+                   "PNG frames")
 @click.option("--layout", type=click.Choice(["overlay", "fig6"]), default="overlay",
               show_default=True, help="the overlay alone, or the paper's Fig. 6: image, "
                                       "silhouette, model silhouette and overlay side by side")

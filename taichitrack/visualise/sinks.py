@@ -16,28 +16,29 @@ from ..capture.quiet import native_stderr_silenced
 from ..errors import OutputError
 
 #: video containers by suffix: (FourCC, what it is)
-VIDEO_CODECS = {".mp4": ("mp4v", "MPEG-4 Part 2 in MP4"), ".avi": ("MJPG", "Motion JPEG in AVI")}
+VIDEO_CODECS = {".mp4": ("mp4v", "MPEG-4 Part 2 in MP4"), ".avi": ("MJPG", "Motion JPEG in AVI"),
+                ".webm": ("VP80", "VP8 in WebM")}
 #: the longest side an MPEG-4 Part 2 frame may have, px
 MP4_MAX_SIDE = 8190
 
 
 def output_kind(path) -> str:
-    """"mp4", "avi" or "png" (a folder of PNG frames) for an output path; ValueError for
+    """"mp4", "avi", "webm" or "png" (a folder of PNG frames) for an output path; ValueError for
     anything else. A folder is a path with no suffix, one ending in a slash, or an
     existing folder."""
     s = str(path)
     p = Path(s)
     if s in ("", "-"):
         raise ValueError(f"frames cannot go to {'stdout' if s else 'an empty path'}; give "
-                         "a .mp4 or .avi file, or a folder for PNG frames")
+                         "a .mp4, .avi or .webm file, or a folder for PNG frames")
     if p.name.lower() in VIDEO_CODECS:  # ".mp4": a hidden file with no name
         raise ValueError(f"{s}: give the video a name, e.g. overlay{p.name}")
     if s.endswith(("/", os.sep)) or p.is_dir() or p.suffix == "":
         return "png"
     if p.suffix.lower() in VIDEO_CODECS:
         return p.suffix.lower()[1:]
-    raise ValueError(f"{s}: cannot write '{p.suffix}' files; give a .mp4 or .avi file, or "
-                     "a folder for PNG frames")
+    raise ValueError(f"{s}: cannot write '{p.suffix}' files; give a .mp4, .avi or .webm "
+                     "file, or a folder for PNG frames")
 
 
 class FrameSink:
@@ -48,7 +49,7 @@ class FrameSink:
     at ``path``.
 
     Args:
-        path: .mp4, .avi or a folder (see :func:`output_kind`).
+        path: .mp4, .avi, .webm or a folder (see :func:`output_kind`).
         fps: frames per second of a video. size: (width, height) px of every frame.
     """
 
