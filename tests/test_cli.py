@@ -110,6 +110,9 @@ def test_main_help_and_version():
     text = ok("--help").stdout
     for name in COMMANDS:
         assert name in text
+    # each command's summary whole, not cut with "..." (80 columns, click's default)
+    listed = text.split("Commands:")[1].splitlines()
+    assert not [line for line in listed if line.rstrip().endswith("...")], listed
     assert "taichitrack" in ok("--version").stdout
 
 

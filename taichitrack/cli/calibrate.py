@@ -10,7 +10,7 @@ import click
 from ._common import _friendly, _refuse_inputs, no_stdout
 
 
-@click.group()
+@click.group(short_help="Calibrate the camera or the accelerometers.")
 def calibrate():
     """Calibrate the camera (intrinsics and the world frame of a board on the floor) or the
     accelerometers (six positions), docs/calibration.md."""

@@ -133,7 +133,7 @@ class _StatusLine:
             self.shown = False
 
 
-@click.command()
+@click.command(short_help="Rebuild the session file of an interrupted recording.")
 @click.argument("recording", type=click.Path())
 @_friendly
 def repair(recording):

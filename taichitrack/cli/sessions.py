@@ -15,7 +15,7 @@ from ._framing import check_recorded
 SHADOW_MAX, FLICKER_MAX = 4.0, 30.0
 
 
-@click.command()
+@click.command(short_help="Write a complete simulated session, ground truth included.")
 @click.option("--motion", "motion_name", metavar="NAME",
               help="built-in motion: hands-on-hips, check-watch, circling, arms-folded, "
                    "extension, tai-chi")
@@ -113,7 +113,7 @@ def simulate(motion_name, bvh_path, output, loose_dir, line_errors, seed, second
                err=True)
 
 
-@click.command("import")
+@click.command("import", short_help="Make a session file from another tool's recording.")
 @click.option("--video", required=True, type=click.Path(),
               help="the session's video: any file OpenCV reads")
 @click.option("--serial-log", required=True, type=click.Path(),

@@ -12,7 +12,7 @@ import click
 from ._common import _friendly, _jsonable, _refuse_inputs, distinct_sessions, each_session
 
 
-@click.command()
+@click.command(short_help="Track sessions; each result is stored in its session file.")
 @click.argument("sessions", metavar="SESSION...", nargs=-1, required=True,
                 type=click.Path())
 @click.option("--particles", default=500, show_default=True, type=click.IntRange(min=2),
@@ -176,7 +176,7 @@ def fit_summary(file, fitted, least: float = 0.02) -> str:
     return ", ".join(moved) or f"the file's measurements hold (within {least:.0%})"
 
 
-@click.command()
+@click.command(short_help="Export a tracking result as CSV, BVH or a subject file.")
 @click.argument("session", type=click.Path())
 @click.option("--csv", "csv_out", metavar="FILE|-",
               type=click.Path(dir_okay=False, allow_dash=True),

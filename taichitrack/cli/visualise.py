@@ -86,7 +86,7 @@ def render(session, out, layout, compare, truth, draw, scale, max_frames, quiet)
         click.echo(f"rendered {n} frames ({w}x{h}{note}) -> {out}", err=True)
 
 
-@click.command()
+@click.command(short_help="Plot the joint angles over time, one panel per limb.")
 @click.argument("session", type=click.Path())
 @click.option("-o", "--output", "out", required=True, metavar="FILE|-",
               type=click.Path(dir_okay=False, allow_dash=True),
@@ -123,7 +123,7 @@ def plot(session, out, joints, compare, no_truth):
         _write_bytes(out, figure_bytes(fig, fmt))
 
 
-@click.command()
+@click.command(short_help="Write one self-contained HTML page about a session.")
 @click.argument("session", type=click.Path())
 @click.option("-o", "--output", "out", required=True, metavar="FILE.html|-",
               type=click.Path(dir_okay=False, allow_dash=True),

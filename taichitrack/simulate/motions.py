@@ -243,7 +243,7 @@ HOLD_WINDOWS = {"hands-on-hips": (3.2, 6.5), "check-watch": (4.2, 5.8),
 def keyframes(name: str, model: BodyModel, x=0.0, y=0.0, yaw=0.0):
     """Times (K,) s and states (K, 38) of a built-in motion's keyframes (default timing)."""
     if name not in _SPECS:
-        raise ValueError(f"Unknown motion {name!r}; expected one of: {', '.join(BUILTIN)}")
+        raise ValueError(f"unknown motion {name!r}; expected one of: {', '.join(BUILTIN)}")
     make, planted = _SPECS[name]
     ref = model.reference_state(x, y, yaw)
     feet = ankle_positions(model, ref)
