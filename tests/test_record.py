@@ -403,7 +403,8 @@ def test_a_live_camera_is_kept_at_fps_and_its_loss_ends_the_stream(monkeypatch):
     assert sources.CAMERA_TIMEOUT_S <= t_end - delivered[-1] < sources.CAMERA_TIMEOUT_S + 1.0
 
 
-@pytest.mark.parametrize("case", ["port", "camera", "camera_file", "subject", "exists"])
+@pytest.mark.parametrize("case", ["port", "camera", "not_a_video", "camera_file", "subject",
+                                  "exists"])
 def test_bad_input_gives_one_line_and_leaves_nothing(setup, case):
     tmp, cam = setup
     video = _video(tmp / "cam.avi", 5)
@@ -415,6 +416,10 @@ def test_bad_input_gives_one_line_and_leaves_nothing(setup, case):
         args = _args(out, video, port, cam)
         if case == "camera":
             args[args.index("--camera") + 1] = "7"
+        elif case == "not_a_video":
+            text = tmp / "notes.txt"
+            text.write_text("not a video\n")
+            args[args.index("--camera") + 1] = str(text)
         elif case == "camera_file":
             bad = tmp / "bad.yaml"
             bad.write_text("%YAML:1.0\n---\nimage_width: 320\n")
@@ -430,6 +435,7 @@ def test_bad_input_gives_one_line_and_leaves_nothing(setup, case):
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("taichitrack: error: "), r.output
     expected = {"port": (2, "/dev/ttyDOESNOTEXIST"), "camera": (2, "7: "),
+                "not_a_video": (2, "notes.txt: not a video OpenCV can read"),
                 "camera_file": (2, "bad.yaml"), "subject": (2, "thigh_length"),
                 "exists": (3, "already exists")}[case]
     assert r.exit_code == expected[0] and expected[1] in lines[0]

@@ -64,12 +64,16 @@ class VideoSource:
             raise InputError(self.spec, "no such camera: give a camera index (0, 1, ...), a "
                              "video file or a stream URL")
         if not cap.isOpened():
+            if self.is_file:
+                raise InputError(self.spec, "not a video OpenCV can read (a camera index, a "
+                                 "video file or a stream URL)")
             raise InputError(self.spec, "the camera does not open (is it plugged in, and not "
                              "used by another program?)")
         ok, frame = cap.read()
         if not ok or frame is None:
             cap.release()
-            raise InputError(self.spec, "the camera opened but delivers no frames")
+            raise InputError(self.spec, "the video file has no frames" if self.is_file else
+                             "the camera opened but delivers no frames")
         if frame.shape[:2] != (height, width):
             cap.release()
             raise InputError(self.spec, f"delivers {frame.shape[1]}x{frame.shape[0]} frames "
