@@ -381,6 +381,10 @@ def test_report_is_one_self_contained_page(sessions, tmp_path):
     for words in ("simulate", "particles per part", "60",
                   "MPJPE (mm)", "l_wrist", "Overlay frames", "frame 30, t = 3.00 s"):
         assert words in text, words
+    for run in ("tracked", "no_accel"):  # each run's refined frames, as track stored them
+        refined = json.loads(ok("info", sessions[run], "--json").stdout)
+        assert f"frames refined {refined['tracking_refined_frames']} of " \
+               f"{refined['tracking_frames']}" in text
 
 
 def test_report_without_ground_truth_to_stdout(sessions, tmp_path):

@@ -125,6 +125,8 @@ def build_html(*, name: str, info: dict, runs: list[Run], accuracy, figures, str
         rows = [[_e(label), _e(_fmt(st.get(key)))] for key, label in _SETTING_ROWS
                 if key in st]
         rows.append(["frames tracked", str(r.frames)])
+        if meta.get("refined_frames") is not None:
+            rows.append(["frames refined", f"{meta['refined_frames']} of {r.frames}"])
         if elapsed:
             rows.append(["time taken (s)", f"{elapsed:.2f} ({r.frames / elapsed:.3g} "
                                            "frames/s)"])

@@ -27,7 +27,8 @@ class Run:
             the feet's radius the tracker fitted and, where it fitted the subject to the
             recording, the six measurements as tracked; the true subject for the ground
             truth).
-        meta: elapsed_s, completed_utc and software_version of a tracking run ({} else).
+        meta: elapsed_s, completed_utc, software_version and refined_frames (None where not
+            stored) of a tracking run ({} else).
     """
 
     label: str
@@ -51,7 +52,8 @@ def tracked_run(session: Session, label: str | None = None) -> Run:
                                        f"{session.path})")
     if tr["state"].shape[0] == 0:
         raise InputError(session.path, "/tracking holds no frames")
-    meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version")}
+    meta = {k: tr[k] for k in ("elapsed_s", "completed_utc", "software_version",
+                               "refined_frames")}
     settings = tr.get("settings", {})
     # the subject the tracker had: as tracked where it fitted it (track --fit-subject;
     # results stored before the option existed name no subject_fit)
