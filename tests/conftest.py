@@ -13,15 +13,13 @@ def framed(tmp_path_factory):
     """A 3 s hands-on-hips session framed whole, and a copy of it with the subject 45 px
     lower (the feet out of the picture; the camera still calibrated:
     benchmarks.derived.shift_session)."""
-    from clitools import ok
+    from clitools import simulated
 
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     from benchmarks.derived import shift_session
 
     d = tmp_path_factory.mktemp("framed")
-    whole, cut = d / "whole.h5", d / "feet-cut.h5"
-    ok("simulate", "--motion", "hands-on-hips", "--seconds", 3, "--seed", 2, "-o", whole,
-       "--quiet")
+    whole, cut = simulated(d / "whole.h5", 3, 2), d / "feet-cut.h5"
     shift_session(whole, cut, 0, 45)
     return whole, cut

@@ -7,7 +7,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
 from clitools import ok
 
 from taichitrack.cli._framing import framing_problems
@@ -37,13 +36,8 @@ def test_each_edge_the_silhouette_reaches_is_one_problem():
     assert framing_problems(speck) == []
 
 
-@pytest.fixture
-def sessions(framed):
-    return framed
-
-
-def test_track_warns_when_the_feet_are_out_of_the_picture(sessions):
-    whole, cut = sessions
+def test_track_warns_when_the_feet_are_out_of_the_picture(framed):
+    whole, cut = framed
     res = ok("track", cut, "--particles", 40, "--quiet", stdout_empty=True)
     lines = res.stderr.splitlines()
     assert len(lines) == 1, res.stderr
@@ -55,12 +49,12 @@ def test_track_warns_when_the_feet_are_out_of_the_picture(sessions):
     assert ok("track", cut, "--particles", 40, "--quiet", "--no-video").stderr == ""
 
 
-def test_a_session_just_written_is_checked_too(sessions, capsys):
+def test_a_session_just_written_is_checked_too(framed, capsys):
     """``record`` and ``import`` call ``check_recorded`` on the session they wrote, while it
     can still be recorded again."""
     from taichitrack.cli._framing import check_recorded
 
-    whole, cut = sessions
+    whole, cut = framed
     check_recorded(cut)
     err = capsys.readouterr().err
     assert err.startswith(f"taichitrack: warning: {cut}: ") and "feet are out" in err
@@ -84,14 +78,14 @@ def test_import_checks_the_session_it_wrote(tmp_path, monkeypatch):
 
 
 
-def test_the_framing_is_judged_in_the_cameras_own_image(sessions):
+def test_the_framing_is_judged_in_the_cameras_own_image(framed):
     """Before the undistortion: its image has no edge of the real one's (with a pincushion
     lens the undistorted image's outer rows map outside the real image and stay empty)."""
     from taichitrack.cli._framing import first_silhouette
     from taichitrack.likelihoods.background import BackgroundModel, BackgroundSettings
     from taichitrack.session import Session
 
-    _, cut = sessions
+    _, cut = framed
     with Session.open(cut) as s:
         mask = first_silhouette(s)
         real = BackgroundModel.fit(s.background_frames(), BackgroundSettings()).segment(

@@ -15,8 +15,13 @@ from ..errors import TaichitrackError
 
 def _fail(message: str, code: int):
     """One line on stderr, then exit with ``code``."""
-    click.echo(f"taichitrack: error: {' '.join(str(message).split())}", err=True)
+    _error_line(message)
     sys.exit(code)
+
+
+def _error_line(message: str) -> None:
+    """``taichitrack: error: <message>`` on stderr, on one line."""
+    click.echo(f"taichitrack: error: {' '.join(str(message).split())}", err=True)
 
 
 def _friendly(fn):
@@ -97,7 +102,7 @@ def each_session(paths, work, verb: str, headers: bool = False) -> None:
             sys.exit(130)
         except (TaichitrackError, ValueError, OSError) as exc:
             message, code = _problem(exc)
-            click.echo(f"taichitrack: error: {' '.join(message.split())}", err=True)
+            _error_line(message)
             failed.append((path, code))
     if failed:
         names = ", ".join(str(p) for p, _ in failed)

@@ -18,6 +18,9 @@ from ..errors import OutputError
 #: video containers by suffix: (FourCC, what it is)
 VIDEO_CODECS = {".mp4": ("mp4v", "MPEG-4 Part 2 in MP4"), ".avi": ("MJPG", "Motion JPEG in AVI"),
                 ".webm": ("VP80", "VP8 in WebM")}
+#: what a render may write, for the messages: ".mp4, .avi or .webm file, or a folder ..."
+_KINDS = (", ".join(list(VIDEO_CODECS)[:-1]) + f" or {list(VIDEO_CODECS)[-1]} file, or a "
+          "folder for PNG frames")
 #: the longest side an MPEG-4 Part 2 frame may have, px
 MP4_MAX_SIDE = 8190
 
@@ -30,15 +33,14 @@ def output_kind(path) -> str:
     p = Path(s)
     if s in ("", "-"):
         raise ValueError(f"frames cannot go to {'stdout' if s else 'an empty path'}; give "
-                         "a .mp4, .avi or .webm file, or a folder for PNG frames")
+                         f"a {_KINDS}")
     if p.name.lower() in VIDEO_CODECS:  # ".mp4": a hidden file with no name
         raise ValueError(f"{s}: give the video a name, e.g. overlay{p.name}")
     if s.endswith(("/", os.sep)) or p.is_dir() or p.suffix == "":
         return "png"
     if p.suffix.lower() in VIDEO_CODECS:
         return p.suffix.lower()[1:]
-    raise ValueError(f"{s}: cannot write '{p.suffix}' files; give a .mp4, .avi or .webm "
-                     "file, or a folder for PNG frames")
+    raise ValueError(f"{s}: cannot write '{p.suffix}' files; give a {_KINDS}")
 
 
 class FrameSink:
